@@ -1,0 +1,462 @@
+//! The scenario file schema (`configs/default.toml` documents every field with its unit).
+//! Every struct rejects unknown fields, so a typo is an error and never a silently ignored value.
+
+use serde::{Deserialize, Serialize};
+
+/// A whole scenario file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// Duration, rates, seed, pacing, output.
+    pub run: Run,
+    /// Target orbit and gravity model.
+    pub orbit: Orbit,
+    /// Target geometry, markers, spin.
+    pub target: Target,
+    /// Sun direction and eclipses.
+    pub sun: Sun,
+    /// Chaser robot model and frames.
+    pub chaser: Chaser,
+    /// Guidance: base line and EE keypoints.
+    pub trajectory: Trajectory,
+    /// Geared flexible joint drives and calibration errors.
+    pub joints: Joints,
+    /// Base control.
+    pub control: Control,
+    /// Cameras and encoders.
+    pub sensors: Sensors,
+    /// Estimator settings.
+    pub filter: Filter,
+    /// Data and process faults at simulation times.
+    #[serde(default)]
+    pub faults: Vec<Fault>,
+}
+
+/// Run settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Run {
+    /// Simulated duration, s.
+    pub duration_s: f64,
+    /// Rate of truth samples (state and commands), Hz; its period must be a whole number of ns.
+    pub truth_rate_hz: f64,
+    /// Integration step of the truth plant, s; must divide the truth period.
+    pub integration_step_s: f64,
+    /// Seed of every random stream of the run.
+    pub seed: u64,
+    /// 0 = as fast as possible; > 0 = simulated seconds per wall-clock second.
+    pub real_time_factor: f64,
+    /// Directory for recordings and summaries (relative to the working directory).
+    pub output_dir: String,
+}
+
+/// Gravity model of the truth simulation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GravityModel {
+    /// Point-mass Earth.
+    Kepler,
+    /// Point mass + J2 zonal harmonic.
+    J2,
+}
+
+/// Target orbit (osculating Keplerian elements at scenario start, Earth-centred inertial).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Orbit {
+    /// Semi-major axis, m.
+    pub semi_major_axis_m: f64,
+    /// Eccentricity, [0, 1).
+    pub eccentricity: f64,
+    /// Inclination, deg.
+    pub inclination_deg: f64,
+    /// Right ascension of the ascending node, deg.
+    pub raan_deg: f64,
+    /// Argument of perigee, deg.
+    pub arg_perigee_deg: f64,
+    /// True anomaly at scenario start, deg.
+    pub true_anomaly_deg: f64,
+    /// Gravity model.
+    pub gravity: GravityModel,
+    /// Earth's gravitational parameter, m³/s².
+    pub mu_m3_s2: f64,
+    /// Earth's equatorial radius, m.
+    pub earth_radius_m: f64,
+    /// J2 coefficient (dimensionless).
+    pub j2: f64,
+}
+
+/// One fiducial marker on the target.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Marker {
+    /// Marker id (what the feature detector reports), < 256.
+    pub id: u32,
+    /// Position in the target body frame (origin at the box centre), m.
+    pub position_body_m: [f64; 3],
+}
+
+/// The uncooperative target: a box spinning about LVLH Z.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Target {
+    /// Box edge lengths along body x, y, z, m.
+    pub size_m: [f64; 3],
+    /// Spin rate about LVLH Z, deg/s (sign gives the direction).
+    pub spin_rate_deg_s: f64,
+    /// Fixed tilt of the body axes from the spin frame, roll-pitch-yaw (x-y-z), deg; must not
+    /// align LVLH Z with a body (principal) axis.
+    pub tilt_deg: [f64; 3],
+    /// Spin angle at scenario start, deg.
+    pub initial_spin_angle_deg: f64,
+    /// Markers (the default scenario: the eight corners).
+    pub markers: Vec<Marker>,
+}
+
+/// Sun direction model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SunModel {
+    /// A fixed direction in the Earth-centred inertial frame.
+    FixedInertial,
+}
+
+/// The Sun.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sun {
+    /// Direction model.
+    pub model: SunModel,
+    /// Right ascension of the Sun direction (inertial), deg.
+    pub right_ascension_deg: f64,
+    /// Declination of the Sun direction (inertial), deg.
+    pub declination_deg: f64,
+    /// Whether the Earth's shadow darkens the target.
+    pub eclipses: bool,
+}
+
+/// The chaser robot.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Chaser {
+    /// URDF file, relative to the scenario file's directory.
+    pub urdf: String,
+    /// URDF link of the spacecraft base (floating).
+    pub base_link: String,
+    /// URDF link of the end-effector tool frame.
+    pub ee_link: String,
+    /// URDF link of the base camera's optical frame (z forward, x right, y down).
+    pub base_camera_link: String,
+    /// URDF link of the EE camera's optical frame.
+    pub ee_camera_link: String,
+}
+
+/// One progress keypoint of the base line.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProgressKeypoint {
+    /// Time, s.
+    pub t_s: f64,
+    /// Fraction of the line covered, [0, 1].
+    pub fraction: f64,
+}
+
+/// Base guidance: a straight line in LVLH with a non-uniform speed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BaseTrajectory {
+    /// Start of the line (base CoM), m, LVLH.
+    pub start_lvlh_m: [f64; 3],
+    /// End of the line, m, LVLH.
+    pub end_lvlh_m: [f64; 3],
+    /// Progress along the line, joined by minimum-jerk segments (strictly increasing times,
+    /// first at 0 s, last at or after the run's end).
+    pub progress: Vec<ProgressKeypoint>,
+    /// Direction (LVLH) the camera's image "up" (−y optical) is kept closest to.
+    pub camera_up_lvlh: [f64; 3],
+}
+
+/// One EE keypoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EeKeypoint {
+    /// Time, s.
+    pub t_s: f64,
+    /// EE tool frame origin relative to the base CoM, m, base body axes.
+    pub r_base_m: [f64; 3],
+}
+
+/// EE guidance: keypoints relative to the base, minimum-jerk in between, camera on the target.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EeTrajectory {
+    /// Keypoints (strictly increasing times, first at 0 s).
+    pub keypoints: Vec<EeKeypoint>,
+    /// Direction (LVLH) the EE camera's image "up" is kept closest to.
+    pub camera_up_lvlh: [f64; 3],
+}
+
+/// Guidance.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Trajectory {
+    /// Base line.
+    pub base: BaseTrajectory,
+    /// EE keypoints.
+    pub ee: EeTrajectory,
+}
+
+/// Geared, flexible joint drives (one entry per actuated URDF joint, in URDF order).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Joints {
+    /// Gear ratio (motor turns per link turn).
+    pub gear_ratio: Vec<f64>,
+    /// Motor rotor inertia, kg·m² (motor side).
+    pub motor_inertia_kgm2: Vec<f64>,
+    /// Torsional stiffness between gear output and link, N·m/rad (link side).
+    pub stiffness_nm_rad: Vec<f64>,
+    /// Torsional damping between gear output and link, N·m·s/rad (link side).
+    pub damping_nms_rad: Vec<f64>,
+    /// Motor position loop proportional gain, N·m/rad (motor side).
+    pub motor_kp_nm_rad: Vec<f64>,
+    /// Motor position loop derivative gain, N·m·s/rad (motor side).
+    pub motor_kd_nms_rad: Vec<f64>,
+    /// Calibration error: joint zero offsets, 1σ, deg (truth robot vs nominal URDF).
+    pub zero_offset_sigma_deg: f64,
+    /// Calibration error: link lengths (joint origin offsets), 1σ, m.
+    pub link_length_sigma_m: f64,
+}
+
+/// Base control: open-loop feed-forward plus optional weak feedback on the true base state.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Control {
+    /// Position feedback gain, N/m (0 = pure open loop).
+    pub base_kp_n_m: f64,
+    /// Velocity feedback gain, N·s/m.
+    pub base_kd_ns_m: f64,
+    /// Attitude feedback gain, N·m/rad.
+    pub base_kp_nm_rad: f64,
+    /// Rate feedback gain, N·m·s/rad.
+    pub base_kd_nms_rad: f64,
+}
+
+/// A pinhole camera.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Camera {
+    /// Image width and height, px.
+    pub resolution_px: [u32; 2],
+    /// Focal length along u, px.
+    pub fx_px: f64,
+    /// Focal length along v, px.
+    pub fy_px: f64,
+    /// Principal point u, px.
+    pub cx_px: f64,
+    /// Principal point v, px.
+    pub cy_px: f64,
+    /// Radial-tangential distortion `[k1, k2, p1, p2, k3]` (OpenCV order); zeros = none.
+    pub distortion: [f64; 5],
+    /// Pixel noise, 1σ on each coordinate, px.
+    pub pixel_sigma_px: f64,
+    /// Markers closer than this to the image border are not reported, px.
+    pub image_margin_px: f64,
+    /// Frame rate, Hz; at most 1 Hz (the paper: measurements at intervals ≥ 1 s).
+    pub rate_hz: f64,
+    /// Whether the arm's links can hide markers from this camera.
+    pub occlusion_by_arm: bool,
+}
+
+/// The two cameras.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Cameras {
+    /// Camera on the base (wider).
+    pub base: Camera,
+    /// Camera on the end-effector (narrower).
+    pub ee: Camera,
+}
+
+/// Motor-side joint encoders.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Encoders {
+    /// Sample rate, Hz; its period must be a multiple of the truth period.
+    pub rate_hz: f64,
+    /// Counts per motor revolution.
+    pub counts_per_rev: u32,
+    /// Additive noise, 1σ, counts (0 = none).
+    pub noise_sigma_counts: f64,
+}
+
+/// Sensors.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sensors {
+    /// Cameras.
+    pub cameras: Cameras,
+    /// Encoders.
+    pub encoders: Encoders,
+}
+
+/// Filter variant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FilterVariant {
+    /// Unscented quaternion estimator (multiplicative attitude error).
+    Usque,
+    /// Plain UKF on additive quaternion components (the paper's comparison).
+    Ukf,
+}
+
+/// Initial 1σ errors of the filter (the Monte-Carlo dispersions).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialSigma {
+    /// Position, m per axis.
+    pub position_m: f64,
+    /// Velocity, m/s per axis.
+    pub velocity_m_s: f64,
+    /// Attitude, deg per axis.
+    pub attitude_deg: f64,
+    /// Angular rate, deg/s per axis.
+    pub rate_deg_s: f64,
+}
+
+/// Process noise power spectral densities.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessNoise {
+    /// Linear acceleration PSD, m²/s³.
+    pub linear_accel_psd_m2_s3: f64,
+    /// Angular acceleration PSD, rad²/s³.
+    pub angular_accel_psd_rad2_s3: f64,
+}
+
+/// Estimator settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Filter {
+    /// USQUE or UKF.
+    pub variant: FilterVariant,
+    /// GRP parameter a, [0, 1].
+    pub grp_a: f64,
+    /// GRP parameter f, > 0 (f = 2(a + 1) makes |δp| ≈ rotation angle).
+    pub grp_f: f64,
+    /// Unscented transform α, (0, 1].
+    pub ut_alpha: f64,
+    /// Unscented transform β (2 is optimal for Gaussians).
+    pub ut_beta: f64,
+    /// Unscented transform κ; λ = α²(n + κ) − n must keep n + λ > 0.
+    pub ut_kappa: f64,
+    /// Initial errors.
+    pub initial_sigma: InitialSigma,
+    /// Process noise.
+    pub process_noise: ProcessNoise,
+    /// χ²₂ gate on each feature's innovation (9.21 = 99 %, 13.82 = 99.9 %); 0 disables.
+    pub feature_gate_chi2: f64,
+}
+
+/// Which camera a fault acts on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CameraId {
+    /// Base camera (index 0).
+    Base,
+    /// End-effector camera (index 1).
+    Ee,
+}
+
+/// Which process a crash fault kills.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProcessId {
+    /// Truth dynamics.
+    Truth,
+    /// Camera.
+    Camera,
+    /// Encoders.
+    Encoders,
+    /// Estimator.
+    Estimator,
+    /// Logger.
+    Logger,
+}
+
+/// A scenario fault, active over `[start_s, end_s)` (or at `at_s`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Fault {
+    /// The camera delivers no image.
+    CameraOutage {
+        /// Camera.
+        camera: CameraId,
+        /// Start, s.
+        start_s: f64,
+        /// End, s.
+        end_s: f64,
+    },
+    /// Some features are displaced by a large error.
+    PixelOutliers {
+        /// Camera.
+        camera: CameraId,
+        /// Start, s.
+        start_s: f64,
+        /// End, s.
+        end_s: f64,
+        /// Probability that a feature is an outlier, [0, 1].
+        probability: f64,
+        /// Size of the displacement, px.
+        size_px: f64,
+    },
+    /// Some features carry NaN coordinates.
+    NanPixels {
+        /// Camera.
+        camera: CameraId,
+        /// Start, s.
+        start_s: f64,
+        /// End, s.
+        end_s: f64,
+        /// Probability per feature, [0, 1].
+        probability: f64,
+    },
+    /// Some features are reported with a wrong marker id.
+    WrongMarkerIds {
+        /// Camera.
+        camera: CameraId,
+        /// Start, s.
+        start_s: f64,
+        /// End, s.
+        end_s: f64,
+        /// Probability per feature, [0, 1].
+        probability: f64,
+    },
+    /// An encoder repeats its last reading.
+    EncoderStuck {
+        /// Joint index (0-based, URDF order).
+        joint: u32,
+        /// Start, s.
+        start_s: f64,
+        /// End, s.
+        end_s: f64,
+    },
+    /// An encoder reading is offset.
+    EncoderBias {
+        /// Joint index.
+        joint: u32,
+        /// Start, s.
+        start_s: f64,
+        /// End, s.
+        end_s: f64,
+        /// Bias on the link angle, deg.
+        bias_deg: f64,
+    },
+    /// A process exits abnormally at a simulation time (the supervisor must restart it).
+    ProcessCrash {
+        /// Process.
+        process: ProcessId,
+        /// Time, s.
+        at_s: f64,
+    },
+}

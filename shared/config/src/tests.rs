@@ -1,0 +1,228 @@
+use super::*;
+use std::path::PathBuf;
+
+fn default_path() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/default.toml")
+}
+
+fn default_text() -> String {
+    std::fs::read_to_string(default_path()).unwrap()
+}
+
+fn load_edited(edit: impl FnOnce(&mut toml::Table)) -> Result<Scenario, ConfigError> {
+    let mut table: toml::Table = toml::from_str(&default_text()).unwrap();
+    edit(&mut table);
+    Scenario::from_toml(&toml::to_string(&table).unwrap(), &default_path())
+}
+
+fn issues(r: Result<Scenario, ConfigError>) -> Vec<Issue> {
+    match r {
+        Err(ConfigError::Invalid { issues, .. }) => issues,
+        other => panic!("expected Invalid, got {other:?}"),
+    }
+}
+
+fn set(t: &mut toml::Table, path: &str, v: toml::Value) {
+    let mut parts: Vec<&str> = path.split('.').collect();
+    let last = parts.pop().unwrap();
+    let mut cur = t;
+    for p in parts {
+        cur = cur.get_mut(p).unwrap().as_table_mut().unwrap();
+    }
+    cur.insert(last.to_string(), v);
+}
+
+#[test]
+fn default_scenario_is_valid_with_derived_quantities() {
+    let s = Scenario::load(&default_path()).unwrap();
+    assert_eq!(s.truth_period_ns, 10_000_000);
+    assert_eq!(s.integration_step_ns, 1_000_000);
+    assert_eq!(s.camera_period_ns, [1_000_000_000; 2]);
+    assert_eq!(s.encoder_period_ns, 10_000_000);
+    assert_eq!(s.duration_ns, 600_000_000_000);
+    assert_eq!(s.n_joints, 7);
+    assert_eq!(s.file.target.markers.len(), 8);
+    // 500 km circular orbit: period 5677 s (Vallado's 94.6 min)
+    assert!(
+        (s.orbit_period_s() - 5676.98).abs() < 0.1,
+        "{}",
+        s.orbit_period_s()
+    );
+    let report = s.report();
+    for needle in [
+        "fx_px = 1662.8",
+        "period 5677.0 s",
+        "λ = 1",
+        "actuated joints            7",
+    ] {
+        assert!(
+            report.contains(needle),
+            "report lacks {needle:?}:\n{report}"
+        );
+    }
+}
+
+#[test]
+fn the_report_is_itself_a_loadable_scenario() {
+    let s = Scenario::load(&default_path()).unwrap();
+    let report = s.report();
+    let toml_part = report.split("# Derived").next().unwrap();
+    let again = Scenario::from_toml(toml_part, &default_path()).unwrap();
+    assert_eq!(again.file, s.file);
+}
+
+#[test]
+fn unknown_field_is_a_parse_error_naming_it() {
+    let text = default_text().replace("[run]\n", "[run]\nduraton_s = 5.0\n");
+    match Scenario::from_toml(&text, &default_path()) {
+        Err(ConfigError::Parse { message, .. }) => {
+            assert!(message.contains("duraton_s"), "{message}")
+        }
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn every_problem_is_reported_at_once_with_field_value_and_range() {
+    let found = issues(load_edited(|t| {
+        set(t, "run.duration_s", (-5.0).into());
+        set(t, "sensors.cameras.base.fx_px", 0.0.into());
+        set(t, "filter.grp_a", 1.5.into());
+        set(t, "orbit.eccentricity", 0.95.into());
+    }));
+    let fields: Vec<&str> = found.iter().map(|i| i.field.as_str()).collect();
+    for f in [
+        "run.duration_s",
+        "sensors.cameras.base.fx_px",
+        "filter.grp_a",
+        "orbit.eccentricity",
+    ] {
+        assert!(fields.contains(&f), "{f} missing from {fields:?}");
+    }
+    let grp = found.iter().find(|i| i.field == "filter.grp_a").unwrap();
+    assert_eq!(grp.value, "1.5");
+    assert_eq!(grp.allowed, "[0, 1]");
+    let text = ConfigError::Invalid {
+        path: "x".into(),
+        issues: found.clone(),
+    }
+    .to_string();
+    assert!(
+        text.contains("filter.grp_a = 1.5: allowed [0, 1]"),
+        "{text}"
+    );
+}
+
+#[test]
+fn rates_must_give_whole_ns_periods_that_fit_the_truth_clock() {
+    let found = issues(load_edited(|t| {
+        set(t, "run.truth_rate_hz", 3.0.into()); // 333 333 333.3 ns
+    }));
+    assert!(
+        found.iter().any(|i| i.field == "run.truth_rate_hz"),
+        "{found:?}"
+    );
+    let found = issues(load_edited(|t| {
+        set(t, "sensors.encoders.rate_hz", 300.0.into()); // period not a multiple of 10 ms
+        set(t, "sensors.cameras.ee.rate_hz", 2.0.into()); // faster than the paper's 1 Hz
+        set(t, "run.integration_step_s", 0.003.into()); // does not divide 10 ms
+    }));
+    let fields: Vec<&str> = found.iter().map(|i| i.field.as_str()).collect();
+    assert!(fields.contains(&"sensors.encoders.rate_hz"), "{fields:?}");
+    assert!(fields.contains(&"sensors.cameras.ee.rate_hz"), "{fields:?}");
+    assert!(fields.contains(&"run.integration_step_s"), "{fields:?}");
+}
+
+#[test]
+fn spin_axis_on_a_principal_axis_is_rejected() {
+    let found = issues(load_edited(|t| {
+        set(
+            t,
+            "target.tilt_deg",
+            toml::Value::try_from([0.0, 0.0, 30.0]).unwrap(),
+        )
+    }));
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert_eq!(found[0].field, "target.tilt_deg");
+    // the default tilt leaves the spin axis well away from every body axis
+    let z = validate::spin_axis_in_body(&[12.0, -8.0, 0.0]);
+    assert!((z.iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-12);
+    assert!(z.iter().all(|x| x.abs() < 0.99));
+}
+
+#[test]
+fn urdf_cross_checks_links_and_joint_count() {
+    let found = issues(load_edited(|t| {
+        set(t, "chaser.ee_link", "no_such_link".into());
+        set(
+            t,
+            "joints.gear_ratio",
+            toml::Value::try_from([100.0; 6]).unwrap(),
+        );
+    }));
+    let fields: Vec<&str> = found.iter().map(|i| i.field.as_str()).collect();
+    assert!(fields.contains(&"chaser.ee_link"), "{fields:?}");
+    assert!(fields.contains(&"joints.gear_ratio"), "{fields:?}");
+    let missing = issues(load_edited(|t| {
+        set(t, "chaser.urdf", "robots/missing.urdf".into())
+    }));
+    assert_eq!(missing[0].field, "chaser.urdf");
+}
+
+#[test]
+fn markers_must_be_unique_and_on_the_box() {
+    let found = issues(load_edited(|t| {
+        let markers = t["target"]["markers"].as_array().unwrap().clone();
+        let mut m = markers.clone();
+        let mut dup = m[0].clone();
+        dup.as_table_mut().unwrap().insert(
+            "position_body_m".into(),
+            toml::Value::try_from([3.0, 0.0, 0.0]).unwrap(),
+        );
+        m.push(dup);
+        set(t, "target.markers", toml::Value::Array(m));
+    }));
+    assert_eq!(found.len(), 2, "{found:?}");
+    assert!(found.iter().all(
+        |i| i.field == "target.markers[8].id" || i.field == "target.markers[8].position_body_m"
+    ));
+}
+
+#[test]
+fn faults_parse_by_kind_and_are_checked() {
+    let text = default_text()
+        + "\n[[faults]]\nkind = \"camera_outage\"\ncamera = \"base\"\nstart_s = 100.0\nend_s = 110.0\n"
+        + "\n[[faults]]\nkind = \"encoder_bias\"\njoint = 9\nstart_s = 10.0\nend_s = 5.0\nbias_deg = 0.1\n"
+        + "\n[[faults]]\nkind = \"process_crash\"\nprocess = \"estimator\"\nat_s = 200.0\n";
+    let found = issues(Scenario::from_toml(&text, &default_path()));
+    let fields: Vec<&str> = found.iter().map(|i| i.field.as_str()).collect();
+    assert_eq!(fields, ["faults[1].end_s", "faults[1].joint"], "{found:?}");
+    // an unknown field inside a fault is a parse error
+    let bad = default_text()
+        + "\n[[faults]]\nkind = \"nan_pixels\"\ncamera = \"ee\"\nstart_s = 1.0\nend_s = 2.0\nprobability = 0.5\nsize_px = 3.0\n";
+    assert!(matches!(
+        Scenario::from_toml(&bad, &default_path()),
+        Err(ConfigError::Parse { .. })
+    ));
+    let good = default_text()
+        + "\n[[faults]]\nkind = \"wrong_marker_ids\"\ncamera = \"ee\"\nstart_s = 1.0\nend_s = 2.0\nprobability = 0.5\n";
+    let s = Scenario::from_toml(&good, &default_path()).unwrap();
+    assert!(matches!(
+        s.file.faults[0],
+        Fault::WrongMarkerIds {
+            camera: CameraId::Ee,
+            ..
+        }
+    ));
+}
+
+#[test]
+fn guidance_must_cover_the_run() {
+    let found = issues(load_edited(|t| set(t, "run.duration_s", 900.0.into())));
+    assert!(
+        found
+            .iter()
+            .any(|i| i.field.starts_with("trajectory.base.progress")),
+        "{found:?}"
+    );
+}

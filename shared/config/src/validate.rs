@@ -1,0 +1,764 @@
+//! Validation of a parsed scenario. Runs before any IPC is created and reports every problem at
+//! once; each [`Issue`] names the field, the value found and the allowed range.
+
+use crate::schema::*;
+use std::collections::BTreeSet;
+use std::fmt;
+use std::path::Path;
+
+/// Capacity of the joint arrays in shared memory (`smsnav_msgs::MAX_JOINTS`; equality is
+/// asserted by a test of the root package, which sees both crates).
+pub const MAX_JOINTS: usize = 8;
+/// Largest marker id + 1 (`smsnav_msgs::MAX_MARKER_ID`).
+pub const MAX_MARKER_ID: u32 = 256;
+/// Most markers on the target: both cameras' features fit one frame (`MAX_FEATURES` = 64).
+pub const MAX_MARKERS: usize = 32;
+
+/// One problem found in a scenario.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Issue {
+    /// Dotted path of the field, e.g. `sensors.cameras.base.fx_px`.
+    pub field: String,
+    /// The value found.
+    pub value: String,
+    /// What is allowed.
+    pub allowed: String,
+}
+
+impl fmt::Display for Issue {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{} = {}: allowed {}",
+            self.field, self.value, self.allowed
+        )
+    }
+}
+
+/// Collects issues.
+#[derive(Default)]
+pub(crate) struct Checker {
+    pub issues: Vec<Issue>,
+}
+
+impl Checker {
+    pub fn issue(
+        &mut self,
+        field: impl Into<String>,
+        value: impl fmt::Debug,
+        allowed: impl Into<String>,
+    ) {
+        self.issues.push(Issue {
+            field: field.into(),
+            value: format!("{value:?}"),
+            allowed: allowed.into(),
+        });
+    }
+
+    /// `lo < v < hi` with open/closed ends as given.
+    pub fn range(
+        &mut self,
+        field: &str,
+        v: f64,
+        lo: f64,
+        hi: f64,
+        lo_closed: bool,
+        hi_closed: bool,
+    ) -> bool {
+        let ok = v.is_finite()
+            && (if lo_closed { v >= lo } else { v > lo })
+            && (if hi_closed { v <= hi } else { v < hi });
+        if !ok {
+            let l = if lo_closed { '[' } else { '(' };
+            let h = if hi_closed { ']' } else { ')' };
+            self.issue(field, v, format!("{l}{lo}, {hi}{h}"));
+        }
+        ok
+    }
+
+    pub fn non_negative(&mut self, field: &str, v: f64) -> bool {
+        self.range(field, v, 0.0, f64::INFINITY, true, false)
+    }
+
+    pub fn finite_vec(&mut self, field: &str, v: &[f64]) -> bool {
+        let ok = v.iter().all(|x| x.is_finite());
+        if !ok {
+            self.issue(field, v, "finite numbers");
+        }
+        ok
+    }
+
+    pub fn nonzero_vec(&mut self, field: &str, v: &[f64; 3]) -> bool {
+        let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        let ok = n.is_finite() && n > 1e-9;
+        if !ok {
+            self.issue(field, v, "a finite, non-zero vector");
+        }
+        ok
+    }
+
+    /// Period of `rate_hz` in whole ns, or an issue.
+    pub fn period_ns(&mut self, field: &str, rate_hz: f64) -> Option<u64> {
+        if !self.range(field, rate_hz, 0.0, 1e6, false, true) {
+            return None;
+        }
+        let p = 1e9 / rate_hz;
+        let r = p.round();
+        if (p - r).abs() > 1e-3 {
+            self.issue(
+                field,
+                rate_hz,
+                "a rate whose period is a whole number of nanoseconds",
+            );
+            return None;
+        }
+        Some(r as u64)
+    }
+}
+
+/// Whole nanoseconds of `s` seconds (validated finite and non-negative by the caller).
+pub(crate) fn ns(s: f64) -> u64 {
+    (s * 1e9).round() as u64
+}
+
+/// Returns the truth period, ns, when valid.
+pub(crate) fn check_run(c: &mut Checker, r: &Run) -> Option<u64> {
+    c.range("run.duration_s", r.duration_s, 0.0, 86_400.0, false, true);
+    let truth = c.period_ns("run.truth_rate_hz", r.truth_rate_hz);
+    if c.range(
+        "run.integration_step_s",
+        r.integration_step_s,
+        0.0,
+        1.0,
+        false,
+        true,
+    ) && let Some(truth) = truth
+    {
+        let step = ns(r.integration_step_s);
+        if step == 0 || truth % step != 0 {
+            c.issue(
+                "run.integration_step_s",
+                r.integration_step_s,
+                format!("a step that divides the truth period of {truth} ns"),
+            );
+        }
+    }
+    c.range(
+        "run.real_time_factor",
+        r.real_time_factor,
+        0.0,
+        1e4,
+        true,
+        true,
+    );
+    if r.output_dir.trim().is_empty() {
+        c.issue("run.output_dir", &r.output_dir, "a non-empty path");
+    }
+    truth
+}
+
+pub(crate) fn check_orbit(c: &mut Checker, o: &Orbit) {
+    c.range("orbit.eccentricity", o.eccentricity, 0.0, 0.9, true, false);
+    c.range(
+        "orbit.inclination_deg",
+        o.inclination_deg,
+        0.0,
+        180.0,
+        true,
+        true,
+    );
+    for (f, v) in [
+        ("orbit.raan_deg", o.raan_deg),
+        ("orbit.arg_perigee_deg", o.arg_perigee_deg),
+        ("orbit.true_anomaly_deg", o.true_anomaly_deg),
+    ] {
+        c.range(f, v, -360.0, 360.0, true, true);
+    }
+    c.range("orbit.mu_m3_s2", o.mu_m3_s2, 1e14, 1e15, false, false);
+    c.range(
+        "orbit.earth_radius_m",
+        o.earth_radius_m,
+        6.0e6,
+        7.0e6,
+        false,
+        false,
+    );
+    c.range("orbit.j2", o.j2, 0.0, 1e-2, true, false);
+    if c.range(
+        "orbit.semi_major_axis_m",
+        o.semi_major_axis_m,
+        6.4e6,
+        5.0e7,
+        false,
+        false,
+    ) && o.eccentricity.is_finite()
+    {
+        let perigee = o.semi_major_axis_m * (1.0 - o.eccentricity);
+        if perigee < o.earth_radius_m + 150e3 {
+            c.issue(
+                "orbit.semi_major_axis_m",
+                o.semi_major_axis_m,
+                format!(
+                    "a perigee above 150 km altitude (now {:.1} km)",
+                    (perigee - o.earth_radius_m) / 1e3
+                ),
+            );
+        }
+    }
+}
+
+pub(crate) fn check_target(c: &mut Checker, t: &Target) {
+    for (i, s) in t.size_m.iter().enumerate() {
+        c.range(&format!("target.size_m[{i}]"), *s, 0.05, 20.0, true, true);
+    }
+    c.range(
+        "target.spin_rate_deg_s",
+        t.spin_rate_deg_s,
+        -10.0,
+        10.0,
+        true,
+        true,
+    );
+    if c.finite_vec("target.tilt_deg", &t.tilt_deg) {
+        // Spin axis (LVLH Z) in body axes must not be a principal (body) axis of the box.
+        let z = spin_axis_in_body(&t.tilt_deg);
+        let min_angle_deg = z
+            .iter()
+            .map(|x| x.abs().min(1.0).acos().to_degrees())
+            .fold(f64::INFINITY, f64::min);
+        if min_angle_deg < 1.0 {
+            c.issue(
+                "target.tilt_deg",
+                t.tilt_deg,
+                format!(
+                    "a tilt leaving the spin axis ≥ 1° from every body axis (now {min_angle_deg:.3}°)"
+                ),
+            );
+        }
+    }
+    c.range(
+        "target.initial_spin_angle_deg",
+        t.initial_spin_angle_deg,
+        -360.0,
+        360.0,
+        true,
+        true,
+    );
+    if t.markers.is_empty() || t.markers.len() > MAX_MARKERS {
+        c.issue(
+            "target.markers",
+            t.markers.len(),
+            format!("1..={MAX_MARKERS} markers"),
+        );
+    }
+    let mut ids = BTreeSet::new();
+    for (i, m) in t.markers.iter().enumerate() {
+        if m.id >= MAX_MARKER_ID {
+            c.issue(
+                format!("target.markers[{i}].id"),
+                m.id,
+                format!("0..{MAX_MARKER_ID}"),
+            );
+        }
+        if !ids.insert(m.id) {
+            c.issue(
+                format!("target.markers[{i}].id"),
+                m.id,
+                "an id not used by another marker",
+            );
+        }
+        if c.finite_vec(
+            &format!("target.markers[{i}].position_body_m"),
+            &m.position_body_m,
+        ) {
+            let outside = (0..3).any(|k| m.position_body_m[k].abs() > 0.5 * t.size_m[k] + 1e-9);
+            if outside {
+                c.issue(
+                    format!("target.markers[{i}].position_body_m"),
+                    m.position_body_m,
+                    format!(
+                        "a point on or inside the box of half-sizes {:?} m",
+                        t.size_m.map(|s| s / 2.0)
+                    ),
+                );
+            }
+        }
+    }
+}
+
+/// LVLH Z expressed in target body axes for a roll-pitch-yaw tilt `R = Rz(yaw) Ry(pitch) Rx(roll)`
+/// taking body to spin-frame components: `z_body = Rᵀ e_z`, the third row of `R`.
+pub fn spin_axis_in_body(tilt_deg: &[f64; 3]) -> [f64; 3] {
+    let (r, p) = (tilt_deg[0].to_radians(), tilt_deg[1].to_radians());
+    [-p.sin(), p.cos() * r.sin(), p.cos() * r.cos()]
+}
+
+pub(crate) fn check_sun(c: &mut Checker, s: &Sun) {
+    c.range(
+        "sun.right_ascension_deg",
+        s.right_ascension_deg,
+        -360.0,
+        360.0,
+        true,
+        true,
+    );
+    c.range(
+        "sun.declination_deg",
+        s.declination_deg,
+        -90.0,
+        90.0,
+        true,
+        true,
+    );
+}
+
+/// What the checks need from the URDF.
+pub(crate) struct UrdfFacts {
+    pub links: BTreeSet<String>,
+    pub actuated_joints: usize,
+}
+
+pub(crate) fn read_urdf(c: &mut Checker, path: &Path) -> Option<UrdfFacts> {
+    match urdf_rs::read_file(path) {
+        Ok(robot) => Some(UrdfFacts {
+            links: robot.links.iter().map(|l| l.name.clone()).collect(),
+            actuated_joints: robot
+                .joints
+                .iter()
+                .filter(|j| {
+                    matches!(
+                        j.joint_type,
+                        urdf_rs::JointType::Revolute
+                            | urdf_rs::JointType::Continuous
+                            | urdf_rs::JointType::Prismatic
+                    )
+                })
+                .count(),
+        }),
+        Err(e) => {
+            c.issue(
+                "chaser.urdf",
+                path.display().to_string(),
+                format!("a readable URDF file ({e})"),
+            );
+            None
+        }
+    }
+}
+
+pub(crate) fn check_chaser(c: &mut Checker, ch: &Chaser, urdf: Option<&UrdfFacts>) {
+    let Some(u) = urdf else { return };
+    for (f, v) in [
+        ("chaser.base_link", &ch.base_link),
+        ("chaser.ee_link", &ch.ee_link),
+        ("chaser.base_camera_link", &ch.base_camera_link),
+        ("chaser.ee_camera_link", &ch.ee_camera_link),
+    ] {
+        if !u.links.contains(v) {
+            c.issue(
+                f,
+                v,
+                format!("a link of the URDF ({} links)", u.links.len()),
+            );
+        }
+    }
+}
+
+fn check_times(c: &mut Checker, field: &str, times: &[f64]) {
+    if times.is_empty() {
+        c.issue(field, "[]", "at least one keypoint");
+        return;
+    }
+    if times[0] != 0.0 {
+        c.issue(
+            format!("{field}[0].t_s"),
+            times[0],
+            "0 (the first keypoint starts the run)",
+        );
+    }
+    for i in 1..times.len() {
+        if !(times[i] > times[i - 1]) || !times[i].is_finite() {
+            c.issue(
+                format!("{field}[{i}].t_s"),
+                times[i],
+                format!("> {} (strictly increasing)", times[i - 1]),
+            );
+        }
+    }
+}
+
+pub(crate) fn check_trajectory(c: &mut Checker, t: &Trajectory, duration_s: f64) {
+    let b = &t.base;
+    if c.finite_vec("trajectory.base.start_lvlh_m", &b.start_lvlh_m) {
+        let d = norm(&b.start_lvlh_m);
+        c.range(
+            "trajectory.base.start_lvlh_m (range from target)",
+            d,
+            5.0,
+            100.0,
+            true,
+            true,
+        );
+    }
+    if c.finite_vec("trajectory.base.end_lvlh_m", &b.end_lvlh_m) {
+        let d = norm(&b.end_lvlh_m);
+        c.range(
+            "trajectory.base.end_lvlh_m (range from target)",
+            d,
+            5.0,
+            100.0,
+            true,
+            true,
+        );
+    }
+    let times: Vec<f64> = b.progress.iter().map(|k| k.t_s).collect();
+    check_times(c, "trajectory.base.progress", &times);
+    for (i, k) in b.progress.iter().enumerate() {
+        c.range(
+            &format!("trajectory.base.progress[{i}].fraction"),
+            k.fraction,
+            0.0,
+            1.0,
+            true,
+            true,
+        );
+        if i > 0 && k.fraction < b.progress[i - 1].fraction {
+            c.issue(
+                format!("trajectory.base.progress[{i}].fraction"),
+                k.fraction,
+                format!(
+                    ">= {} (the base never moves backwards)",
+                    b.progress[i - 1].fraction
+                ),
+            );
+        }
+    }
+    if let Some(last) = times.last()
+        && *last < duration_s
+    {
+        c.issue(
+            format!("trajectory.base.progress[{}].t_s", times.len() - 1),
+            *last,
+            format!(">= run.duration_s = {duration_s} (guidance must cover the run)"),
+        );
+    }
+    c.nonzero_vec("trajectory.base.camera_up_lvlh", &b.camera_up_lvlh);
+    let times: Vec<f64> = t.ee.keypoints.iter().map(|k| k.t_s).collect();
+    check_times(c, "trajectory.ee.keypoints", &times);
+    for (i, k) in t.ee.keypoints.iter().enumerate() {
+        if c.finite_vec(
+            &format!("trajectory.ee.keypoints[{i}].r_base_m"),
+            &k.r_base_m,
+        ) {
+            c.range(
+                &format!("trajectory.ee.keypoints[{i}].r_base_m (distance from base CoM)"),
+                norm(&k.r_base_m),
+                0.5,
+                6.0,
+                true,
+                true,
+            );
+        }
+    }
+    c.nonzero_vec("trajectory.ee.camera_up_lvlh", &t.ee.camera_up_lvlh);
+}
+
+pub(crate) fn check_joints(c: &mut Checker, j: &Joints, urdf: Option<&UrdfFacts>) {
+    let arrays: [(&str, &Vec<f64>, f64, f64, bool); 6] = [
+        ("joints.gear_ratio", &j.gear_ratio, 1.0, 1e4, true),
+        (
+            "joints.motor_inertia_kgm2",
+            &j.motor_inertia_kgm2,
+            0.0,
+            1.0,
+            false,
+        ),
+        (
+            "joints.stiffness_nm_rad",
+            &j.stiffness_nm_rad,
+            0.0,
+            1e9,
+            false,
+        ),
+        ("joints.damping_nms_rad", &j.damping_nms_rad, 0.0, 1e7, true),
+        ("joints.motor_kp_nm_rad", &j.motor_kp_nm_rad, 0.0, 1e6, true),
+        (
+            "joints.motor_kd_nms_rad",
+            &j.motor_kd_nms_rad,
+            0.0,
+            1e5,
+            true,
+        ),
+    ];
+    let expected = urdf.map(|u| u.actuated_joints);
+    for (field, values, lo, hi, lo_closed) in arrays {
+        let n = values.len();
+        match expected {
+            Some(e) if n != e => c.issue(
+                field,
+                n,
+                format!("{e} entries (one per actuated URDF joint)"),
+            ),
+            _ if n == 0 || n > MAX_JOINTS => c.issue(field, n, format!("1..={MAX_JOINTS} entries")),
+            _ => {}
+        }
+        for (i, v) in values.iter().enumerate() {
+            c.range(&format!("{field}[{i}]"), *v, lo, hi, lo_closed, true);
+        }
+    }
+    c.range(
+        "joints.zero_offset_sigma_deg",
+        j.zero_offset_sigma_deg,
+        0.0,
+        5.0,
+        true,
+        true,
+    );
+    c.range(
+        "joints.link_length_sigma_m",
+        j.link_length_sigma_m,
+        0.0,
+        0.05,
+        true,
+        true,
+    );
+}
+
+pub(crate) fn check_control(c: &mut Checker, k: &Control) {
+    c.non_negative("control.base_kp_n_m", k.base_kp_n_m);
+    c.non_negative("control.base_kd_ns_m", k.base_kd_ns_m);
+    c.non_negative("control.base_kp_nm_rad", k.base_kp_nm_rad);
+    c.non_negative("control.base_kd_nms_rad", k.base_kd_nms_rad);
+}
+
+fn check_camera(
+    c: &mut Checker,
+    name: &str,
+    cam: &Camera,
+    truth_period_ns: Option<u64>,
+) -> Option<u64> {
+    let f = |s: &str| format!("sensors.cameras.{name}.{s}");
+    let [w, h] = cam.resolution_px;
+    if !(16..=20_000).contains(&w) || !(16..=20_000).contains(&h) {
+        c.issue(
+            f("resolution_px"),
+            cam.resolution_px,
+            "[16..=20000, 16..=20000]",
+        );
+    }
+    c.range(&f("fx_px"), cam.fx_px, 1.0, 1e6, true, true);
+    c.range(&f("fy_px"), cam.fy_px, 1.0, 1e6, true, true);
+    c.range(&f("cx_px"), cam.cx_px, 0.0, w as f64, true, true);
+    c.range(&f("cy_px"), cam.cy_px, 0.0, h as f64, true, true);
+    c.finite_vec(&f("distortion"), &cam.distortion);
+    c.range(
+        &f("pixel_sigma_px"),
+        cam.pixel_sigma_px,
+        0.0,
+        50.0,
+        true,
+        true,
+    );
+    c.range(
+        &f("image_margin_px"),
+        cam.image_margin_px,
+        0.0,
+        (w.min(h) as f64) / 2.0,
+        true,
+        false,
+    );
+    if !c.range(&f("rate_hz"), cam.rate_hz, 0.0, 1.0, false, true) {
+        return None;
+    }
+    let period = c.period_ns(&f("rate_hz"), cam.rate_hz)?;
+    if let Some(tp) = truth_period_ns
+        && period % tp != 0
+    {
+        c.issue(
+            f("rate_hz"),
+            cam.rate_hz,
+            format!("a period that is a multiple of the truth period ({tp} ns)"),
+        );
+    }
+    Some(period)
+}
+
+pub(crate) fn check_sensors(
+    c: &mut Checker,
+    s: &Sensors,
+    truth_period_ns: Option<u64>,
+) -> (Option<u64>, Option<u64>, Option<u64>) {
+    let b = check_camera(c, "base", &s.cameras.base, truth_period_ns);
+    let e = check_camera(c, "ee", &s.cameras.ee, truth_period_ns);
+    let enc = c.period_ns("sensors.encoders.rate_hz", s.encoders.rate_hz);
+    if let (Some(p), Some(tp)) = (enc, truth_period_ns)
+        && p % tp != 0
+    {
+        c.issue(
+            "sensors.encoders.rate_hz",
+            s.encoders.rate_hz,
+            format!("a period that is a multiple of the truth period ({tp} ns)"),
+        );
+    }
+    if !(16..=1 << 30).contains(&s.encoders.counts_per_rev) {
+        c.issue(
+            "sensors.encoders.counts_per_rev",
+            s.encoders.counts_per_rev,
+            "16..=2^30",
+        );
+    }
+    c.range(
+        "sensors.encoders.noise_sigma_counts",
+        s.encoders.noise_sigma_counts,
+        0.0,
+        1e4,
+        true,
+        true,
+    );
+    (b, e, enc)
+}
+
+/// Error-state dimension of the filter (two attitudes, positions, rates, velocities).
+pub const FILTER_STATE_DIM: f64 = 24.0;
+
+pub(crate) fn check_filter(c: &mut Checker, f: &Filter) {
+    c.range("filter.grp_a", f.grp_a, 0.0, 1.0, true, true);
+    c.range("filter.grp_f", f.grp_f, 0.0, 100.0, false, true);
+    c.range("filter.ut_alpha", f.ut_alpha, 0.0, 1.0, false, true);
+    c.range("filter.ut_beta", f.ut_beta, 0.0, 10.0, true, true);
+    if c.range("filter.ut_kappa", f.ut_kappa, -100.0, 100.0, true, true) && f.ut_alpha.is_finite() {
+        let n = FILTER_STATE_DIM;
+        let lambda = f.ut_alpha * f.ut_alpha * (n + f.ut_kappa) - n;
+        if n + lambda <= 0.0 {
+            c.issue(
+                "filter.ut_kappa",
+                f.ut_kappa,
+                format!("a value with n + λ > 0 (n = {n}, λ = {lambda})"),
+            );
+        }
+    }
+    let s = &f.initial_sigma;
+    c.range(
+        "filter.initial_sigma.position_m",
+        s.position_m,
+        0.0,
+        10.0,
+        false,
+        true,
+    );
+    c.range(
+        "filter.initial_sigma.velocity_m_s",
+        s.velocity_m_s,
+        0.0,
+        1.0,
+        false,
+        true,
+    );
+    c.range(
+        "filter.initial_sigma.attitude_deg",
+        s.attitude_deg,
+        0.0,
+        30.0,
+        false,
+        true,
+    );
+    c.range(
+        "filter.initial_sigma.rate_deg_s",
+        s.rate_deg_s,
+        0.0,
+        10.0,
+        false,
+        true,
+    );
+    c.non_negative(
+        "filter.process_noise.linear_accel_psd_m2_s3",
+        f.process_noise.linear_accel_psd_m2_s3,
+    );
+    c.non_negative(
+        "filter.process_noise.angular_accel_psd_rad2_s3",
+        f.process_noise.angular_accel_psd_rad2_s3,
+    );
+    if f.feature_gate_chi2 != 0.0 {
+        c.range(
+            "filter.feature_gate_chi2",
+            f.feature_gate_chi2,
+            1.0,
+            1000.0,
+            true,
+            true,
+        );
+    }
+}
+
+pub(crate) fn check_faults(
+    c: &mut Checker,
+    faults: &[Fault],
+    duration_s: f64,
+    n_joints: Option<usize>,
+) {
+    for (i, fault) in faults.iter().enumerate() {
+        let f = |s: &str| format!("faults[{i}].{s}");
+        let window = |c: &mut Checker, start: f64, end: f64| {
+            c.range(&f("start_s"), start, 0.0, duration_s, true, true);
+            if !(end > start) || !end.is_finite() {
+                c.issue(f("end_s"), end, format!("> start_s = {start}"));
+            }
+        };
+        match fault {
+            Fault::CameraOutage { start_s, end_s, .. } => window(c, *start_s, *end_s),
+            Fault::PixelOutliers {
+                start_s,
+                end_s,
+                probability,
+                size_px,
+                ..
+            } => {
+                window(c, *start_s, *end_s);
+                c.range(&f("probability"), *probability, 0.0, 1.0, true, true);
+                c.range(&f("size_px"), *size_px, 0.0, 1e4, false, true);
+            }
+            Fault::NanPixels {
+                start_s,
+                end_s,
+                probability,
+                ..
+            }
+            | Fault::WrongMarkerIds {
+                start_s,
+                end_s,
+                probability,
+                ..
+            } => {
+                window(c, *start_s, *end_s);
+                c.range(&f("probability"), *probability, 0.0, 1.0, true, true);
+            }
+            Fault::EncoderStuck {
+                joint,
+                start_s,
+                end_s,
+            }
+            | Fault::EncoderBias {
+                joint,
+                start_s,
+                end_s,
+                ..
+            } => {
+                window(c, *start_s, *end_s);
+                let n = n_joints.unwrap_or(MAX_JOINTS);
+                if *joint as usize >= n {
+                    c.issue(f("joint"), joint, format!("0..{n}"));
+                }
+                if let Fault::EncoderBias { bias_deg, .. } = fault {
+                    c.range(&f("bias_deg"), *bias_deg, -180.0, 180.0, true, true);
+                }
+            }
+            Fault::ProcessCrash { at_s, .. } => {
+                c.range(&f("at_s"), *at_s, 0.0, duration_s, false, false);
+            }
+        }
+    }
+}
+
+fn norm(v: &[f64; 3]) -> f64 {
+    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt()
+}

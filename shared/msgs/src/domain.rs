@@ -1,0 +1,285 @@
+//! The IPC domain of one run: an iceoryx2 config whose prefix (separates `/dev/shm` names) and
+//! root path (node and service files, event sockets) are derived from the run id, so parallel
+//! runs and tests never see each other's samples. Built from `Config::default()`, never from the
+//! global config file (ipc-rerun-notes: `global_config()` reads `./config/iceoryx2.toml`).
+
+use crate::{MsgsError, transport};
+use iceoryx2::config::Config;
+use iceoryx2::node::{NodeState, NodeView};
+use iceoryx2::prelude::*;
+use std::path::{Path as StdPath, PathBuf};
+use std::time::Duration;
+
+/// Where run domains live unless [`IpcDomain::with_root_base`] says otherwise. Short on purpose:
+/// an event socket path must fit in 108 bytes.
+pub const DEFAULT_ROOT_BASE: &str = "/tmp/smsnav/";
+/// Longest run id (keeps socket paths short).
+pub const MAX_RUN_ID_LEN: usize = 24;
+const SHM_DIR: &str = "/dev/shm";
+
+/// A validated run id: 1–24 characters of `[a-z0-9-]`, starting with a letter or digit.
+///
+/// The prefix is `sms_<id>_`: since `_` cannot occur in an id, no run's prefix is a prefix of
+/// another's, so removing one run's files never touches another run.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct RunId(String);
+
+impl RunId {
+    /// Validates `id`.
+    pub fn new(id: &str) -> Result<RunId, MsgsError> {
+        let err = |reason| MsgsError::InvalidRunId {
+            id: id.to_string(),
+            reason,
+        };
+        if id.is_empty() || id.len() > MAX_RUN_ID_LEN {
+            return Err(err("length must be 1..=24 characters"));
+        }
+        if !id
+            .bytes()
+            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-')
+        {
+            return Err(err("allowed characters are a-z, 0-9 and '-'"));
+        }
+        if id.starts_with('-') {
+            return Err(err("must start with a letter or digit"));
+        }
+        Ok(RunId(id.to_string()))
+    }
+
+    /// The id as text.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl std::fmt::Display for RunId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// Counts of a domain teardown.
+#[derive(Debug, Default, Clone, PartialEq, Eq)]
+pub struct Removal {
+    /// Dead nodes whose stale resources were removed.
+    pub dead_nodes: usize,
+    /// Files removed from `/dev/shm`.
+    pub shm_files: usize,
+}
+
+/// The iceoryx2 configuration of one run.
+#[derive(Debug, Clone)]
+pub struct IpcDomain {
+    run_id: RunId,
+    root: PathBuf,
+    config: Config,
+}
+
+impl IpcDomain {
+    /// The domain of `run_id` under [`DEFAULT_ROOT_BASE`].
+    pub fn new(run_id: &RunId) -> Result<IpcDomain, MsgsError> {
+        IpcDomain::with_root_base(run_id, StdPath::new(DEFAULT_ROOT_BASE))
+    }
+
+    /// The domain of `run_id` under `root_base` (an absolute directory).
+    pub fn with_root_base(run_id: &RunId, root_base: &StdPath) -> Result<IpcDomain, MsgsError> {
+        let root = root_base.join(run_id.as_str());
+        let mut root_text = root.to_string_lossy().into_owned();
+        root_text.push('/');
+        let mut config = Config::default();
+        let prefix = format!("sms_{}_", run_id.as_str());
+        config.global.prefix =
+            FileName::new(prefix.as_bytes()).map_err(transport(format!("prefix {prefix:?}")))?;
+        config.global.set_root_path(
+            &Path::new(root_text.as_bytes())
+                .map_err(transport(format!("root path {root_text:?}")))?,
+        );
+        Ok(IpcDomain {
+            run_id: run_id.clone(),
+            root,
+            config,
+        })
+    }
+
+    /// The run id.
+    pub fn run_id(&self) -> &RunId {
+        &self.run_id
+    }
+
+    /// The iceoryx2 config every node of this run must be created with.
+    pub fn config(&self) -> &Config {
+        &self.config
+    }
+
+    /// The `/dev/shm` name prefix of this run.
+    pub fn prefix(&self) -> String {
+        format!("sms_{}_", self.run_id.as_str())
+    }
+
+    /// The root directory of this run's node and service files.
+    pub fn root_path(&self) -> &StdPath {
+        &self.root
+    }
+
+    /// Creates a node of this run named `name`.
+    pub fn create_node(&self, name: &str) -> Result<Node<ipc::Service>, MsgsError> {
+        let node_name = NodeName::new(name).map_err(transport(format!("node name {name:?}")))?;
+        NodeBuilder::new()
+            .name(&node_name)
+            .config(&self.config)
+            .create::<ipc::Service>()
+            .map_err(transport(format!("create node {name}")))
+    }
+
+    /// Counts this run's alive nodes.
+    pub fn alive_nodes(&self) -> Result<usize, MsgsError> {
+        let mut alive = 0;
+        Node::<ipc::Service>::list(&self.config, |state| {
+            if let NodeState::Alive(_) = state {
+                alive += 1;
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(transport("list nodes"))?;
+        Ok(alive)
+    }
+
+    /// Removes the stale resources of this run's dead nodes (a crashed or killed process);
+    /// returns how many were cleaned.
+    pub fn clean_dead_nodes(&self) -> Result<usize, MsgsError> {
+        let mut dead = Vec::new();
+        Node::<ipc::Service>::list(&self.config, |state| {
+            if let NodeState::Dead(view) = state {
+                dead.push(view);
+            }
+            CallbackProgression::Continue
+        })
+        .map_err(transport("list nodes"))?;
+        let mut cleaned = 0;
+        for view in dead {
+            let id = format!("{:?}", view.id());
+            view.blocking_remove_stale_resources(Duration::from_millis(500))
+                .map_err(transport(format!("remove stale resources of node {id}")))?;
+            cleaned += 1;
+        }
+        Ok(cleaned)
+    }
+
+    /// What this run left behind: its `/dev/shm` files and its root directory, if present.
+    pub fn leftovers(&self) -> Vec<PathBuf> {
+        let prefix = self.prefix();
+        let mut found: Vec<PathBuf> = std::fs::read_dir(SHM_DIR)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+            .map(|e| e.path())
+            .collect();
+        if self.root.exists() {
+            found.push(self.root.clone());
+        }
+        found.sort();
+        found
+    }
+
+    /// Tears the whole domain down: stale resources of dead nodes, then every remaining
+    /// `/dev/shm` file of the prefix and the root directory. Refuses while any node of the run is
+    /// alive (removing live shared memory would break a running pipeline).
+    pub fn remove(&self) -> Result<Removal, MsgsError> {
+        let alive = self.alive_nodes()?;
+        if alive > 0 {
+            return Err(MsgsError::DomainInUse {
+                run_id: self.run_id.to_string(),
+                alive,
+            });
+        }
+        let dead_nodes = self.clean_dead_nodes()?;
+        let mut shm_files = 0;
+        for path in self.leftovers() {
+            let result = if path == self.root {
+                std::fs::remove_dir_all(&path)
+            } else {
+                shm_files += 1;
+                std::fs::remove_file(&path)
+            };
+            match result {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(source) => {
+                    return Err(MsgsError::Io {
+                        path: path.display().to_string(),
+                        source,
+                    });
+                }
+            }
+        }
+        Ok(Removal {
+            dead_nodes,
+            shm_files,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_ids_are_validated() {
+        for ok in ["a", "run-01", "0123456789abcdefghijklmn"] {
+            assert!(RunId::new(ok).is_ok(), "{ok}");
+        }
+        for bad in [
+            "",
+            "Run",
+            "a_b",
+            "-a",
+            "a/b",
+            "0123456789abcdefghijklmno",
+            "a.b",
+        ] {
+            assert!(RunId::new(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn no_prefix_is_a_prefix_of_another() {
+        let ids = ["ab", "abc", "ab-c", "a", "b-ab"];
+        for a in ids {
+            for b in ids {
+                let (pa, pb) = (
+                    IpcDomain::new(&RunId::new(a).unwrap()).unwrap().prefix(),
+                    IpcDomain::new(&RunId::new(b).unwrap()).unwrap().prefix(),
+                );
+                assert_eq!(pb.starts_with(&pa), a == b, "{pa} vs {pb}");
+            }
+        }
+    }
+
+    #[test]
+    fn config_carries_prefix_and_root() {
+        let d = IpcDomain::new(&RunId::new("unit-cfg").unwrap()).unwrap();
+        assert_eq!(d.config().global.prefix.to_string(), "sms_unit-cfg_");
+        assert_eq!(
+            d.config().global.root_path().to_string(),
+            "/tmp/smsnav/unit-cfg/"
+        );
+    }
+
+    #[test]
+    fn node_lifecycle_leaves_nothing_after_remove() {
+        let d = IpcDomain::new(&RunId::new("unit-node").unwrap()).unwrap();
+        d.remove().unwrap();
+        {
+            let node = d.create_node("unit").unwrap();
+            assert_eq!(d.alive_nodes().unwrap(), 1);
+            assert!(matches!(
+                d.remove(),
+                Err(MsgsError::DomainInUse { alive: 1, .. })
+            ));
+            drop(node);
+        }
+        d.remove().unwrap();
+        assert_eq!(d.leftovers(), Vec::<PathBuf>::new());
+    }
+}

@@ -1,0 +1,323 @@
+//! Typed endpoints: a producer is a publisher plus the notifier of the paired wake-up event; a
+//! consumer is a subscriber plus its listener (to attach to a `WaitSet`), validating every sample
+//! and counting what it received and rejected.
+
+use crate::topics::{FixedTopic, ServiceSpec, SliceTopic};
+use crate::validate::ValidationError;
+use crate::{MsgsError, transport};
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::sample::Sample;
+
+type Ipc = ipc::Service;
+
+fn service_name(name: &str) -> Result<ServiceName, MsgsError> {
+    ServiceName::new(name).map_err(transport(format!("service name {name}")))
+}
+
+fn open_event(
+    node: &Node<Ipc>,
+    spec: &ServiceSpec,
+) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, MsgsError> {
+    let name = spec.event_name();
+    node.service_builder(&service_name(&name)?)
+        .event()
+        .max_notifiers(spec.max_publishers * 2)
+        .max_listeners(spec.max_subscribers * 2)
+        .max_nodes(spec.max_nodes)
+        .open_or_create()
+        .map_err(transport(format!("open event service {name}")))
+}
+
+fn notifier(node: &Node<Ipc>, spec: &ServiceSpec) -> Result<Notifier<Ipc>, MsgsError> {
+    open_event(node, spec)?
+        .notifier_builder()
+        .create()
+        .map_err(transport(format!(
+            "create notifier on {}",
+            spec.event_name()
+        )))
+}
+
+fn listener(node: &Node<Ipc>, spec: &ServiceSpec) -> Result<Listener<Ipc>, MsgsError> {
+    open_event(node, spec)?
+        .listener_builder()
+        .create()
+        .map_err(transport(format!(
+            "create listener on {}",
+            spec.event_name()
+        )))
+}
+
+/// A received sample: valid (zero-copy, still in shared memory) or rejected by validation.
+pub enum Received<S> {
+    /// Passed validation.
+    Valid(S),
+    /// Failed validation; the sample was released and counted.
+    Invalid(ValidationError),
+}
+
+/// Publishes a fixed-size topic and wakes its consumers.
+pub struct Producer<T: FixedTopic> {
+    publisher: Publisher<Ipc, T::Payload, ()>,
+    notifier: Notifier<Ipc>,
+}
+
+impl<T: FixedTopic> Producer<T> {
+    /// Opens (or creates) the service with its QoS and creates the publisher.
+    pub fn create(node: &Node<Ipc>) -> Result<Self, MsgsError> {
+        let s = T::SPEC;
+        let service = node
+            .service_builder(&service_name(s.name)?)
+            .publish_subscribe::<T::Payload>()
+            .history_size(s.history)
+            .subscriber_max_buffer_size(s.subscriber_buffer)
+            .max_publishers(s.max_publishers)
+            .max_subscribers(s.max_subscribers)
+            .max_nodes(s.max_nodes)
+            .open_or_create()
+            .map_err(transport(format!("open service {}", s.name)))?;
+        let publisher = service
+            .publisher_builder()
+            .create()
+            .map_err(transport(format!("create publisher on {}", s.name)))?;
+        Ok(Producer {
+            publisher,
+            notifier: notifier(node, &s)?,
+        })
+    }
+
+    /// Writes `value` into a loaned shared-memory sample, sends it and notifies.
+    /// Returns the number of subscribers it reached.
+    pub fn send(&self, value: &T::Payload) -> Result<usize, MsgsError> {
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(transport(format!("loan on {}", T::SPEC.name)))?;
+        let reached = sample
+            .write_payload(*value)
+            .send()
+            .map_err(transport(format!("send on {}", T::SPEC.name)))?;
+        self.notifier
+            .notify()
+            .map_err(transport(format!("notify on {}", T::SPEC.event_name())))?;
+        Ok(reached)
+    }
+}
+
+/// Receives a fixed-size topic.
+pub struct Consumer<T: FixedTopic> {
+    subscriber: Subscriber<Ipc, T::Payload, ()>,
+    listener: Listener<Ipc>,
+    received: u64,
+    rejected: u64,
+}
+
+impl<T: FixedTopic> Consumer<T> {
+    /// Opens (or creates) the service and creates the subscriber; it receives the service's
+    /// history first (late joiners and restarted processes catch up).
+    pub fn create(node: &Node<Ipc>) -> Result<Self, MsgsError> {
+        let s = T::SPEC;
+        let service = node
+            .service_builder(&service_name(s.name)?)
+            .publish_subscribe::<T::Payload>()
+            .history_size(s.history)
+            .subscriber_max_buffer_size(s.subscriber_buffer)
+            .max_publishers(s.max_publishers)
+            .max_subscribers(s.max_subscribers)
+            .max_nodes(s.max_nodes)
+            .open_or_create()
+            .map_err(transport(format!("open service {}", s.name)))?;
+        let subscriber = service
+            .subscriber_builder()
+            .buffer_size(s.subscriber_buffer)
+            .create()
+            .map_err(transport(format!("create subscriber on {}", s.name)))?;
+        Ok(Consumer {
+            subscriber,
+            listener: listener(node, &s)?,
+            received: 0,
+            rejected: 0,
+        })
+    }
+
+    /// The listener to attach to a `WaitSet`.
+    pub fn listener(&self) -> &Listener<Ipc> {
+        &self.listener
+    }
+
+    /// Consumes pending wake-ups (a WaitSet callback must, or the WaitSet spins).
+    pub fn drain_wakeups(&self) -> Result<(), MsgsError> {
+        self.listener
+            .try_wait(|_| {})
+            .map(|_| ())
+            .map_err(transport(format!("listener on {}", T::SPEC.event_name())))
+    }
+
+    /// The next sample, validated; `None` when the buffer is empty.
+    pub fn try_recv(&mut self) -> Result<Option<Received<Sample<Ipc, T::Payload, ()>>>, MsgsError> {
+        let Some(sample) = self
+            .subscriber
+            .receive()
+            .map_err(transport(format!("receive on {}", T::SPEC.name)))?
+        else {
+            return Ok(None);
+        };
+        self.received += 1;
+        Ok(Some(match crate::Validate::validate(sample.payload()) {
+            Ok(()) => Received::Valid(sample),
+            Err(e) => {
+                self.rejected += 1;
+                Received::Invalid(e)
+            }
+        }))
+    }
+
+    /// Samples received so far (valid and invalid).
+    pub fn received(&self) -> u64 {
+        self.received
+    }
+
+    /// Samples rejected by validation so far.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+}
+
+/// Publishes a slice topic (user header + items) and wakes its consumers.
+pub struct SliceProducer<T: SliceTopic> {
+    publisher: Publisher<Ipc, [T::Item], T::Header>,
+    notifier: Notifier<Ipc>,
+}
+
+fn slice_service<T: SliceTopic>(
+    node: &Node<Ipc>,
+) -> Result<
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [T::Item], T::Header>,
+    MsgsError,
+> {
+    let s = T::SPEC;
+    node.service_builder(&service_name(s.name)?)
+        .publish_subscribe::<[T::Item]>()
+        .user_header::<T::Header>()
+        .history_size(s.history)
+        .subscriber_max_buffer_size(s.subscriber_buffer)
+        .max_publishers(s.max_publishers)
+        .max_subscribers(s.max_subscribers)
+        .max_nodes(s.max_nodes)
+        .open_or_create()
+        .map_err(transport(format!("open service {}", s.name)))
+}
+
+impl<T: SliceTopic> SliceProducer<T> {
+    /// Opens (or creates) the service and creates a publisher sized for [`SliceTopic::MAX_LEN`].
+    pub fn create(node: &Node<Ipc>) -> Result<Self, MsgsError> {
+        let publisher = slice_service::<T>(node)?
+            .publisher_builder()
+            .initial_max_slice_len(T::MAX_LEN)
+            .create()
+            .map_err(transport(format!("create publisher on {}", T::SPEC.name)))?;
+        Ok(SliceProducer {
+            publisher,
+            notifier: notifier(node, &T::SPEC)?,
+        })
+    }
+
+    /// Loans `items.len()` slots, writes header and items in place, sends and notifies.
+    pub fn send(&self, header: &T::Header, items: &[T::Item]) -> Result<usize, MsgsError> {
+        if items.len() > T::MAX_LEN {
+            return Err(MsgsError::SliceTooLong {
+                service: T::SPEC.name,
+                len: items.len(),
+                capacity: T::MAX_LEN,
+            });
+        }
+        let mut sample = self
+            .publisher
+            .loan_slice_uninit(items.len())
+            .map_err(transport(format!("loan on {}", T::SPEC.name)))?;
+        *sample.user_header_mut() = *header;
+        let reached = sample
+            .write_from_fn(|i| items[i])
+            .send()
+            .map_err(transport(format!("send on {}", T::SPEC.name)))?;
+        self.notifier
+            .notify()
+            .map_err(transport(format!("notify on {}", T::SPEC.event_name())))?;
+        Ok(reached)
+    }
+}
+
+/// Receives a slice topic.
+pub struct SliceConsumer<T: SliceTopic> {
+    subscriber: Subscriber<Ipc, [T::Item], T::Header>,
+    listener: Listener<Ipc>,
+    received: u64,
+    rejected: u64,
+}
+
+impl<T: SliceTopic> SliceConsumer<T> {
+    /// Opens (or creates) the service and creates the subscriber (history first).
+    pub fn create(node: &Node<Ipc>) -> Result<Self, MsgsError> {
+        let subscriber = slice_service::<T>(node)?
+            .subscriber_builder()
+            .buffer_size(T::SPEC.subscriber_buffer)
+            .create()
+            .map_err(transport(format!("create subscriber on {}", T::SPEC.name)))?;
+        Ok(SliceConsumer {
+            subscriber,
+            listener: listener(node, &T::SPEC)?,
+            received: 0,
+            rejected: 0,
+        })
+    }
+
+    /// The listener to attach to a `WaitSet`.
+    pub fn listener(&self) -> &Listener<Ipc> {
+        &self.listener
+    }
+
+    /// Consumes pending wake-ups.
+    pub fn drain_wakeups(&self) -> Result<(), MsgsError> {
+        self.listener
+            .try_wait(|_| {})
+            .map(|_| ())
+            .map_err(transport(format!("listener on {}", T::SPEC.event_name())))
+    }
+
+    /// The next sample, structurally validated; `None` when the buffer is empty.
+    pub fn try_recv(
+        &mut self,
+    ) -> Result<Option<Received<Sample<Ipc, [T::Item], T::Header>>>, MsgsError> {
+        let Some(sample) = self
+            .subscriber
+            .receive()
+            .map_err(transport(format!("receive on {}", T::SPEC.name)))?
+        else {
+            return Ok(None);
+        };
+        self.received += 1;
+        Ok(Some(
+            match T::validate(sample.user_header(), sample.payload()) {
+                Ok(()) => Received::Valid(sample),
+                Err(e) => {
+                    self.rejected += 1;
+                    Received::Invalid(e)
+                }
+            },
+        ))
+    }
+
+    /// Samples received so far.
+    pub fn received(&self) -> u64 {
+        self.received
+    }
+
+    /// Samples rejected by validation so far.
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+}

@@ -1,0 +1,431 @@
+//! Payload types. Every struct is `#[repr(C)]` with explicit padding fields, so its layout is
+//! identical in every binary; sizes are asserted at compile time at the bottom of this file.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Joint capacity of every joint array (the default arm has 7).
+pub const MAX_JOINTS: usize = 8;
+/// Number of cameras: 0 = base camera, 1 = end-effector camera.
+pub const N_CAMERAS: usize = 2;
+/// Largest marker id a feature may carry (exclusive); the target model decides which exist.
+pub const MAX_MARKER_ID: u32 = 256;
+/// Capacity of one feature frame (both cameras).
+pub const MAX_FEATURES: usize = 64;
+/// Capacity of one innovation sample (two components per feature).
+pub const MAX_INNOVATIONS: usize = MAX_FEATURES;
+/// Dimension of the filter's error state: for base and EE, δp (GRP, 3), r (3), ω (3), v (3).
+pub const ERROR_STATE_DIM: usize = 24;
+
+/// Index of the first component of each error-state block (see [`ERROR_STATE_DIM`]).
+pub mod error_state {
+    /// Base attitude error (GRP, dimensionless).
+    pub const BASE_ATTITUDE: usize = 0;
+    /// Base position error (m, LVLH).
+    pub const BASE_POSITION: usize = 3;
+    /// Base angular-rate error (rad/s, base body axes).
+    pub const BASE_RATE: usize = 6;
+    /// Base velocity error (m/s, LVLH).
+    pub const BASE_VELOCITY: usize = 9;
+    /// End-effector attitude error (GRP).
+    pub const EE_ATTITUDE: usize = 12;
+    /// End-effector position error (m, LVLH).
+    pub const EE_POSITION: usize = 15;
+    /// End-effector angular-rate error (rad/s, EE body axes).
+    pub const EE_RATE: usize = 18;
+    /// End-effector velocity error (m/s, LVLH).
+    pub const EE_VELOCITY: usize = 21;
+}
+
+/// Identifies the process that produced a sample (`Header::source`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[repr(u32)]
+pub enum Source {
+    /// Truth dynamics.
+    Truth = 1,
+    /// Camera projection and noise.
+    Camera = 2,
+    /// Joint encoders.
+    Encoders = 3,
+    /// Estimator (USQUE).
+    Estimator = 4,
+    /// Logger (Rerun).
+    Logger = 5,
+    /// Supervisor.
+    Supervisor = 6,
+    /// IPC probe (diagnostics and transport tests).
+    Probe = 7,
+}
+
+impl Source {
+    /// All sources, in code order.
+    pub const ALL: [Source; 7] = [
+        Source::Truth,
+        Source::Camera,
+        Source::Encoders,
+        Source::Estimator,
+        Source::Logger,
+        Source::Supervisor,
+        Source::Probe,
+    ];
+
+    /// Lower-case process name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Source::Truth => "truth",
+            Source::Camera => "camera",
+            Source::Encoders => "encoders",
+            Source::Estimator => "estimator",
+            Source::Logger => "logger",
+            Source::Supervisor => "supervisor",
+            Source::Probe => "probe",
+        }
+    }
+}
+
+impl TryFrom<u32> for Source {
+    type Error = u32;
+    fn try_from(code: u32) -> Result<Self, u32> {
+        Source::ALL
+            .into_iter()
+            .find(|s| *s as u32 == code)
+            .ok_or(code)
+    }
+}
+
+/// Header flag: the producer has published its last sample of the run.
+pub const FLAG_END_OF_RUN: u32 = 1 << 0;
+/// Header flag: the producer was restarted during the run (its first sample after a restart).
+pub const FLAG_RESTARTED: u32 = 1 << 1;
+/// All header flags a valid sample may carry.
+pub const HEADER_FLAGS_KNOWN: u32 = FLAG_END_OF_RUN | FLAG_RESTARTED;
+
+/// Common header of every sample.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("smsnav::Header/v1")]
+pub struct Header {
+    /// Per-producer sequence number, starting at 0 and incremented by one per sample.
+    pub seq: u64,
+    /// Simulation time of the content, ns since scenario start.
+    pub t_sim_ns: u64,
+    /// Producing process, a [`Source`] code.
+    pub source: u32,
+    /// Bit set of `FLAG_*` constants.
+    pub flags: u32,
+}
+
+impl Header {
+    /// Header for `source` at `seq`, `t_sim_ns`, no flags.
+    pub fn new(source: Source, seq: u64, t_sim_ns: u64) -> Header {
+        Header {
+            seq,
+            t_sim_ns,
+            source: source as u32,
+            flags: 0,
+        }
+    }
+}
+
+/// Pose and twist of one rigid body relative to the target's LVLH frame.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("smsnav::BodyState/v1")]
+pub struct BodyState {
+    /// Position of the body frame origin, m, LVLH axes.
+    pub r_lvlh_m: [f64; 3],
+    /// Velocity of the origin relative to LVLH, m/s, LVLH axes.
+    pub v_lvlh_m_s: [f64; 3],
+    /// Attitude `q_lvlh_from_body`, `[x, y, z, w]`.
+    pub q_lvlh_from_body_xyzw: [f64; 4],
+    /// Angular velocity of the body relative to LVLH, rad/s, body axes.
+    pub omega_body_rad_s: [f64; 3],
+}
+
+/// Truth state published by `truth` (100 Hz default).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("smsnav::TruthState/v1")]
+pub struct TruthState {
+    /// Common header.
+    pub header: Header,
+    /// Base (chaser spacecraft body frame at its CoM).
+    pub base: BodyState,
+    /// End-effector tool frame.
+    pub ee: BodyState,
+    /// Camera frames (index 0 base camera, 1 EE camera), position m in LVLH.
+    pub r_cam_lvlh_m: [[f64; 3]; N_CAMERAS],
+    /// Camera attitudes `q_lvlh_from_cam`, `[x, y, z, w]`.
+    pub q_lvlh_from_cam_xyzw: [[f64; 4]; N_CAMERAS],
+    /// Target attitude `q_lvlh_from_target`, `[x, y, z, w]`.
+    pub q_lvlh_from_target_xyzw: [f64; 4],
+    /// Target angular velocity relative to LVLH, rad/s, target body axes.
+    pub omega_target_body_rad_s: [f64; 3],
+    /// Unit vector from the target towards the Sun, LVLH axes.
+    pub sun_dir_lvlh: [f64; 3],
+    /// 1 when the target is in the Earth's shadow, else 0.
+    pub in_shadow: u32,
+    /// Number of valid entries in the joint arrays.
+    pub n_joints: u32,
+    /// Link-side joint angles, rad.
+    pub q_link_rad: [f64; MAX_JOINTS],
+    /// Link-side joint rates, rad/s.
+    pub qd_link_rad_s: [f64; MAX_JOINTS],
+    /// Motor shaft angles (before the gear), rad.
+    pub q_motor_rad: [f64; MAX_JOINTS],
+    /// Motor shaft rates, rad/s.
+    pub qd_motor_rad_s: [f64; MAX_JOINTS],
+}
+
+/// Commands applied to the plant, known to the filter as inputs (published by `truth`).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("smsnav::Commands/v1")]
+pub struct Commands {
+    /// Common header; `t_sim_ns` is the time from which the command holds.
+    pub header: Header,
+    /// Torque on the base about its CoM, N·m, base body axes.
+    pub torque_base_body_nm: [f64; 3],
+    /// Force on the base at its CoM, N, LVLH axes.
+    pub force_base_lvlh_n: [f64; 3],
+    /// Number of valid entries in `tau_joint_nm`.
+    pub n_joints: u32,
+    /// Explicit padding (always 0).
+    pub _pad: u32,
+    /// Link-side joint torques, N·m.
+    pub tau_joint_nm: [f64; MAX_JOINTS],
+}
+
+/// Joint encoder readings (published by `encoders`, 100 Hz default).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("smsnav::JointReadings/v1")]
+pub struct JointReadings {
+    /// Common header; `t_sim_ns` equals the truth sample's time.
+    pub header: Header,
+    /// Number of valid joint entries.
+    pub n_joints: u32,
+    /// Bit `i` set when joint `i`'s reading is valid.
+    pub valid_mask: u32,
+    /// Raw motor encoder counts.
+    pub counts: [i64; MAX_JOINTS],
+    /// Link angle as read through the gear ratio, rad.
+    pub q_link_rad: [f64; MAX_JOINTS],
+    /// Link rate as the encoder gives it, rad/s.
+    pub qd_link_rad_s: [f64; MAX_JOINTS],
+}
+
+/// User header of a feature frame (the slice holds the [`Feature`]s).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("smsnav::FeatureFrameHeader/v1")]
+pub struct FeatureFrameHeader {
+    /// Common header; `t_sim_ns` is the exposure time (equal to a truth sample's time).
+    pub header: Header,
+    /// Number of features in the slice.
+    pub n_features: u32,
+    /// Bit `c` set when camera `c` delivered an image for this frame (clear during an outage).
+    pub camera_mask: u32,
+}
+
+/// One detected marker in one image.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("smsnav::Feature/v1")]
+pub struct Feature {
+    /// Camera index (< [`N_CAMERAS`]).
+    pub camera: u32,
+    /// Marker id (< [`MAX_MARKER_ID`]).
+    pub marker_id: u32,
+    /// Horizontal pixel coordinate, px (0 = left edge of the first pixel column).
+    pub u_px: f64,
+    /// Vertical pixel coordinate, px (0 = top edge of the first pixel row).
+    pub v_px: f64,
+}
+
+/// Estimator flag: a measurement update was applied at this time.
+pub const EST_FLAG_UPDATED: u32 = 1 << 0;
+/// Estimator flag: the covariance needed repair (jitter or eigenvalue clipping) in this step.
+pub const EST_FLAG_COVARIANCE_REPAIRED: u32 = 1 << 1;
+/// Estimator flag: the estimator resumed from a checkpoint.
+pub const EST_FLAG_RESUMED: u32 = 1 << 2;
+/// Estimator flag: a consistency alarm (NIS far outside its χ² bounds).
+pub const EST_FLAG_INCONSISTENT: u32 = 1 << 3;
+/// All estimate flags a valid sample may carry.
+pub const EST_FLAGS_KNOWN: u32 =
+    EST_FLAG_UPDATED | EST_FLAG_COVARIANCE_REPAIRED | EST_FLAG_RESUMED | EST_FLAG_INCONSISTENT;
+
+/// The estimate published by `estimator` after every propagation/update.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("smsnav::Estimate/v1")]
+pub struct Estimate {
+    /// Common header.
+    pub header: Header,
+    /// Estimated base state.
+    pub base: BodyState,
+    /// Estimated end-effector state.
+    pub ee: BodyState,
+    /// 3σ of every error state, in [`error_state`] order (GRP, m, rad/s, m/s).
+    pub sigma3: [f64; ERROR_STATE_DIM],
+    /// Normalized innovation squared of the last update (0 when none).
+    pub nis: f64,
+    /// Number of scalar measurements in that update (the NIS's χ² degrees of freedom).
+    pub n_measurements: u32,
+    /// Number of features rejected (invalid or gated) in that update.
+    pub n_rejected: u32,
+    /// Bit set of `EST_FLAG_*`.
+    pub flags: u32,
+    /// Explicit padding (always 0).
+    pub _pad: u32,
+}
+
+/// User header of an innovation sample.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("smsnav::InnovationHeader/v1")]
+pub struct InnovationHeader {
+    /// Common header (time of the feature frame).
+    pub header: Header,
+    /// Number of innovations in the slice.
+    pub n_innovations: u32,
+    /// Explicit padding (always 0).
+    pub _pad: u32,
+    /// NIS of the stacked accepted innovations.
+    pub nis: f64,
+}
+
+/// Innovation of one feature (2-D), with its predicted covariance.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("smsnav::Innovation/v1")]
+pub struct Innovation {
+    /// Camera index.
+    pub camera: u32,
+    /// Marker id.
+    pub marker_id: u32,
+    /// Measured minus predicted, px.
+    pub nu_px: [f64; 2],
+    /// Innovation covariance `[s_uu, s_uv, s_vv]`, px².
+    pub s_px2: [f64; 3],
+    /// Squared Mahalanobis distance of this innovation (χ²₂ gate statistic).
+    pub d2: f64,
+    /// 1 when the feature passed the gate and entered the update, else 0.
+    pub accepted: u32,
+    /// Explicit padding (always 0).
+    pub _pad: u32,
+}
+
+/// Everything a restarted estimator needs to resume (published after every update, history 1).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("smsnav::EstimatorCheckpoint/v1")]
+pub struct EstimatorCheckpoint {
+    /// Common header; `t_sim_ns` is the time of the state.
+    pub header: Header,
+    /// Base state estimate.
+    pub base: BodyState,
+    /// End-effector state estimate.
+    pub ee: BodyState,
+    /// Full error-state covariance, row-major, [`error_state`] order.
+    pub covariance: [f64; ERROR_STATE_DIM * ERROR_STATE_DIM],
+    /// The last command consumed (the input held over the next interval).
+    pub last_command: Commands,
+    /// The last joint readings consumed.
+    pub last_joints: JointReadings,
+    /// Sequence number of the last feature frame consumed.
+    pub last_feature_seq: u64,
+    /// Time of the last feature frame consumed, ns.
+    pub last_feature_t_ns: u64,
+}
+
+impl Default for EstimatorCheckpoint {
+    fn default() -> Self {
+        EstimatorCheckpoint {
+            header: Header::default(),
+            base: BodyState::default(),
+            ee: BodyState::default(),
+            covariance: [0.0; ERROR_STATE_DIM * ERROR_STATE_DIM],
+            last_command: Commands::default(),
+            last_joints: JointReadings::default(),
+            last_feature_seq: 0,
+            last_feature_t_ns: 0,
+        }
+    }
+}
+
+/// Life-cycle state of a process, carried in [`Health::state`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+#[repr(u32)]
+pub enum HealthState {
+    /// Process up, opening its services.
+    Starting = 0,
+    /// Services open, waiting for input.
+    Ready = 1,
+    /// Processing.
+    Running = 2,
+    /// End of run seen, flushing.
+    Draining = 3,
+    /// Finished normally.
+    Finished = 4,
+    /// Stopped on an error.
+    Failed = 5,
+}
+
+impl TryFrom<u32> for HealthState {
+    type Error = u32;
+    fn try_from(code: u32) -> Result<Self, u32> {
+        use HealthState::*;
+        [Starting, Ready, Running, Draining, Finished, Failed]
+            .into_iter()
+            .find(|s| *s as u32 == code)
+            .ok_or(code)
+    }
+}
+
+/// Heartbeat and progress report of one process. Producers use the consumers' progress for
+/// application-level flow control; the supervisor uses it for liveness.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("smsnav::Health/v1")]
+pub struct Health {
+    /// Common header (`source` names the reporting process, `t_sim_ns` its progress time).
+    pub header: Header,
+    /// Operating-system process id.
+    pub pid: u32,
+    /// A [`HealthState`] code.
+    pub state: u32,
+    /// Simulation time up to which all input has been consumed, ns.
+    pub progress_t_ns: u64,
+    /// Sequence number of the last main-input sample consumed (`u64::MAX` before the first).
+    pub progress_seq: u64,
+    /// Samples received so far.
+    pub received: u64,
+    /// Samples rejected by validation so far.
+    pub rejected: u64,
+    /// How many times this process was restarted in this run.
+    pub restarts: u32,
+    /// Explicit padding (always 0).
+    pub _pad: u32,
+}
+
+// Layout assertions: a change here is a change of contract and needs a new `/vN` type name.
+const _: () = {
+    use core::mem::{align_of, offset_of, size_of};
+    assert!(size_of::<Header>() == 24 && align_of::<Header>() == 8);
+    assert!(size_of::<BodyState>() == 104 && align_of::<BodyState>() == 8);
+    assert!(size_of::<TruthState>() == 24 + 2 * 104 + 48 + 64 + 32 + 24 + 24 + 8 + 4 * 64);
+    assert!(offset_of!(TruthState, q_link_rad) == 24 + 208 + 48 + 64 + 32 + 24 + 24 + 8);
+    assert!(size_of::<Commands>() == 24 + 48 + 8 + 64);
+    assert!(size_of::<JointReadings>() == 24 + 8 + 3 * 64);
+    assert!(size_of::<FeatureFrameHeader>() == 32);
+    assert!(size_of::<Feature>() == 24 && align_of::<Feature>() == 8);
+    assert!(size_of::<Estimate>() == 24 + 208 + 192 + 8 + 16);
+    assert!(size_of::<InnovationHeader>() == 40);
+    assert!(size_of::<Innovation>() == 8 + 16 + 24 + 8 + 8);
+    assert!(
+        size_of::<EstimatorCheckpoint>()
+            == 24 + 208 + 8 * ERROR_STATE_DIM * ERROR_STATE_DIM + 144 + 224 + 16
+    );
+    assert!(size_of::<Health>() == 24 + 8 + 32 + 8);
+    assert!(offset_of!(Health, progress_t_ns) == 32);
+};
