@@ -1,1 +1,78 @@
-fn main() {}
+//! `smsnav`: the user-facing command-line tool.
+//!
+//! * `smsnav check-config FILE` validates a scenario and prints it resolved, with units;
+//! * `smsnav ipc-probe publish|subscribe` pushes deterministic traffic through the real
+//!   shared-memory services of a run and checks it arrives complete, in order and intact;
+//! * `smsnav ipc-clean --run-id ID` removes what a crashed run left in `/dev/shm` and `/tmp`.
+//!
+//! Exit codes: 0 ok, 1 runtime failure, 2 bad input or configuration.
+
+mod probe;
+
+use clap::{Parser, Subcommand};
+use smsnav_runtime::{CommonArgs, ProcessError, exit_code, init_logging};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "smsnav",
+    version,
+    about = "Optical navigation of space manipulators: tools"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Validate a scenario file and print the resolved scenario with units and derived values.
+    ///
+    /// Every problem is reported at once, each naming the field, the value and the allowed
+    /// range. Exit code 2 when the scenario is invalid.
+    CheckConfig {
+        /// Scenario file (TOML).
+        #[arg(default_value = "configs/default.toml")]
+        path: PathBuf,
+        /// Log level.
+        #[arg(long, default_value = "warn")]
+        log_level: String,
+    },
+    /// Exercise a run's shared-memory transport with deterministic traffic.
+    #[command(subcommand)]
+    IpcProbe(probe::ProbeCommand),
+    /// Remove a run's shared-memory files and service directory (refused while it has live processes).
+    IpcClean {
+        #[command(flatten)]
+        common: CommonArgs,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    exit_code(run(cli.command))
+}
+
+fn run(command: Command) -> Result<(), ProcessError> {
+    match command {
+        Command::CheckConfig { path, log_level } => {
+            init_logging(&log_level)?;
+            let scenario = smsnav_config::Scenario::load(&path)?;
+            print!("{}", scenario.report());
+            Ok(())
+        }
+        Command::IpcProbe(cmd) => probe::run(cmd),
+        Command::IpcClean { common } => {
+            init_logging(&common.log_level)?;
+            let run_id = smsnav_msgs::RunId::new(&common.run_id)?;
+            let domain = smsnav_msgs::IpcDomain::new(&run_id)?;
+            let removal = domain.remove()?;
+            println!(
+                "run {run_id}: removed {} dead node(s) and {} shared-memory file(s)",
+                removal.dead_nodes, removal.shm_files
+            );
+            Ok(())
+        }
+    }
+}

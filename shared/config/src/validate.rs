@@ -377,7 +377,7 @@ fn check_times(c: &mut Checker, field: &str, times: &[f64]) {
         );
     }
     for i in 1..times.len() {
-        if !(times[i] > times[i - 1]) || !times[i].is_finite() {
+        if !times[i].is_finite() || times[i] <= times[i - 1] {
             c.issue(
                 format!("{field}[{i}].t_s"),
                 times[i],
@@ -624,9 +624,10 @@ pub const FILTER_STATE_DIM: f64 = 24.0;
 pub(crate) fn check_filter(c: &mut Checker, f: &Filter) {
     c.range("filter.grp_a", f.grp_a, 0.0, 1.0, true, true);
     c.range("filter.grp_f", f.grp_f, 0.0, 100.0, false, true);
-    c.range("filter.ut_alpha", f.ut_alpha, 0.0, 1.0, false, true);
+    let alpha_ok = c.range("filter.ut_alpha", f.ut_alpha, 0.0, 1.0, false, true);
     c.range("filter.ut_beta", f.ut_beta, 0.0, 10.0, true, true);
-    if c.range("filter.ut_kappa", f.ut_kappa, -100.0, 100.0, true, true) && f.ut_alpha.is_finite() {
+    // λ depends on α: judge κ only against a valid α, so one mistake gives one message
+    if c.range("filter.ut_kappa", f.ut_kappa, -100.0, 100.0, true, true) && alpha_ok {
         let n = FILTER_STATE_DIM;
         let lambda = f.ut_alpha * f.ut_alpha * (n + f.ut_kappa) - n;
         if n + lambda <= 0.0 {
@@ -700,7 +701,7 @@ pub(crate) fn check_faults(
         let f = |s: &str| format!("faults[{i}].{s}");
         let window = |c: &mut Checker, start: f64, end: f64| {
             c.range(&f("start_s"), start, 0.0, duration_s, true, true);
-            if !(end > start) || !end.is_finite() {
+            if !end.is_finite() || end <= start {
                 c.issue(f("end_s"), end, format!("> start_s = {start}"));
             }
         };

@@ -69,10 +69,10 @@ impl Grp {
             let v = dp * (8.0 * s);
             return UnitQuaternion::new_unchecked(Quaternion::new((16.0 - n2) * s, v.x, v.y, v.z));
         }
-        self.to_quaternion_general(dp)
+        self.quaternion_general_form(dp)
     }
 
-    fn to_quaternion_general(&self, dp: &Vector3<f64>) -> UnitQuaternion<f64> {
+    fn quaternion_general_form(&self, dp: &Vector3<f64>) -> UnitQuaternion<f64> {
         let (a, f, n2) = (self.a, self.f, dp.norm_squared());
         let w = (-a * n2 + f * (f * f + (1.0 - a * a) * n2).sqrt()) / (f * f + n2);
         let v = dp * ((a + w) / f);
@@ -112,7 +112,7 @@ mod tests {
         // domain-notes §2: δp = (0.1, −0.2, 0.3) → δq = (0.04956629, −0.09913259, 0.14869888, 0.9826518)
         let dp = Vector3::new(0.1, -0.2, 0.3);
         let g = Grp::A1_F4;
-        for q in [g.to_quaternion(&dp), g.to_quaternion_general(&dp)] {
+        for q in [g.to_quaternion(&dp), g.quaternion_general_form(&dp)] {
             assert_relative_eq!(q.i, 0.04956629, epsilon = 5e-9);
             assert_relative_eq!(q.j, -0.09913259, epsilon = 5e-9);
             assert_relative_eq!(q.k, 0.14869888, epsilon = 5e-9);

@@ -47,6 +47,12 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
 
+    fn assert_same(a: [f64; 4], b: [f64; 4], eps: f64) {
+        for (x, y) in a.iter().zip(b.iter()) {
+            assert_relative_eq!(x, y, epsilon = eps);
+        }
+    }
+
     fn sample(i: usize) -> UnitQuaternion<f64> {
         let k = i as f64;
         UnitQuaternion::from_euler_angles(0.3 + k, -1.1 + 0.7 * k, 2.0 - 0.4 * k)
@@ -80,11 +86,7 @@ mod tests {
                 epsilon = 1e-13
             );
             // q ⊗ p (Shuster) = p * q (Hamilton), same numbers.
-            let hp = p * q;
-            let c = crate::quat_to_xyzw(&hp);
-            for k in 0..4 {
-                assert_relative_eq!(prod.0[k], c[k], epsilon = 1e-14);
-            }
+            assert_same(prod.0, crate::quat_to_xyzw(&(p * q)), 1e-14);
         }
     }
 
@@ -97,10 +99,7 @@ mod tests {
             let s = ShusterQuat::from_hamilton_ref_from_body(&q);
             let w = ShusterQuat([omega.x, omega.y, omega.z, 0.0]).mul(&s);
             let h = crate::kinematics::quaternion_rate(&q, &omega);
-            let hc = [h.i, h.j, h.k, h.w];
-            for k in 0..4 {
-                assert_relative_eq!(0.5 * w.0[k], hc[k], epsilon = 1e-15);
-            }
+            assert_same(w.0.map(|x| 0.5 * x), [h.i, h.j, h.k, h.w], 1e-15);
         }
     }
 
@@ -111,9 +110,6 @@ mod tests {
         let sq = ShusterQuat::from_hamilton_ref_from_body(&q);
         let sqhat_inv = ShusterQuat::from_hamilton_ref_from_body(&qhat.inverse());
         let dq_s = sq.mul(&sqhat_inv);
-        let dq_h = crate::quat_to_xyzw(&(qhat.inverse() * q));
-        for k in 0..4 {
-            assert_relative_eq!(dq_s.0[k], dq_h[k], epsilon = 1e-14);
-        }
+        assert_same(dq_s.0, crate::quat_to_xyzw(&(qhat.inverse() * q)), 1e-14);
     }
 }

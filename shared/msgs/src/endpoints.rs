@@ -1,6 +1,7 @@
 //! Typed endpoints: a producer is a publisher plus the notifier of the paired wake-up event; a
 //! consumer is a subscriber plus its listener (to attach to a `WaitSet`), validating every sample
-//! and counting what it received and rejected.
+//! and counting what it received and rejected. Receiving takes `&self`, so a consumer can stay
+//! attached to a `WaitSet` (whose guard borrows the listener) while it is drained.
 
 use crate::topics::{FixedTopic, ServiceSpec, SliceTopic};
 use crate::validate::ValidationError;
@@ -11,8 +12,19 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 use iceoryx2::sample::Sample;
+use std::cell::Cell;
 
 type Ipc = ipc::Service;
+
+/// A received fixed-size sample of topic `T` (zero-copy, still in shared memory).
+pub type FixedSample<T> = Sample<Ipc, <T as FixedTopic>::Payload, ()>;
+/// A received slice sample of topic `T`.
+pub type SliceSample<T> = Sample<Ipc, [<T as SliceTopic>::Item], <T as SliceTopic>::Header>;
+type SliceFactory<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<
+    Ipc,
+    [<T as SliceTopic>::Item],
+    <T as SliceTopic>::Header,
+>;
 
 fn service_name(name: &str) -> Result<ServiceName, MsgsError> {
     ServiceName::new(name).map_err(transport(format!("service name {name}")))
@@ -112,8 +124,8 @@ impl<T: FixedTopic> Producer<T> {
 pub struct Consumer<T: FixedTopic> {
     subscriber: Subscriber<Ipc, T::Payload, ()>,
     listener: Listener<Ipc>,
-    received: u64,
-    rejected: u64,
+    received: Cell<u64>,
+    rejected: Cell<u64>,
 }
 
 impl<T: FixedTopic> Consumer<T> {
@@ -139,8 +151,8 @@ impl<T: FixedTopic> Consumer<T> {
         Ok(Consumer {
             subscriber,
             listener: listener(node, &s)?,
-            received: 0,
-            rejected: 0,
+            received: Cell::new(0),
+            rejected: Cell::new(0),
         })
     }
 
@@ -158,7 +170,7 @@ impl<T: FixedTopic> Consumer<T> {
     }
 
     /// The next sample, validated; `None` when the buffer is empty.
-    pub fn try_recv(&mut self) -> Result<Option<Received<Sample<Ipc, T::Payload, ()>>>, MsgsError> {
+    pub fn try_recv(&self) -> Result<Option<Received<FixedSample<T>>>, MsgsError> {
         let Some(sample) = self
             .subscriber
             .receive()
@@ -166,11 +178,11 @@ impl<T: FixedTopic> Consumer<T> {
         else {
             return Ok(None);
         };
-        self.received += 1;
+        self.received.set(self.received.get() + 1);
         Ok(Some(match crate::Validate::validate(sample.payload()) {
             Ok(()) => Received::Valid(sample),
             Err(e) => {
-                self.rejected += 1;
+                self.rejected.set(self.rejected.get() + 1);
                 Received::Invalid(e)
             }
         }))
@@ -178,12 +190,12 @@ impl<T: FixedTopic> Consumer<T> {
 
     /// Samples received so far (valid and invalid).
     pub fn received(&self) -> u64 {
-        self.received
+        self.received.get()
     }
 
     /// Samples rejected by validation so far.
     pub fn rejected(&self) -> u64 {
-        self.rejected
+        self.rejected.get()
     }
 }
 
@@ -193,12 +205,7 @@ pub struct SliceProducer<T: SliceTopic> {
     notifier: Notifier<Ipc>,
 }
 
-fn slice_service<T: SliceTopic>(
-    node: &Node<Ipc>,
-) -> Result<
-    iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [T::Item], T::Header>,
-    MsgsError,
-> {
+fn slice_service<T: SliceTopic>(node: &Node<Ipc>) -> Result<SliceFactory<T>, MsgsError> {
     let s = T::SPEC;
     node.service_builder(&service_name(s.name)?)
         .publish_subscribe::<[T::Item]>()
@@ -255,8 +262,8 @@ impl<T: SliceTopic> SliceProducer<T> {
 pub struct SliceConsumer<T: SliceTopic> {
     subscriber: Subscriber<Ipc, [T::Item], T::Header>,
     listener: Listener<Ipc>,
-    received: u64,
-    rejected: u64,
+    received: Cell<u64>,
+    rejected: Cell<u64>,
 }
 
 impl<T: SliceTopic> SliceConsumer<T> {
@@ -270,8 +277,8 @@ impl<T: SliceTopic> SliceConsumer<T> {
         Ok(SliceConsumer {
             subscriber,
             listener: listener(node, &T::SPEC)?,
-            received: 0,
-            rejected: 0,
+            received: Cell::new(0),
+            rejected: Cell::new(0),
         })
     }
 
@@ -289,9 +296,7 @@ impl<T: SliceTopic> SliceConsumer<T> {
     }
 
     /// The next sample, structurally validated; `None` when the buffer is empty.
-    pub fn try_recv(
-        &mut self,
-    ) -> Result<Option<Received<Sample<Ipc, [T::Item], T::Header>>>, MsgsError> {
+    pub fn try_recv(&self) -> Result<Option<Received<SliceSample<T>>>, MsgsError> {
         let Some(sample) = self
             .subscriber
             .receive()
@@ -299,12 +304,12 @@ impl<T: SliceTopic> SliceConsumer<T> {
         else {
             return Ok(None);
         };
-        self.received += 1;
+        self.received.set(self.received.get() + 1);
         Ok(Some(
             match T::validate(sample.user_header(), sample.payload()) {
                 Ok(()) => Received::Valid(sample),
                 Err(e) => {
-                    self.rejected += 1;
+                    self.rejected.set(self.rejected.get() + 1);
                     Received::Invalid(e)
                 }
             },
@@ -313,11 +318,11 @@ impl<T: SliceTopic> SliceConsumer<T> {
 
     /// Samples received so far.
     pub fn received(&self) -> u64 {
-        self.received
+        self.received.get()
     }
 
     /// Samples rejected by validation so far.
     pub fn rejected(&self) -> u64 {
-        self.rejected
+        self.rejected.get()
     }
 }

@@ -1,0 +1,33 @@
+#!/usr/bin/env bash
+# smsnav test entry point (the README's test command; .ci/run calls it).
+# Installs what it needs, then: format check, clippy (-D warnings), release build of every
+# binary, and every test (unit, property, multi-process) with cargo-nextest, release profile.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+# One persistent build directory outside the clone, so repeated runs reuse the build.
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-/var/tmp/smsnav-target}"
+export CARGO_TERM_COLOR="${CARGO_TERM_COLOR:-never}"
+
+need_component() {
+  if ! cargo "$1" --version >/dev/null 2>&1; then
+    rustup component add "$2"
+  fi
+}
+need_component fmt rustfmt
+need_component clippy clippy
+if ! cargo nextest --version >/dev/null 2>&1; then
+  cargo install --locked cargo-nextest
+fi
+
+step() { printf '\n== %s ==\n' "$*"; }
+
+step "format"
+cargo fmt --all -- --check
+step "clippy"
+cargo clippy --release --workspace --all-targets --locked -- -D warnings
+step "build"
+cargo build --release --workspace --bins --locked
+step "tests"
+SMSNAV_BIN_DIR="$CARGO_TARGET_DIR/release" \
+  cargo nextest run --release --workspace --locked --no-fail-fast

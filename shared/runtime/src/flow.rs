@@ -1,0 +1,195 @@
+//! Application-level flow control (DESIGN "Time, determinism and flow control").
+//!
+//! A producer running as fast as possible must not overrun its consumers' buffers, and a dead or
+//! hung consumer must not block it forever (iceoryx2's blocking delivery can hang a publisher on a
+//! killed subscriber, see ipc-rerun-notes). So consumers publish their progress in [`Health`]
+//! reports and the producer asks the gate before each send:
+//!
+//! * a consumer is **live** while its reports keep arriving within `grace` and it is not finished;
+//! * the producer may send sample `seq` when `seq ≤ min(live progress) + window`;
+//! * a consumer silent for longer than `grace` is dropped (the producer continues without it); a
+//!   restarted consumer re-joins with its next report.
+//!
+//! Time is passed in, so the gate is pure and testable without clocks.
+//!
+//! [`Health`]: smsnav_msgs::Health
+
+use smsnav_msgs::{Health, HealthState};
+use std::collections::BTreeMap;
+use std::time::{Duration, Instant};
+
+#[derive(Debug, Clone, Copy)]
+struct ConsumerState {
+    /// Next sequence number the consumer still needs (0 before its first sample).
+    needs_seq: u64,
+    last_report: Instant,
+    finished: bool,
+}
+
+/// Credit window over the progress of a set of consumers, keyed by (source code, pid).
+#[derive(Debug, Clone)]
+pub struct FlowGate {
+    window: u64,
+    grace: Duration,
+    consumers: BTreeMap<(u32, u32), ConsumerState>,
+}
+
+/// What the gate says about the next send.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verdict {
+    /// Send now.
+    Go,
+    /// Wait for progress from the slowest live consumer (its key).
+    Wait {
+        /// Source code of the slowest consumer.
+        source: u32,
+        /// Its pid.
+        pid: u32,
+    },
+}
+
+impl FlowGate {
+    /// A gate allowing `window` samples of lag, dropping consumers silent for `grace`.
+    pub fn new(window: u64, grace: Duration) -> FlowGate {
+        FlowGate {
+            window,
+            grace,
+            consumers: BTreeMap::new(),
+        }
+    }
+
+    /// Records a health report received at `now`. Reports of finished or failed processes remove
+    /// them from the gate.
+    pub fn observe(&mut self, report: &Health, now: Instant) {
+        let key = (report.header.source, report.pid);
+        let finished = matches!(
+            HealthState::try_from(report.state),
+            Ok(HealthState::Finished | HealthState::Failed) | Err(_)
+        );
+        let needs_seq = if report.progress_seq == u64::MAX {
+            0
+        } else {
+            report.progress_seq + 1
+        };
+        let entry = self.consumers.entry(key).or_insert(ConsumerState {
+            needs_seq,
+            last_report: now,
+            finished,
+        });
+        entry.needs_seq = entry.needs_seq.max(needs_seq);
+        entry.last_report = now;
+        entry.finished = finished;
+    }
+
+    /// Number of consumers considered live at `now`.
+    pub fn live(&self, now: Instant) -> usize {
+        self.consumers
+            .values()
+            .filter(|c| self.is_live(c, now))
+            .count()
+    }
+
+    fn is_live(&self, c: &ConsumerState, now: Instant) -> bool {
+        !c.finished && now.saturating_duration_since(c.last_report) <= self.grace
+    }
+
+    /// Whether sample `seq` may be sent at `now`.
+    pub fn verdict(&self, seq: u64, now: Instant) -> Verdict {
+        let slowest = self
+            .consumers
+            .iter()
+            .filter(|(_, c)| self.is_live(c, now))
+            .min_by_key(|(_, c)| c.needs_seq);
+        match slowest {
+            Some((&(source, pid), c)) if seq >= c.needs_seq + self.window => {
+                Verdict::Wait { source, pid }
+            }
+            _ => Verdict::Go,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use smsnav_msgs::{Header, Source};
+
+    fn report(source: Source, pid: u32, progress_seq: u64, state: HealthState) -> Health {
+        Health {
+            header: Header::new(source, 0, 0),
+            pid,
+            state: state as u32,
+            progress_seq,
+            ..Health::default()
+        }
+    }
+
+    #[test]
+    fn producer_waits_for_the_slowest_live_consumer() {
+        let t0 = Instant::now();
+        let mut g = FlowGate::new(10, Duration::from_secs(1));
+        assert_eq!(
+            g.verdict(1_000, t0),
+            Verdict::Go,
+            "no consumer: nothing to wait for"
+        );
+        g.observe(&report(Source::Camera, 1, u64::MAX, HealthState::Ready), t0);
+        g.observe(&report(Source::Logger, 2, 50, HealthState::Running), t0);
+        assert_eq!(g.verdict(9, t0), Verdict::Go);
+        assert_eq!(
+            g.verdict(10, t0),
+            Verdict::Wait {
+                source: Source::Camera as u32,
+                pid: 1
+            }
+        );
+        g.observe(&report(Source::Camera, 1, 40, HealthState::Running), t0);
+        // camera now needs 41, logger 51: the camera still bounds the window
+        assert_eq!(g.verdict(50, t0), Verdict::Go);
+        assert_eq!(
+            g.verdict(51, t0),
+            Verdict::Wait {
+                source: Source::Camera as u32,
+                pid: 1
+            }
+        );
+        g.observe(&report(Source::Camera, 1, 60, HealthState::Running), t0);
+        assert_eq!(g.verdict(60, t0), Verdict::Go);
+        assert_eq!(
+            g.verdict(61, t0),
+            Verdict::Wait {
+                source: Source::Logger as u32,
+                pid: 2
+            }
+        );
+    }
+
+    #[test]
+    fn a_silent_consumer_is_dropped_after_the_grace_period_and_can_rejoin() {
+        let t0 = Instant::now();
+        let mut g = FlowGate::new(5, Duration::from_millis(500));
+        g.observe(&report(Source::Estimator, 7, 0, HealthState::Running), t0);
+        let t1 = t0 + Duration::from_millis(400);
+        assert!(matches!(g.verdict(100, t1), Verdict::Wait { .. }));
+        let t2 = t0 + Duration::from_millis(600);
+        assert_eq!(g.live(t2), 0);
+        assert_eq!(g.verdict(100, t2), Verdict::Go);
+        // a restart (new pid) re-joins with its progress
+        g.observe(&report(Source::Estimator, 8, 90, HealthState::Running), t2);
+        assert_eq!(g.verdict(95, t2), Verdict::Go);
+        assert!(matches!(g.verdict(96, t2), Verdict::Wait { pid: 8, .. }));
+    }
+
+    #[test]
+    fn finished_consumers_and_stale_reports_do_not_hold_the_producer() {
+        let t0 = Instant::now();
+        let mut g = FlowGate::new(5, Duration::from_secs(10));
+        g.observe(&report(Source::Camera, 1, 3, HealthState::Running), t0);
+        // a reordered older report does not move progress backwards
+        g.observe(&report(Source::Camera, 1, 1, HealthState::Running), t0);
+        assert_eq!(g.verdict(8, t0), Verdict::Go);
+        assert!(matches!(g.verdict(9, t0), Verdict::Wait { .. }));
+        g.observe(&report(Source::Camera, 1, 3, HealthState::Finished), t0);
+        assert_eq!(g.verdict(1_000, t0), Verdict::Go);
+    }
+}

@@ -1,0 +1,168 @@
+//! Harness for multi-process tests: the workspace's real binaries, one isolated IPC domain per
+//! test, kill-on-drop children, bounded waits only, logs kept under the target directory.
+
+#![allow(dead_code)]
+
+use smsnav_msgs::{IpcDomain, RunId};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+/// Path of a workspace binary: `$SMSNAV_BIN_DIR/<name>`, else next to this test executable's
+/// directory (`target/<profile>/`). The test command builds all binaries first.
+pub fn bin(name: &str) -> PathBuf {
+    let dir = std::env::var_os("SMSNAV_BIN_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| {
+            let exe = std::env::current_exe().expect("current exe");
+            exe.parent()
+                .and_then(Path::parent)
+                .expect("target dir")
+                .to_path_buf()
+        });
+    let path = dir.join(name);
+    assert!(
+        path.exists(),
+        "{} not found: build the binaries first (cargo build --release --workspace --bins) or set SMSNAV_BIN_DIR",
+        path.display()
+    );
+    path
+}
+
+/// One test's run: a unique run id, its IPC domain and an artefact directory. Dropping it kills
+/// nothing by itself (children are [`Proc`]s); [`TestRun::assert_clean`] tears the domain down
+/// and checks that nothing is left.
+pub struct TestRun {
+    pub run_id: String,
+    pub domain: IpcDomain,
+    pub artefacts: PathBuf,
+}
+
+impl TestRun {
+    /// A run named after the test (`tag`), unique per test process.
+    pub fn new(tag: &str) -> TestRun {
+        let run_id = format!("t{}-{tag}", std::process::id());
+        let domain = IpcDomain::new(&RunId::new(&run_id).expect("valid run id")).expect("domain");
+        // A previous crashed attempt with the same id (pid reuse) must not leak into this one.
+        let _ = domain.remove();
+        let artefacts = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+            .join("mp-tests")
+            .join(&run_id);
+        std::fs::create_dir_all(&artefacts).expect("artefact dir");
+        TestRun {
+            run_id,
+            domain,
+            artefacts,
+        }
+    }
+
+    /// Spawns `bin` with `args` (plus `--run-id`), stdout and stderr to artefact files.
+    pub fn spawn(&self, name: &str, bin: &Path, args: &[&str]) -> Proc {
+        let out = std::fs::File::create(self.artefacts.join(format!("{name}.out"))).unwrap();
+        let err = std::fs::File::create(self.artefacts.join(format!("{name}.err"))).unwrap();
+        let child = Command::new(bin)
+            .args(args)
+            .args(["--run-id", &self.run_id])
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(err)
+            .spawn()
+            .unwrap_or_else(|e| panic!("spawn {}: {e}", bin.display()));
+        Proc {
+            child: Some(child),
+            name: name.to_string(),
+            artefacts: self.artefacts.clone(),
+        }
+    }
+
+    /// Tears the domain down (all children must have exited) and asserts nothing is left in
+    /// `/dev/shm` or the root path.
+    pub fn assert_clean(&self) {
+        assert_eq!(
+            self.domain.alive_nodes().unwrap(),
+            0,
+            "nodes still alive in {}",
+            self.run_id
+        );
+        self.domain.remove().expect("remove domain");
+        let left = self.domain.leftovers();
+        assert!(left.is_empty(), "left behind: {left:?}");
+    }
+}
+
+/// A child process that is killed and reaped when dropped.
+pub struct Proc {
+    child: Option<Child>,
+    pub name: String,
+    artefacts: PathBuf,
+}
+
+impl Proc {
+    /// Waits at most `timeout` for the process to exit; kills it (and panics) otherwise.
+    pub fn wait(&mut self, timeout: Duration) -> ExitStatus {
+        let deadline = Instant::now() + timeout;
+        let child = self.child.as_mut().expect("not yet reaped");
+        loop {
+            if let Some(status) = child.try_wait().expect("try_wait") {
+                self.child = None;
+                return status;
+            }
+            if Instant::now() > deadline {
+                let _ = child.kill();
+                let _ = child.wait();
+                self.child = None;
+                panic!(
+                    "{} did not exit within {timeout:?}; logs: {}",
+                    self.name,
+                    self.artefacts.display()
+                );
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    /// The process id.
+    pub fn pid(&self) -> u32 {
+        self.child.as_ref().expect("running").id()
+    }
+
+    /// Sends a signal (`kill -<sig>`).
+    pub fn signal(&self, sig: &str) {
+        let status = Command::new("kill")
+            .args([&format!("-{sig}"), &self.pid().to_string()])
+            .status()
+            .unwrap();
+        assert!(status.success());
+    }
+
+    /// Its captured stdout.
+    pub fn stdout(&self) -> String {
+        std::fs::read_to_string(self.artefacts.join(format!("{}.out", self.name)))
+            .unwrap_or_default()
+    }
+
+    /// Its captured stderr.
+    pub fn stderr(&self) -> String {
+        std::fs::read_to_string(self.artefacts.join(format!("{}.err", self.name)))
+            .unwrap_or_default()
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.child.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Extracts `"key":<number>` from a one-line JSON summary.
+pub fn json_u64(line: &str, key: &str) -> Option<u64> {
+    let pat = format!("\"{key}\":");
+    let rest = &line[line.find(&pat)? + pat.len()..];
+    rest.split(|c: char| !c.is_ascii_digit())
+        .next()?
+        .parse()
+        .ok()
+}
