@@ -139,15 +139,16 @@ fn sigterm_shuts_a_waiting_process_down_cleanly() {
     assert!(sub.stderr().contains("interrupted"), "{}", sub.stderr());
     assert_eq!(
         run.domain.clean_dead_nodes().unwrap(),
-        0,
+        smsnav_msgs::DeadNodeCleanup::default(),
         "the process left a dead node behind"
     );
     run.assert_clean();
 }
 
-/// Setup: a subscriber of a run. Fault: SIGKILL (no cleanup possible).
-/// Expected: the next process of the run removes the dead node's stale resources at start-up
-/// (runtime), and `smsnav ipc-clean` leaves the domain empty.
+/// Setup: a subscriber of a run, killed as soon as its node exists, i.e. possibly half-way
+/// through creating its services. Fault: SIGKILL (no cleanup possible).
+/// Expected: `smsnav ipc-clean` finds the dead node, cleans what iceoryx2 can and deletes the
+/// rest by force. Invariant: nothing of the run is left.
 #[test]
 fn a_killed_process_leaves_stale_resources_that_the_next_one_cleans() {
     let run = TestRun::new("sigkill");
@@ -183,7 +184,7 @@ fn a_killed_process_leaves_stale_resources_that_the_next_one_cleans() {
         clean.stderr()
     );
     assert!(
-        clean.stdout().contains("removed 1 dead node(s)"),
+        clean.stdout().contains("found 1 dead node(s)"),
         "{}",
         clean.stdout()
     );

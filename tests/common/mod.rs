@@ -29,9 +29,9 @@ pub fn bin(name: &str) -> PathBuf {
     path
 }
 
-/// One test's run: a unique run id, its IPC domain and an artefact directory. Dropping it kills
-/// nothing by itself (children are [`Proc`]s); [`TestRun::assert_clean`] tears the domain down
-/// and checks that nothing is left.
+/// One test's run: a unique run id, its IPC domain and an artefact directory.
+/// [`TestRun::assert_clean`] tears the domain down and checks that nothing is left; dropping it
+/// tears down what is left after a failure.
 pub struct TestRun {
     pub run_id: String,
     pub domain: IpcDomain,
@@ -87,6 +87,14 @@ impl TestRun {
         self.domain.remove().expect("remove domain");
         let left = self.domain.leftovers();
         assert!(left.is_empty(), "left behind: {left:?}");
+    }
+}
+
+impl Drop for TestRun {
+    /// Best-effort teardown, also when a test fails: declare `TestRun` before its [`Proc`]s so
+    /// the children are killed and reaped first. The artefacts (logs) are kept.
+    fn drop(&mut self) {
+        let _ = self.domain.remove();
     }
 }
 

@@ -68,10 +68,17 @@ fn run(command: Command) -> Result<(), ProcessError> {
             let run_id = smsnav_msgs::RunId::new(&common.run_id)?;
             let domain = smsnav_msgs::IpcDomain::new(&run_id)?;
             let removal = domain.remove()?;
+            let dead = &removal.dead_nodes;
             println!(
-                "run {run_id}: removed {} dead node(s) and {} shared-memory file(s)",
-                removal.dead_nodes, removal.shm_files
+                "run {run_id}: found {} dead node(s) ({} cleaned by iceoryx2, {} removed by force), deleted {} shared-memory file(s)",
+                dead.cleaned + dead.failed.len(),
+                dead.cleaned,
+                dead.failed.len(),
+                removal.shm_files
             );
+            for f in &dead.failed {
+                println!("  {f}");
+            }
             Ok(())
         }
     }

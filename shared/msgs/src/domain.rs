@@ -58,12 +58,22 @@ impl std::fmt::Display for RunId {
     }
 }
 
+/// Outcome of cleaning the stale resources of a run's dead nodes.
+#[derive(Debug, Default, Clone, PartialEq, Eq)]
+pub struct DeadNodeCleanup {
+    /// Dead nodes whose stale resources iceoryx2 removed.
+    pub cleaned: usize,
+    /// Dead nodes iceoryx2 could not clean (e.g. a process killed half-way through creating a
+    /// service), with the reason. Their files stay until [`IpcDomain::remove`] deletes them.
+    pub failed: Vec<String>,
+}
+
 /// Counts of a domain teardown.
 #[derive(Debug, Default, Clone, PartialEq, Eq)]
 pub struct Removal {
-    /// Dead nodes whose stale resources were removed.
-    pub dead_nodes: usize,
-    /// Files removed from `/dev/shm`.
+    /// Dead nodes found, and how iceoryx2's cleanup of them went.
+    pub dead_nodes: DeadNodeCleanup,
+    /// Files removed from `/dev/shm` (whatever iceoryx2 left).
     pub shm_files: usize,
 }
 
@@ -144,9 +154,10 @@ impl IpcDomain {
         Ok(alive)
     }
 
-    /// Removes the stale resources of this run's dead nodes (a crashed or killed process);
-    /// returns how many were cleaned.
-    pub fn clean_dead_nodes(&self) -> Result<usize, MsgsError> {
+    /// Removes the stale resources of this run's dead nodes (a crashed or killed process).
+    /// Best effort: a node iceoryx2 cannot clean is reported in the result, not an error, since
+    /// a process may die at any instruction.
+    pub fn clean_dead_nodes(&self) -> Result<DeadNodeCleanup, MsgsError> {
         let mut dead = Vec::new();
         Node::<ipc::Service>::list(&self.config, |state| {
             if let NodeState::Dead(view) = state {
@@ -155,14 +166,15 @@ impl IpcDomain {
             CallbackProgression::Continue
         })
         .map_err(transport("list nodes"))?;
-        let mut cleaned = 0;
+        let mut outcome = DeadNodeCleanup::default();
         for view in dead {
             let id = format!("{:?}", view.id());
-            view.blocking_remove_stale_resources(Duration::from_millis(500))
-                .map_err(transport(format!("remove stale resources of node {id}")))?;
-            cleaned += 1;
+            match view.blocking_remove_stale_resources(Duration::from_millis(500)) {
+                Ok(()) => outcome.cleaned += 1,
+                Err(e) => outcome.failed.push(format!("node {id}: {e:?}")),
+            }
         }
-        Ok(cleaned)
+        Ok(outcome)
     }
 
     /// What this run left behind: its `/dev/shm` files and its root directory, if present.
@@ -183,8 +195,9 @@ impl IpcDomain {
     }
 
     /// Tears the whole domain down: stale resources of dead nodes, then every remaining
-    /// `/dev/shm` file of the prefix and the root directory. Refuses while any node of the run is
-    /// alive (removing live shared memory would break a running pipeline).
+    /// `/dev/shm` file of the prefix and the root directory, whether or not iceoryx2 could clean
+    /// them. Refuses while any node of the run is alive (removing live shared memory would break
+    /// a running pipeline); with none alive, deleting by force is safe.
     pub fn remove(&self) -> Result<Removal, MsgsError> {
         let alive = self.alive_nodes()?;
         if alive > 0 {

@@ -18,7 +18,7 @@ pub mod payloads;
 pub mod topics;
 pub mod validate;
 
-pub use domain::{IpcDomain, RunId};
+pub use domain::{DeadNodeCleanup, IpcDomain, Removal, RunId};
 pub use endpoints::{Consumer, Producer, Received, SliceConsumer, SliceProducer};
 pub use payloads::*;
 pub use topics::{FixedTopic, ServiceSpec, SliceTopic};

@@ -112,9 +112,15 @@ impl Context {
         install_signal_handlers();
         let run_id = RunId::new(&args.run_id)?;
         let domain = IpcDomain::new(&run_id)?;
-        let cleaned = domain.clean_dead_nodes()?;
-        if cleaned > 0 {
-            tracing::warn!(cleaned, "removed stale resources of dead nodes");
+        let dead = domain.clean_dead_nodes()?;
+        if dead.cleaned > 0 {
+            tracing::warn!(
+                cleaned = dead.cleaned,
+                "removed stale resources of dead nodes"
+            );
+        }
+        for failure in &dead.failed {
+            tracing::warn!("could not clean a dead node's stale resources: {failure}");
         }
         let node = domain.create_node(node_name)?;
         tracing::debug!(run_id = %run_id, prefix = %domain.prefix(), root = %domain.root_path().display(), "node created");
