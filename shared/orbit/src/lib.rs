@@ -9,6 +9,7 @@
 pub mod gravity;
 pub mod kepler;
 pub mod lvlh;
+pub mod propagate;
 pub mod relative;
 pub mod sun;
 pub mod target;
@@ -16,6 +17,7 @@ pub mod target;
 pub use gravity::Gravity;
 pub use kepler::Elements;
 pub use lvlh::LvlhFrame;
+pub use propagate::TargetOrbit;
 pub use relative::{gravity_wrench, relative_accel};
 pub use sun::Sun;
 pub use target::TargetAttitude;

@@ -1,7 +1,7 @@
 //! Physics tests of the orbital environment.
 
 use super::*;
-use crate::relative::{TargetAndPoint, rk4_increment, rk4_step, target_and_point_derivative};
+use crate::relative::{TargetAndPoint, rk4_step, target_and_point_derivative};
 use approx::assert_relative_eq;
 use nalgebra::{Matrix3, SVector, UnitQuaternion, Vector3};
 
@@ -32,31 +32,6 @@ fn inertial_step(g: &Gravity, x: &SVector<f64, 6>, dt: f64) -> SVector<f64, 6> {
     rk4_step(|s| inertial_derivative(g, s), x, dt)
 }
 
-/// Inertial propagation for the reference, with Kahan-compensated accumulation of the state: a
-/// plain `x += Δx` on 7000-km positions loses ≈ 1e-9 m per step, which over an orbit of 1 s
-/// steps grows to ≈ 1e-6 m and would swamp what this test measures (found by halving the step:
-/// the plain reference got worse, not better).
-struct Compensated {
-    x: SVector<f64, 6>,
-    c: SVector<f64, 6>,
-}
-
-impl Compensated {
-    fn new(x: SVector<f64, 6>) -> Self {
-        Compensated {
-            x,
-            c: SVector::zeros(),
-        }
-    }
-    fn step(&mut self, g: &Gravity, dt: f64) {
-        let inc = rk4_increment(|s| inertial_derivative(g, s), &self.x, dt);
-        let y = inc - self.c;
-        let t = self.x + y;
-        self.c = (t - self.x) - y;
-        self.x = t;
-    }
-}
-
 /// Propagates one point both ways for `duration_s` and returns the largest position and velocity
 /// differences seen (m, m/s).
 fn relative_vs_inertial(
@@ -71,12 +46,9 @@ fn relative_vs_inertial(
     // inertial initial state of the point: r + Cρ, v + C(ρ̇ + ω×ρ)
     let rc = r + c * rho0;
     let vc = v + c * (rho_dot0 + frame.omega_lvlh.cross(&rho0));
-    let mut target = Compensated::new(SVector::<f64, 6>::from_iterator(
-        r.iter().chain(v.iter()).copied(),
-    ));
-    let mut chaser = Compensated::new(SVector::<f64, 6>::from_iterator(
-        rc.iter().chain(vc.iter()).copied(),
-    ));
+    // Two independent inertial propagations (compensated, see `propagate`), differenced afterwards.
+    let mut target = TargetOrbit::new(*g, r, v);
+    let mut chaser = TargetOrbit::new(*g, rc, vc);
     let mut rel = TargetAndPoint::from_iterator(
         r.iter()
             .chain(v.iter())
@@ -87,19 +59,11 @@ fn relative_vs_inertial(
     let dt = 1.0;
     let (mut worst_p, mut worst_v) = (0.0f64, 0.0f64);
     for _ in 0..(duration_s / dt) as usize {
-        target.step(g, dt);
-        chaser.step(g, dt);
-        let (target, chaser) = (&target.x, &chaser.x);
+        target.step(dt);
+        chaser.step(dt);
         rel = rk4_step(|x| target_and_point_derivative(g, x), &rel, dt);
-        let (rt, vt): (Vector3<f64>, Vector3<f64>) = (
-            target.fixed_rows::<3>(0).into(),
-            target.fixed_rows::<3>(3).into(),
-        );
-        let (rch, vch): (Vector3<f64>, Vector3<f64>) = (
-            chaser.fixed_rows::<3>(0).into(),
-            chaser.fixed_rows::<3>(3).into(),
-        );
-        let f = LvlhFrame::from_gravity(g, &rt, &vt).unwrap();
+        let (rt, vt, rch, vch) = (target.r(), target.v(), chaser.r(), chaser.v());
+        let f = target.frame().unwrap();
         let cinv = f.inertial_from_lvlh.inverse();
         let rho_diff = cinv * (rch - rt);
         let rho_dot_diff = cinv * (vch - vt) - f.omega_lvlh.cross(&rho_diff);
