@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # smsnav test entry point (the README's test command; .ci/run calls it).
 # Installs what it needs, then: format check, clippy (-D warnings), release build of every
-# binary, and every test (unit, property, multi-process) with cargo-nextest, release profile.
+# binary, the Pinocchio oracle (Python, own virtual environment), and every Rust test (unit,
+# property, multi-process) with cargo-nextest, release profile.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -28,6 +29,8 @@ step "clippy"
 cargo clippy --release --workspace --all-targets --locked -- -D warnings
 step "build"
 cargo build --release --workspace --bins --locked
+step "oracle: multibody vs Pinocchio 4.1 (creates its own virtual environment)"
+python3 tests/oracle/pinocchio_oracle.py --smsnav "$CARGO_TARGET_DIR/release/smsnav"
 step "tests"
 SMSNAV_BIN_DIR="$CARGO_TARGET_DIR/release" \
   cargo nextest run --release --workspace --locked --no-fail-fast

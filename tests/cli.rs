@@ -85,3 +85,55 @@ const _: () = {
     assert!(smsnav_config::validate::MAX_MARKER_ID == smsnav_msgs::MAX_MARKER_ID);
     assert!(2 * smsnav_config::validate::MAX_MARKERS <= smsnav_msgs::MAX_FEATURES);
 };
+
+fn dynamics(input: &str) -> std::process::Output {
+    use std::io::Write;
+    let mut child = Command::new(bin("smsnav"))
+        .args(["dynamics", "--urdf"])
+        .arg(repo().join("configs/robots/chaser.urdf"))
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.as_bytes())
+        .unwrap();
+    child.wait_with_output().unwrap()
+}
+
+#[test]
+fn dynamics_tool_answers_json_and_names_bad_fields() {
+    let zeros = |n: usize| format!("[{}]", vec!["0"; n].join(","));
+    let ok = dynamics(&format!(
+        r#"{{"states":[{{"q":{q},"qd":{q},"tau":{t}}}],"jacobians":[{{"frame":"tool0"}}]}}"#,
+        q = zeros(7),
+        t = zeros(13)
+    ));
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let text = String::from_utf8_lossy(&ok.stdout);
+    assert!(
+        text.contains(r#""nv":13"#) && text.contains(r#""frame":"tool0""#),
+        "{text}"
+    );
+    let short = dynamics(&format!(
+        r#"{{"states":[{{"q":{},"qd":{},"tau":{}}}]}}"#,
+        zeros(6),
+        zeros(7),
+        zeros(13)
+    ));
+    assert_eq!(short.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&short.stderr).contains("states[0].q: length 6, expected 7"));
+    let frame = dynamics(&format!(
+        r#"{{"states":[],"jacobians":[{{"frame":"nope"}}]}}"#
+    ));
+    assert_eq!(frame.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&frame.stderr).contains("unknown frame \"nope\""));
+}

@@ -3,10 +3,12 @@
 //! * `smsnav check-config FILE` validates a scenario and prints it resolved, with units;
 //! * `smsnav ipc-probe publish|subscribe` pushes deterministic traffic through the real
 //!   shared-memory services of a run and checks it arrives complete, in order and intact;
+//! * `smsnav dynamics --urdf FILE` evaluates the multibody library on JSON states (oracles);
 //! * `smsnav ipc-clean --run-id ID` removes what a crashed run left in `/dev/shm` and `/tmp`.
 //!
 //! Exit codes: 0 ok, 1 runtime failure, 2 bad input or configuration.
 
+mod dynamics_tool;
 mod probe;
 
 use clap::{Parser, Subcommand};
@@ -42,6 +44,9 @@ enum Command {
     /// Exercise a run's shared-memory transport with deterministic traffic.
     #[command(subcommand)]
     IpcProbe(probe::ProbeCommand),
+    /// Multibody dynamics of a URDF robot for a list of states (JSON in, JSON out): forward and
+    /// inverse dynamics, inertia matrix, bias forces, frame Jacobians. See --help for conventions.
+    Dynamics(dynamics_tool::DynamicsArgs),
     /// Remove a run's shared-memory files and service directory (refused while it has live processes).
     IpcClean {
         #[command(flatten)]
@@ -63,6 +68,7 @@ fn run(command: Command) -> Result<(), ProcessError> {
             Ok(())
         }
         Command::IpcProbe(cmd) => probe::run(cmd),
+        Command::Dynamics(args) => dynamics_tool::run(&args),
         Command::IpcClean { common } => {
             init_logging(&common.log_level)?;
             let run_id = smsnav_msgs::RunId::new(&common.run_id)?;

@@ -158,6 +158,17 @@ impl Workspace {
         &self.world_from_body[i]
     }
 
+    /// Pose of a named frame (any URDF link, merged ones included) in the world.
+    pub fn frame_pose(&self, model: &Model, frame: usize) -> Isometry3<f64> {
+        let f = &model.frames[frame];
+        self.world_from_body[f.body] * f.body_from_frame
+    }
+
+    /// Centre of mass of body `i` (with any merged fixed links) in world coordinates, m.
+    pub fn body_com_world(&self, model: &Model, i: usize) -> Vector3<f64> {
+        (self.world_from_body[i] * nalgebra::Point3::from(model.bodies[i].inertia.com())).coords
+    }
+
     /// Twist of body `i`, body coordinates (after [`Workspace::kinematics`]).
     pub fn body_twist(&self, i: usize) -> &Motion {
         &self.v[i]
