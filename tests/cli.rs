@@ -131,9 +131,7 @@ fn dynamics_tool_answers_json_and_names_bad_fields() {
     ));
     assert_eq!(short.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&short.stderr).contains("states[0].q: length 6, expected 7"));
-    let frame = dynamics(&format!(
-        r#"{{"states":[],"jacobians":[{{"frame":"nope"}}]}}"#
-    ));
+    let frame = dynamics(r#"{"states":[],"jacobians":[{"frame":"nope"}]}"#);
     assert_eq!(frame.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&frame.stderr).contains("unknown frame \"nope\""));
 }
