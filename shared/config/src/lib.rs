@@ -5,6 +5,7 @@
 //! **all** problems at once, each naming the field, the value and the allowed range. Processes
 //! exit with code 2 on a [`ConfigError`] (CONVENTIONS: 2 = bad input or config).
 
+pub mod random;
 pub mod schema;
 pub mod validate;
 

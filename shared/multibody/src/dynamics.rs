@@ -355,6 +355,24 @@ impl Workspace {
             check("fext", fext.len(), model.bodies.len())?;
         }
         self.kinematics(model, st)?;
+        self.aba_after_kinematics(model, tau, fext, base_acc_out, qdd_out)
+    }
+
+    /// [`Workspace::aba`] for a state whose [`Workspace::kinematics`] was just computed (callers
+    /// that need the body poses first, e.g. to build gravity wrenches, avoid a second pass).
+    pub fn aba_after_kinematics(
+        &mut self,
+        model: &Model,
+        tau: &[f64],
+        fext: &[Force],
+        base_acc_out: &mut Motion,
+        qdd_out: &mut [f64],
+    ) -> Result<(), DynamicsError> {
+        check("tau", tau.len(), model.nv())?;
+        check("qdd_out", qdd_out.len(), model.n_joints())?;
+        if !fext.is_empty() {
+            check("fext", fext.len(), model.bodies.len())?;
+        }
         let nb = model.bodies.len();
         for i in 0..nb {
             let inertia = &model.bodies[i].inertia;

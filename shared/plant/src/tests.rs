@@ -1,0 +1,280 @@
+//! Tests of the truth plant: tracking, range, flexible-joint convergence, calibration errors,
+//! determinism and momentum/energy bookkeeping.
+
+use super::*;
+use nalgebra::{Isometry3, Vector3, Vector6};
+use smsnav_multibody::{State, Workspace};
+
+fn scenario() -> smsnav_config::Scenario {
+    let path =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/default.toml");
+    smsnav_config::Scenario::load(&path).unwrap()
+}
+
+/// Documented sizes (ARCHITECTURE.md, "Truth plant"): the default scenario stays within these
+/// (measured: 8.3e-5 rad, 1.1e-5 rad, 8.7 mm, 0.15°).
+const MOTOR_TRACKING_RAD: f64 = 2e-4;
+const DEFLECTION_RAD: f64 = 1e-4;
+const BASE_TRACKING_M: f64 = 0.02;
+const BASE_POINTING_DEG: f64 = 0.5;
+
+/// Setup: the default scenario, all 600 s, truth with calibration errors, gravity, control.
+/// Expected: base within 12–20 m of the target throughout; motors track the reference, joints
+/// deflect and the base follows its line within the documented sizes; the base camera keeps the
+/// target on its boresight; reference joints stay within their limits.
+#[test]
+fn default_run_tracks_its_guidance_and_stays_between_12_and_20_m() {
+    let s = scenario();
+    let mut p = Plant::new(&s, Options::default()).unwrap();
+    let limits: Vec<(f64, f64)> = p
+        .nominal_model()
+        .bodies
+        .iter()
+        .skip(1)
+        .map(|b| b.joint.as_ref().unwrap().limits)
+        .collect();
+    let (mut motor, mut defl, mut base, mut point) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    let (mut rmin, mut rmax) = (f64::INFINITY, 0.0f64);
+    let samples = s.duration_ns / s.truth_period_ns;
+    for _ in 0..samples {
+        p.advance_sample().unwrap();
+        let o = p.output();
+        let r = &o.reference;
+        for (i, (lo, hi)) in limits.iter().enumerate() {
+            let gear = p.drives().gear[i];
+            motor = motor.max((o.q_motor[i] / gear - r.q[i]).abs());
+            defl = defl.max(
+                (o.q_motor[i] / gear - (o.q_link[i] - p.calibration().zero_offsets_rad[i])).abs(),
+            );
+            assert!(
+                r.q[i] >= *lo && r.q[i] <= *hi,
+                "joint {i} reference outside its limits"
+            );
+        }
+        base = base.max((o.base.r_lvlh - r.base.r_lvlh).norm());
+        let cam = &o.cameras[0];
+        point = point.max(
+            (cam.rotation * Vector3::z())
+                .angle(&(-cam.translation.vector))
+                .to_degrees(),
+        );
+        let range = o.base.r_lvlh.norm();
+        rmin = rmin.min(range);
+        rmax = rmax.max(range);
+    }
+    eprintln!(
+        "600 s: motor tracking {motor:.2e} rad, deflection {defl:.2e} rad, base tracking {base:.2e} m, base camera off-axis {point:.3}°, range {rmin:.2}–{rmax:.2} m"
+    );
+    assert!(motor < MOTOR_TRACKING_RAD, "motor tracking {motor:e}");
+    assert!(defl < DEFLECTION_RAD && defl > 0.0, "deflection {defl:e}");
+    assert!(base < BASE_TRACKING_M, "base tracking {base:e}");
+    assert!(point < BASE_POINTING_DEG, "pointing {point}");
+    assert!(rmin >= 12.0 && rmax <= 20.0, "range {rmin}–{rmax}");
+}
+
+fn ee_after(stiffness_scale: f64, step_ns: u64, seconds: u64) -> Vector3<f64> {
+    let mut s = scenario();
+    for (k, d) in s
+        .file
+        .joints
+        .stiffness_nm_rad
+        .iter_mut()
+        .zip(s.file.joints.damping_nms_rad.iter_mut())
+    {
+        *k *= stiffness_scale;
+        *d *= stiffness_scale.sqrt(); // same damping ratio
+    }
+    s.integration_step_ns = step_ns;
+    let mut p = Plant::new(
+        &s,
+        Options {
+            calibration: false,
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    for _ in 0..seconds * 100 {
+        p.advance_sample().unwrap();
+    }
+    p.output().ee.r_lvlh
+}
+
+/// Setup: the same run with the joints 1×, 10× and 100× stiffer (same damping ratio, smaller
+/// steps for the stiffer ones). Expected: the EE trajectory converges as the stiffness grows,
+/// the difference to the stiffest shrinking roughly like 1/K (the rigid limit).
+#[test]
+fn stiff_joints_converge_to_the_rigid_model() {
+    let seconds = 20;
+    let e1 = ee_after(1.0, 1_000_000, seconds);
+    let e10 = ee_after(10.0, 250_000, seconds);
+    let e100 = ee_after(100.0, 100_000, seconds);
+    let (d1, d10) = ((e1 - e100).norm(), (e10 - e100).norm());
+    eprintln!(
+        "EE difference to the 100× stiffer plant after {seconds} s: 1×: {d1:.2e} m, 10×: {d10:.2e} m"
+    );
+    assert!(d1 > 0.0 && d10 < d1 / 3.0, "no convergence: {d1:e} {d10:e}");
+}
+
+/// Setup: the truth robot has seeded calibration errors; the EE pose is computed from the
+/// nominal URDF, the true base pose and the encoder angles θ/N (what a navigation system without
+/// the filter would do). Expected: a documented, non-trivial error; without calibration errors
+/// it vanishes (only the tiny joint deflections remain).
+#[test]
+fn calibration_errors_make_nominal_kinematics_miss_the_true_ee_pose() {
+    let s = scenario();
+    let measure = |cal: bool| {
+        let mut p = Plant::new(
+            &s,
+            Options {
+                calibration: cal,
+                ..Options::default()
+            },
+        )
+        .unwrap();
+        let model = p.nominal_model().clone();
+        let tool = model.frame_index(&s.file.chaser.ee_link).unwrap();
+        let mut ws = Workspace::new(&model);
+        let (mut worst_p, mut worst_a) = (0.0f64, 0.0f64);
+        for _ in 0..60 {
+            for _ in 0..100 {
+                p.advance_sample().unwrap();
+            }
+            let o = p.output();
+            let q: Vec<f64> = o
+                .q_motor
+                .iter()
+                .zip(&p.drives().gear)
+                .map(|(t, g)| t / g)
+                .collect();
+            let base = Isometry3::from_parts(o.base.r_lvlh.into(), o.base.q_lvlh_from_body);
+            let zero = Vector6::zeros();
+            ws.kinematics(
+                &model,
+                &State {
+                    base_pose: &base,
+                    base_twist: &zero,
+                    q: &q,
+                    qd: &vec![0.0; q.len()],
+                },
+            )
+            .unwrap();
+            let ee = ws.frame_pose(&model, tool);
+            worst_p = worst_p.max((ee.translation.vector - o.ee.r_lvlh).norm());
+            worst_a = worst_a.max(ee.rotation.angle_to(&o.ee.q_lvlh_from_body).to_degrees());
+        }
+        (worst_p, worst_a)
+    };
+    let (pos, att) = measure(true);
+    let (pos0, att0) = measure(false);
+    eprintln!(
+        "nominal kinematics + encoders vs truth EE: {pos:.4} m, {att:.3}° with calibration errors; {pos0:.1e} m, {att0:.1e}° without"
+    );
+    assert!(pos > 2e-3 && pos < 0.05, "EE position error {pos}");
+    assert!(att > 0.05 && att < 2.0, "EE attitude error {att}");
+    assert!(
+        pos0 < 1e-4 && att0 < 1e-2,
+        "without calibration errors: {pos0} {att0}"
+    );
+}
+
+#[test]
+fn identical_seeds_give_identical_output_and_other_seeds_other_robots() {
+    let s = scenario();
+    let run = |s: &smsnav_config::Scenario| {
+        let mut p = Plant::new(s, Options::default()).unwrap();
+        for _ in 0..200 {
+            p.advance_sample().unwrap();
+        }
+        (p.output(), p.calibration().clone())
+    };
+    let (a, ca) = run(&s);
+    let (b, cb) = run(&s);
+    assert_eq!(a, b, "same seed, same scenario: bit-identical truth");
+    assert_eq!(ca, cb);
+    let mut other = s.clone();
+    other.file.run.seed += 1;
+    let (c, cc) = run(&other);
+    assert_ne!(ca, cc);
+    assert_ne!(a.ee.r_lvlh, c.ee.r_lvlh);
+    // the calibration errors have the configured sizes
+    let z = &ca.zero_offsets_rad;
+    let rms = (z.iter().map(|x| x * x).sum::<f64>() / z.len() as f64)
+        .sqrt()
+        .to_degrees();
+    assert!(
+        rms > 0.2 * s.file.joints.zero_offset_sigma_deg
+            && rms < 3.0 * s.file.joints.zero_offset_sigma_deg,
+        "rms {rms}"
+    );
+}
+
+fn free_motion_energy_drift(
+    step_ns: u64,
+    rotor_mismatch: f64,
+    seconds: u64,
+) -> (f64, f64, f64, f64) {
+    let mut s = scenario();
+    s.file
+        .joints
+        .damping_nms_rad
+        .iter_mut()
+        .for_each(|d| *d = 0.0);
+    s.integration_step_ns = step_ns;
+    let mut p = Plant::new(
+        &s,
+        Options {
+            gravity: false,
+            control: false,
+            calibration: true,
+        },
+    )
+    .unwrap();
+    let qd = [0.02, -0.03, 0.05, 0.01, -0.04, 0.06, 0.08];
+    // rotors turning slightly faster than their links: the springs oscillate
+    let thd: Vec<f64> = qd
+        .iter()
+        .zip(&p.drives().gear)
+        .map(|(q, g)| q * g * (1.0 + rotor_mismatch))
+        .collect();
+    p.set_rates(&qd, &thd);
+    let (p0, h0, e0, w0) = p.momentum_and_energy();
+    assert_eq!(w0, 0.0);
+    let (mut dp, mut dh, mut de, mut w_max) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for _ in 0..seconds * 100 {
+        p.advance_sample().unwrap();
+        let (pp, h, e, w) = p.momentum_and_energy();
+        dp = dp.max((pp - p0).norm() / p0.norm());
+        dh = dh.max((h - h0).norm() / h0.norm());
+        de = de.max((e + w - e0).abs() / e0);
+        w_max = w_max.max(w.abs() / e0);
+    }
+    (dp, dh, de, w_max)
+}
+
+/// Setup: gravity and control off, undamped drives, joints moving and rotors turning 1 % faster
+/// than their links (the springs oscillate), the default 1 ms step.
+/// Expected: the chaser's linear and angular momentum (rotor spins included) are conserved, and
+/// so is its mechanical energy once the work `W` exchanged between rotating stators and rotors
+/// (left out of the reduced rotor model's kinetic energy) is counted.
+#[test]
+fn momentum_and_energy_bookkeeping_with_gravity_and_control_off() {
+    let (dp, dh, de, w) = free_motion_energy_drift(1_000_000, 0.01, 10);
+    eprintln!(
+        "10 s free motion: relative drift of linear momentum {dp:.1e}, angular momentum {dh:.1e}, energy E + W {de:.1e} (|W|/E up to {w:.1e})"
+    );
+    assert!(dp < 1e-9 && dh < 1e-9, "momentum {dp:e} {dh:e}");
+    assert!(de < 1e-6, "energy {de:e}");
+}
+
+/// Setup: the same free motion with violent spring oscillations (rotors at −50 % of N·q̇).
+/// Expected: the energy lost is RK4's numerical damping of the stiff joint modes (the wrist's
+/// ≈ 1300 rad/s link mode is at ω·dt ≈ 1.3 with the 1 ms step), so it shrinks fast with the step.
+#[test]
+fn energy_loss_of_violent_joint_oscillations_is_integration_error_that_shrinks_with_the_step() {
+    let (_, _, de_1ms, _) = free_motion_energy_drift(1_000_000, -1.5, 3);
+    let (_, _, de_quarter, _) = free_motion_energy_drift(250_000, -1.5, 3);
+    eprintln!(
+        "violent oscillations, 3 s: energy drift {de_1ms:.1e} at 1 ms, {de_quarter:.1e} at 0.25 ms"
+    );
+    assert!(de_quarter < de_1ms / 10.0, "{de_1ms:e} vs {de_quarter:e}");
+}
