@@ -174,3 +174,28 @@ pub fn json_u64(line: &str, key: &str) -> Option<u64> {
         .parse()
         .ok()
 }
+
+/// A copy of the default scenario with `duration_s` changed (and the robot beside it), under the
+/// target's temporary directory; returns its path.
+pub fn scenario_with_duration(tag: &str, duration_s: f64) -> PathBuf {
+    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("scenarios")
+        .join(tag);
+    std::fs::create_dir_all(dir.join("robots")).unwrap();
+    std::fs::copy(
+        repo.join("configs/robots/chaser.urdf"),
+        dir.join("robots/chaser.urdf"),
+    )
+    .unwrap();
+    let text = std::fs::read_to_string(repo.join("configs/default.toml")).unwrap();
+    let old = "duration_s = 600.0 ";
+    assert!(text.contains(old), "default.toml changed its duration line");
+    let path = dir.join("scenario.toml");
+    std::fs::write(
+        &path,
+        text.replace(old, &format!("duration_s = {duration_s:.1} ")),
+    )
+    .unwrap();
+    path
+}

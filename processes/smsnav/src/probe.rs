@@ -26,6 +26,22 @@ pub enum ProbeCommand {
     Publish(PublishArgs),
     /// Receive and check what a publisher with the same count and salt sends.
     Subscribe(SubscribeArgs),
+    /// Consume a running truth process's state and commands like a pipeline process would
+    /// (reporting progress for flow control) and check them: every sample once, in order, at
+    /// the scenario's period, valid; until the end of the run.
+    Tap(TapArgs),
+}
+
+#[derive(Args)]
+pub struct TapArgs {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Sleep this long per truth sample (a slow consumer), ms.
+    #[arg(long, default_value_t = 0.0)]
+    pub delay_ms: f64,
+    /// Give up after this long, s.
+    #[arg(long, default_value_t = 120.0)]
+    pub timeout_s: f64,
 }
 
 #[derive(Args)]
@@ -140,6 +156,10 @@ pub fn run(cmd: ProbeCommand) -> Result<(), ProcessError> {
         ProbeCommand::Subscribe(a) => {
             init_logging(&a.common.log_level)?;
             subscribe(&a)
+        }
+        ProbeCommand::Tap(a) => {
+            init_logging(&a.common.log_level)?;
+            tap(&a)
         }
     }
 }
@@ -376,6 +396,145 @@ fn subscribe(a: &SubscribeArgs) -> Result<(), ProcessError> {
             c.errors.len(),
             c.truth,
             c.frames
+        )
+        .into());
+    }
+    Ok(())
+}
+
+fn tap(a: &TapArgs) -> Result<(), ProcessError> {
+    use smsnav_msgs::topics::CommandsTopic;
+    let scenario = smsnav_runtime::load_scenario(&a.common)?;
+    if !(a.delay_ms.is_finite() && (0.0..=1000.0).contains(&a.delay_ms)) {
+        return Err(ProcessError::BadInput(format!(
+            "--delay-ms = {}: allowed [0, 1000]",
+            a.delay_ms
+        )));
+    }
+    let timeout = check_timeout(&Traffic {
+        count: 1,
+        salt: 0,
+        timeout_s: a.timeout_s,
+    })?;
+    let period = scenario.truth_period_ns;
+    let expected = scenario.duration_ns / period + 1;
+    let ctx = Context::start("probe-tap", &a.common)?;
+    let truth_in = Consumer::<TruthTopic>::create(&ctx.node)?;
+    let commands_in = Consumer::<CommandsTopic>::create(&ctx.node)?;
+    let mut reporter = HealthReporter::create(&ctx.node, Source::Probe)?;
+    let waitset = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| anyhow!("create waitset: {e:?}"))?;
+    let _g1 = waitset
+        .attach_notification(truth_in.listener())
+        .map_err(|e| anyhow!("attach: {e:?}"))?;
+    let _g2 = waitset
+        .attach_notification(commands_in.listener())
+        .map_err(|e| anyhow!("attach: {e:?}"))?;
+    let deadline = Instant::now() + timeout;
+    let (mut truth, mut commands, mut errors) = (0u64, 0u64, Vec::<String>::new());
+    let (mut truth_end, mut commands_end) = (false, false);
+    let mut min_range = f64::INFINITY;
+    reporter.report(HealthState::Ready, Progress::NONE)?;
+    let outcome = loop {
+        waitset
+            .wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, POLL)
+            .map_err(|e| anyhow!("wait: {e:?}"))?;
+        truth_in.drain_wakeups()?;
+        commands_in.drain_wakeups()?;
+        // Inputs are consumed in lockstep: one truth sample, then the commands up to it; the
+        // progress reported is the minimum over both, so flow control protects every input.
+        loop {
+            let mut any = false;
+            if truth <= commands
+                && let Some(r) = truth_in.try_recv()?
+            {
+                any = true;
+                match r {
+                    Received::Valid(s) => {
+                        let h = s.payload().header;
+                        if h.seq != truth || h.t_sim_ns != truth * period {
+                            errors.push(format!(
+                                "truth #{truth}: seq {} at {} ns",
+                                h.seq, h.t_sim_ns
+                            ));
+                        }
+                        let r = s.payload().base.r_lvlh_m;
+                        min_range = min_range.min((r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt());
+                        truth_end |= h.flags & FLAG_END_OF_RUN != 0;
+                        truth += 1;
+                        if a.delay_ms > 0.0 {
+                            std::thread::sleep(Duration::from_secs_f64(a.delay_ms * 1e-3));
+                        }
+                    }
+                    Received::Invalid(e) => errors.push(format!("invalid truth sample: {e}")),
+                }
+            }
+            if commands < truth
+                && let Some(r) = commands_in.try_recv()?
+            {
+                any = true;
+                match r {
+                    Received::Valid(s) => {
+                        let h = s.payload().header;
+                        if h.seq != commands {
+                            errors.push(format!("commands #{commands}: seq {}", h.seq));
+                        }
+                        commands_end |= h.flags & FLAG_END_OF_RUN != 0;
+                        commands += 1;
+                    }
+                    Received::Invalid(e) => errors.push(format!("invalid commands: {e}")),
+                }
+            }
+            let done = truth.min(commands);
+            if any && done > 0 && done % 50 == 0 {
+                let p = Progress {
+                    t_ns: (done - 1) * period,
+                    seq: Some(done - 1),
+                    received: truth_in.received(),
+                    rejected: truth_in.rejected(),
+                };
+                reporter.report(HealthState::Running, p)?;
+            }
+            if !any {
+                break;
+            }
+        }
+        let done = truth.min(commands);
+        let p = Progress {
+            t_ns: done.saturating_sub(1) * period,
+            seq: done.checked_sub(1),
+            received: truth_in.received(),
+            rejected: truth_in.rejected(),
+        };
+        if truth_end && commands_end {
+            reporter.report(HealthState::Finished, p)?;
+            break Ok(());
+        }
+        reporter.report(HealthState::Running, p)?;
+        if smsnav_runtime::shutdown_requested() {
+            break Err(anyhow!(
+                "interrupted by a termination signal after {truth} truth samples"
+            ));
+        }
+        if Instant::now() > deadline {
+            break Err(anyhow!(
+                "timed out with {truth} of {expected} truth samples"
+            ));
+        }
+    };
+    println!(
+        "{{\"role\":\"tap\",\"truth\":{truth},\"commands\":{commands},\"expected\":{expected},\"errors\":{},\"min_range_m\":{min_range:.3}}}",
+        errors.len()
+    );
+    for e in errors.iter().take(20) {
+        eprintln!("mismatch: {e}");
+    }
+    outcome?;
+    if !errors.is_empty() || truth != expected || commands != expected {
+        return Err(anyhow!(
+            "tap: {} error(s), {truth}/{expected} truth samples, {commands}/{expected} commands",
+            errors.len()
         )
         .into());
     }

@@ -1,0 +1,206 @@
+//! `smsnav-truth`: the truth process. Integrates the high-fidelity plant of the scenario and
+//! publishes the truth state and the commands at the truth rate (100 Hz default), with integer
+//! nanosecond simulation time, as fast as its consumers allow (default) or paced at a real-time
+//! factor. Thin shell: the physics is `smsnav-plant`, the transport `smsnav-msgs`.
+//!
+//! Flow control: consumers report their progress on the health service; truth never runs more
+//! than `FLOW_WINDOW_SAMPLES` ahead of its slowest live consumer, and a consumer silent for
+//! longer than `--grace-s` (dead, hung, or being restarted) is dropped until it reports again.
+//! The last samples carry `FLAG_END_OF_RUN`.
+
+mod convert;
+
+use anyhow::{Context as _, anyhow};
+use clap::Parser;
+use iceoryx2::prelude::*;
+use smsnav_msgs::endpoints::Received;
+use smsnav_msgs::topics::{CommandsTopic, FLOW_WINDOW_SAMPLES, HealthTopic, TruthTopic};
+use smsnav_msgs::{Consumer, FLAG_END_OF_RUN, HealthState, Producer, Source};
+use smsnav_plant::{Options, Plant};
+use smsnav_runtime::health::Progress;
+use smsnav_runtime::{
+    CommonArgs, Context, FlowGate, HealthReporter, ProcessError, exit_code, init_logging,
+    load_scenario,
+};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+#[derive(Parser)]
+#[command(
+    name = "smsnav-truth",
+    version,
+    about = "Truth dynamics: publishes truth state and commands"
+)]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Simulated seconds per wall-clock second; overrides run.real_time_factor (0 = as fast as
+    /// the consumers allow).
+    #[arg(long)]
+    real_time_factor: Option<f64>,
+    /// Wait for this many consumers to report ready before the first sample.
+    #[arg(long, default_value_t = 0)]
+    consumers: usize,
+    /// Give up waiting for them after this long, s.
+    #[arg(long, default_value_t = 30.0)]
+    startup_timeout_s: f64,
+    /// A consumer silent for this long is dropped from flow control, s (a restart within it
+    /// loses nothing).
+    #[arg(long, default_value_t = 5.0)]
+    grace_s: f64,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    exit_code(run(&args))
+}
+
+fn positive(name: &str, v: f64) -> Result<Duration, ProcessError> {
+    if v.is_finite() && v > 0.0 && v <= 3600.0 {
+        Ok(Duration::from_secs_f64(v))
+    } else {
+        Err(ProcessError::BadInput(format!(
+            "--{name} = {v}: allowed (0, 3600]"
+        )))
+    }
+}
+
+fn run(args: &Args) -> Result<(), ProcessError> {
+    init_logging(&args.common.log_level)?;
+    let scenario = load_scenario(&args.common)?;
+    let grace = positive("grace-s", args.grace_s)?;
+    let startup = positive("startup-timeout-s", args.startup_timeout_s)?;
+    let rtf = args
+        .real_time_factor
+        .unwrap_or(scenario.file.run.real_time_factor);
+    if !(rtf.is_finite() && (0.0..=1e4).contains(&rtf)) {
+        return Err(ProcessError::BadInput(format!(
+            "--real-time-factor = {rtf}: allowed [0, 10000]"
+        )));
+    }
+    let mut plant = Plant::new(&scenario, Options::default())
+        .map_err(|e| anyhow!("building the plant: {e}"))?;
+    let ctx = Context::start("truth", &args.common)?;
+    let truth_out = Producer::<TruthTopic>::create(&ctx.node)?;
+    let commands_out = Producer::<CommandsTopic>::create(&ctx.node)?;
+    let health_in = Consumer::<HealthTopic>::create(&ctx.node)?;
+    let mut reporter = HealthReporter::create(&ctx.node, Source::Truth)?;
+    let waitset = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| anyhow!("waitset: {e:?}"))?;
+    let _guard = waitset
+        .attach_notification(health_in.listener())
+        .map_err(|e| anyhow!("attach: {e:?}"))?;
+    let mut gate = FlowGate::new(FLOW_WINDOW_SAMPLES, grace);
+    let me = std::process::id();
+    let period = scenario.truth_period_ns;
+    let last = scenario.duration_ns / period;
+    tracing::info!(
+        samples = last + 1,
+        period_ns = period,
+        rtf,
+        "truth starting"
+    );
+
+    // Health reports into the gate; waits at most `timeout` for one.
+    let pump = |gate: &mut FlowGate, timeout: Duration| -> Result<(), ProcessError> {
+        waitset
+            .wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, timeout)
+            .map_err(|e| anyhow!("wait: {e:?}"))?;
+        health_in.drain_wakeups()?;
+        while let Some(r) = health_in.try_recv()? {
+            match r {
+                Received::Valid(s)
+                    if s.payload().pid != me
+                        && s.payload().header.source != Source::Truth as u32 =>
+                {
+                    gate.observe(s.payload(), Instant::now())
+                }
+                Received::Valid(_) => {}
+                Received::Invalid(e) => tracing::warn!("rejected health report: {e}"),
+            }
+        }
+        if smsnav_runtime::shutdown_requested() {
+            return Err(anyhow!("interrupted by a termination signal").into());
+        }
+        Ok(())
+    };
+
+    reporter.report(HealthState::Ready, Progress::NONE)?;
+    let deadline = Instant::now() + startup;
+    while gate.live(Instant::now()) < args.consumers {
+        pump(&mut gate, Duration::from_millis(100))?;
+        if Instant::now() > deadline {
+            return Err(anyhow!(
+                "only {} of {} consumers ready after {:.1} s",
+                gate.live(Instant::now()),
+                args.consumers,
+                startup.as_secs_f64()
+            )
+            .into());
+        }
+    }
+    let wall0 = Instant::now();
+    for seq in 0..=last {
+        if seq > 0 {
+            plant
+                .advance_sample()
+                .map_err(|e| anyhow!("plant at sample {seq}: {e}"))?;
+        }
+        // flow control: never more than the window ahead of the slowest live consumer
+        while let smsnav_runtime::flow::Verdict::Wait { .. } = gate.verdict(seq, Instant::now()) {
+            pump(&mut gate, Duration::from_millis(50))?;
+        }
+        if rtf > 0.0 {
+            let due = wall0 + Duration::from_secs_f64(seq as f64 * period as f64 * 1e-9 / rtf);
+            while Instant::now() < due {
+                pump(
+                    &mut gate,
+                    due.saturating_duration_since(Instant::now())
+                        .min(Duration::from_millis(50)),
+                )?;
+            }
+        }
+        let out = plant.output();
+        let flags = if seq == last { FLAG_END_OF_RUN } else { 0 };
+        truth_out.send(&convert::truth_state(&out, seq, flags))?;
+        commands_out.send(&convert::commands(&out, seq, flags))?;
+        if seq % 100 == 0 {
+            // non-blocking look at the health service keeps the gate fresh between waits
+            pump(&mut gate, Duration::ZERO)?;
+            let p = Progress {
+                t_ns: out.t_ns,
+                seq: Some(seq),
+                received: 0,
+                rejected: 0,
+            };
+            reporter.report(HealthState::Running, p)?;
+        }
+    }
+    let wall = wall0.elapsed().as_secs_f64();
+    tracing::info!(
+        samples = last + 1,
+        wall_s = wall,
+        "truth finished; waiting for consumers to drain"
+    );
+    reporter.report(
+        HealthState::Finished,
+        Progress {
+            t_ns: last * period,
+            seq: Some(last),
+            received: 0,
+            rejected: 0,
+        },
+    )?;
+    // give live consumers the chance to consume the end of the run (bounded by the grace period)
+    let drain_deadline = Instant::now() + grace;
+    while gate.live(Instant::now()) > 0 && Instant::now() < drain_deadline {
+        pump(&mut gate, Duration::from_millis(50)).context("draining")?;
+    }
+    println!(
+        "{{\"role\":\"truth\",\"samples\":{},\"simulated_s\":{},\"wall_s\":{wall:.3}}}",
+        last + 1,
+        scenario.duration_ns as f64 * 1e-9
+    );
+    Ok(())
+}

@@ -1,0 +1,186 @@
+//! The truth process with real consumers (`smsnav ipc-probe tap`), over real shared memory.
+
+mod common;
+
+use common::{TestRun, bin, json_u64, scenario_with_duration};
+use std::time::{Duration, Instant};
+
+const LIMIT: Duration = Duration::from_secs(120);
+
+fn tap_summary(p: &common::Proc) -> String {
+    let out = p.stdout();
+    out.lines()
+        .find(|l| l.contains("\"role\":\"tap\""))
+        .unwrap_or_else(|| panic!("no tap summary; stdout {out}; stderr {}", p.stderr()))
+        .to_string()
+}
+
+/// Setup: a 5 s scenario, truth and one tap. Expected: truth publishes all 501 samples
+/// (0…5 s every 10 ms) of state and commands, each exactly once, in order, at t = seq × 10 ms,
+/// valid, the base 12–20 m away; both stop by themselves with exit code 0.
+/// Invariant: nothing of the run is left in /dev/shm or the root path.
+#[test]
+fn truth_publishes_every_sample_at_the_declared_rate_and_stops_cleanly() {
+    let run = TestRun::new("truth-rate");
+    let scn = scenario_with_duration("truth-rate", 5.0);
+    let cfg = scn.to_str().unwrap();
+    let mut tap = run.spawn(
+        "tap",
+        &bin("smsnav"),
+        &["ipc-probe", "tap", "--config", cfg],
+    );
+    let mut truth = run.spawn(
+        "truth",
+        &bin("smsnav-truth"),
+        &["--config", cfg, "--consumers", "1"],
+    );
+    assert!(truth.wait(LIMIT).success(), "truth: {}", truth.stderr());
+    assert!(tap.wait(LIMIT).success(), "tap: {}", tap.stderr());
+    let line = tap_summary(&tap);
+    assert_eq!(json_u64(&line, "truth"), Some(501), "{line}");
+    assert_eq!(json_u64(&line, "commands"), Some(501), "{line}");
+    assert_eq!(json_u64(&line, "errors"), Some(0), "{line}");
+    run.assert_clean();
+}
+
+/// Setup: a 20 s scenario (2001 samples, four times a subscriber's buffer) and a tap that takes
+/// 3 ms per sample, three times slower than truth.
+/// Expected: flow control holds truth back; the tap receives every sample (none overwritten).
+#[test]
+fn a_slow_consumer_loses_no_sample() {
+    let run = TestRun::new("truth-slow");
+    let scn = scenario_with_duration("truth-slow", 20.0);
+    let cfg = scn.to_str().unwrap();
+    let mut tap = run.spawn(
+        "tap",
+        &bin("smsnav"),
+        &["ipc-probe", "tap", "--config", cfg, "--delay-ms", "3"],
+    );
+    let mut truth = run.spawn(
+        "truth",
+        &bin("smsnav-truth"),
+        &["--config", cfg, "--consumers", "1"],
+    );
+    assert!(truth.wait(LIMIT).success(), "truth: {}", truth.stderr());
+    assert!(
+        tap.wait(LIMIT).success(),
+        "tap: {}\n{}",
+        tap.stderr(),
+        tap.stdout()
+    );
+    let line = tap_summary(&tap);
+    assert_eq!(json_u64(&line, "truth"), Some(2001), "{line}");
+    assert_eq!(json_u64(&line, "errors"), Some(0), "{line}");
+    run.assert_clean();
+}
+
+/// Setup: truth with a 1 s grace period and one tap. Fault: the tap is frozen (SIGSTOP) while
+/// the run is under way. Expected recovery: truth waits at most the grace period for it, then
+/// drops it from flow control and finishes the run by itself (exit 0).
+/// Invariant: a hung consumer never blocks truth forever; the domain is clean afterwards.
+#[test]
+fn a_hung_consumer_does_not_block_truth_forever() {
+    let run = TestRun::new("truth-hung");
+    let scn = scenario_with_duration("truth-hung", 20.0);
+    let cfg = scn.to_str().unwrap();
+    let mut tap = run.spawn(
+        "tap",
+        &bin("smsnav"),
+        &["ipc-probe", "tap", "--config", cfg, "--delay-ms", "3"],
+    );
+    let mut truth = run.spawn(
+        "truth",
+        &bin("smsnav-truth"),
+        &["--config", cfg, "--consumers", "1", "--grace-s", "1"],
+    );
+    // let the run get going, then freeze the consumer
+    std::thread::sleep(Duration::from_millis(500));
+    tap.signal("STOP");
+    let t0 = Instant::now();
+    let status = truth.wait(Duration::from_secs(60));
+    let waited = t0.elapsed();
+    tap.signal("CONT");
+    tap.signal("KILL");
+    let _ = tap.wait(Duration::from_secs(20));
+    assert!(status.success(), "truth: {}", truth.stderr());
+    eprintln!(
+        "truth finished {:.2} s after its consumer froze",
+        waited.as_secs_f64()
+    );
+    run.assert_clean();
+}
+
+#[test]
+fn truth_exits_2_on_a_bad_scenario_naming_the_field() {
+    let dir = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("truth-bad");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("configs/default.toml"),
+    )
+    .unwrap()
+    .replace("truth_rate_hz = 100.0", "truth_rate_hz = -100.0")
+    .replace(
+        "urdf = \"robots/chaser.urdf\"",
+        "urdf = \"../../../../configs/robots/chaser.urdf\"",
+    );
+    let path = dir.join("bad.toml");
+    std::fs::write(&path, text).unwrap();
+    let out = std::process::Command::new(bin("smsnav-truth"))
+        .arg("--config")
+        .arg(&path)
+        .args(["--run-id", "t-bad-truth"])
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("run.truth_rate_hz = -100.0"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// Setup: a 2 s scenario paced at 20× real time. Expected: every sample arrives, and the run
+/// takes at least 2 s / 20 of wall time (pacing never runs ahead of the clock; a lower bound,
+/// so the check cannot be flaky).
+#[test]
+fn paced_mode_publishes_every_sample_no_faster_than_the_real_time_factor() {
+    let run = TestRun::new("truth-paced");
+    let scn = scenario_with_duration("truth-paced", 2.0);
+    let cfg = scn.to_str().unwrap();
+    let mut tap = run.spawn(
+        "tap",
+        &bin("smsnav"),
+        &["ipc-probe", "tap", "--config", cfg],
+    );
+    let mut truth = run.spawn(
+        "truth",
+        &bin("smsnav-truth"),
+        &[
+            "--config",
+            cfg,
+            "--consumers",
+            "1",
+            "--real-time-factor",
+            "20",
+        ],
+    );
+    assert!(truth.wait(LIMIT).success(), "truth: {}", truth.stderr());
+    assert!(tap.wait(LIMIT).success(), "tap: {}", tap.stderr());
+    assert_eq!(json_u64(&tap_summary(&tap), "truth"), Some(201));
+    let out = truth.stdout();
+    let wall: f64 = out
+        .split("\"wall_s\":")
+        .nth(1)
+        .and_then(|s| s.trim_end_matches(['}', '\n']).parse().ok())
+        .unwrap_or_else(|| panic!("{out}"));
+    assert!(
+        wall >= 0.099,
+        "paced run took {wall} s of wall time, less than 2 s / 20"
+    );
+    run.assert_clean();
+}
