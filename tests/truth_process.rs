@@ -176,11 +176,82 @@ fn paced_mode_publishes_every_sample_no_faster_than_the_real_time_factor() {
     let wall: f64 = out
         .split("\"wall_s\":")
         .nth(1)
-        .and_then(|s| s.trim_end_matches(['}', '\n']).parse().ok())
+        .and_then(|s| s.split([',', '}']).next())
+        .and_then(|s| s.parse().ok())
         .unwrap_or_else(|| panic!("{out}"));
     assert!(
         wall >= 0.099,
         "paced run took {wall} s of wall time, less than 2 s / 20"
     );
+    run.assert_clean();
+}
+
+/// Setup: truth (grace 3 s) and a tap three times slower than truth, 20 s scenario.
+/// Fault: the tap is SIGKILLed mid-run and a new one is started at once (`--resume`, as the
+/// supervisor would restart it). Expected recovery: truth holds within its window and the grace
+/// period, the new tap catches up from the services' history, and the run completes.
+/// Invariant: nothing is lost: the new tap's first sample is no later than the sample after the
+/// last progress the killed one reported, and from there it receives every sample to the end.
+#[test]
+fn a_consumer_restarted_within_the_grace_period_loses_nothing() {
+    let run = TestRun::new("truth-restart");
+    let scn = scenario_with_duration("truth-restart", 20.0);
+    let cfg = scn.to_str().unwrap();
+    let smsnav = bin("smsnav");
+    let mut tap1 = run.spawn(
+        "tap1",
+        &smsnav,
+        &["ipc-probe", "tap", "--config", cfg, "--delay-ms", "3"],
+    );
+    let mut truth = run.spawn(
+        "truth",
+        &bin("smsnav-truth"),
+        &["--config", cfg, "--consumers", "1", "--grace-s", "3"],
+    );
+    // wait (bounded) until the first tap has reported some progress, then kill it
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !tap1.stdout().contains("progress 999") {
+        assert!(
+            Instant::now() < deadline,
+            "tap1 made no progress: {}",
+            tap1.stderr()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    tap1.signal("KILL");
+    let _ = tap1.wait(Duration::from_secs(20));
+    let last_reported: u64 = tap1
+        .stdout()
+        .lines()
+        .filter_map(|l| {
+            l.strip_prefix("progress ")
+                .and_then(|s| s.trim().parse().ok())
+        })
+        .max()
+        .expect("progress lines");
+    let mut tap2 = run.spawn(
+        "tap2",
+        &smsnav,
+        &["ipc-probe", "tap", "--config", cfg, "--resume"],
+    );
+    assert!(truth.wait(LIMIT).success(), "truth: {}", truth.stderr());
+    assert!(
+        tap2.wait(LIMIT).success(),
+        "tap2: {}\n{}",
+        tap2.stderr(),
+        tap2.stdout()
+    );
+    let line = tap_summary(&tap2);
+    let first = json_u64(&line, "first_seq").unwrap();
+    eprintln!(
+        "killed tap reported up to sample {last_reported}; its replacement started at {first}: {line}"
+    );
+    assert!(
+        first <= last_reported + 1,
+        "samples {}..{first} were lost",
+        last_reported + 1
+    );
+    assert_eq!(json_u64(&line, "errors"), Some(0), "{line}");
+    assert_eq!(json_u64(&line, "truth"), Some(2001 - first), "{line}");
     run.assert_clean();
 }

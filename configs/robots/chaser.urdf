@@ -1,7 +1,8 @@
 <?xml version="1.0"?>
 <!-- smsnav chaser: a 1500 kg servicing spacecraft base with a 7-DOF arm (≈3.25 m reach from the
      shoulder). Arm links are uniform cylinders along their local z; inertias are the closed-form
-     cylinder values (Izz = m r²/2, Ixx = Iyy = m (3r² + L²)/12) about each link CoM.
+     cylinder values (Izz = m r²/2, Ixx = Iyy = m (3r² + L²)/12) about each link CoM; the tool
+     (4 kg) and the EE camera (0.5 kg) hang on the flange through fixed joints.
      Base frame: x towards the target-facing side (arm shoulder and base camera), z "up".
      Camera links follow the optical convention: z along the boresight, x right, y down. -->
 <robot name="smsnav_chaser">
@@ -125,14 +126,28 @@
     <child link="tool0"/>
     <origin xyz="0 0 0.25" rpy="0 0 0"/>
   </joint>
-  <link name="tool0"/>
+  <link name="tool0">
+    <!-- tool / gripper: 4 kg, CoM 8 cm beyond the tool frame origin along the tool axis -->
+    <inertial>
+      <origin xyz="0 0 -0.07" rpy="0 0 0"/>
+      <mass value="4.0"/>
+      <inertia ixx="0.012" ixy="0" ixz="0" iyy="0.012" iyz="0" izz="0.008"/>
+    </inertial>
+  </link>
   <!-- EE camera: on the flange, offset 8 cm, looking along the tool z axis -->
   <joint name="ee_camera_joint" type="fixed">
     <parent link="link7"/>
     <child link="ee_camera_optical"/>
     <origin xyz="0.08 0 0.12" rpy="0 0 0"/>
   </joint>
-  <link name="ee_camera_optical"/>
+  <link name="ee_camera_optical">
+    <!-- EE camera body: 0.5 kg -->
+    <inertial>
+      <origin xyz="0 0 -0.03" rpy="0 0 0"/>
+      <mass value="0.5"/>
+      <inertia ixx="0.0005" ixy="0" ixz="0" iyy="0.0005" iyz="0" izz="0.0003"/>
+    </inertial>
+  </link>
   <!-- base camera: on the target-facing face, boresight along base +x -->
   <joint name="base_camera_joint" type="fixed">
     <parent link="base"/>

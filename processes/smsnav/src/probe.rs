@@ -42,6 +42,10 @@ pub struct TapArgs {
     /// Give up after this long, s.
     #[arg(long, default_value_t = 120.0)]
     pub timeout_s: f64,
+    /// Join a run in progress (e.g. after a restart): the first sample received (from the
+    /// service history) starts the check instead of sample 0.
+    #[arg(long)]
+    pub resume: bool,
 }
 
 #[derive(Args)]
@@ -432,7 +436,9 @@ fn tap(a: &TapArgs) -> Result<(), ProcessError> {
         .attach_notification(commands_in.listener())
         .map_err(|e| anyhow!("attach: {e:?}"))?;
     let deadline = Instant::now() + timeout;
+    // `truth`/`commands` are the next expected sequence numbers; `first` the first one checked
     let (mut truth, mut commands, mut errors) = (0u64, 0u64, Vec::<String>::new());
+    let mut first: Option<u64> = None;
     let (mut truth_end, mut commands_end) = (false, false);
     let mut min_range = f64::INFINITY;
     reporter.report(HealthState::Ready, Progress::NONE)?;
@@ -453,6 +459,11 @@ fn tap(a: &TapArgs) -> Result<(), ProcessError> {
                 match r {
                     Received::Valid(s) => {
                         let h = s.payload().header;
+                        if first.is_none() {
+                            first = Some(if a.resume { h.seq } else { 0 });
+                            truth = first.unwrap_or(0);
+                            commands = truth;
+                        }
                         if h.seq != truth || h.t_sim_ns != truth * period {
                             errors.push(format!(
                                 "truth #{truth}: seq {} at {} ns",
@@ -487,6 +498,9 @@ fn tap(a: &TapArgs) -> Result<(), ProcessError> {
                 }
             }
             let done = truth.min(commands);
+            if any && done > 0 && done % 100 == 0 && truth == done {
+                println!("progress {}", done - 1);
+            }
             if any && done > 0 && done % 50 == 0 {
                 let p = Progress {
                     t_ns: (done - 1) * period,
@@ -523,15 +537,18 @@ fn tap(a: &TapArgs) -> Result<(), ProcessError> {
             ));
         }
     };
+    let first_seq = first.unwrap_or(0);
+    let (received_truth, received_commands) = (truth - first_seq, commands - first_seq);
+    let expected = expected - first_seq;
     println!(
-        "{{\"role\":\"tap\",\"truth\":{truth},\"commands\":{commands},\"expected\":{expected},\"errors\":{},\"min_range_m\":{min_range:.3}}}",
+        "{{\"role\":\"tap\",\"first_seq\":{first_seq},\"truth\":{received_truth},\"commands\":{received_commands},\"expected\":{expected},\"errors\":{},\"min_range_m\":{min_range:.3}}}",
         errors.len()
     );
     for e in errors.iter().take(20) {
         eprintln!("mismatch: {e}");
     }
     outcome?;
-    if !errors.is_empty() || truth != expected || commands != expected {
+    if !errors.is_empty() || received_truth != expected || received_commands != expected {
         return Err(anyhow!(
             "tap: {} error(s), {truth}/{expected} truth samples, {commands}/{expected} commands",
             errors.len()

@@ -80,6 +80,27 @@ fn run(args: &Args) -> Result<(), ProcessError> {
     }
     let mut plant = Plant::new(&scenario, Options::default())
         .map_err(|e| anyhow!("building the plant: {e}"))?;
+    // the truth robot's seeded calibration errors, reported (log and summary)
+    let cal = plant.calibration();
+    let zero_deg: Vec<String> = cal
+        .zero_offsets_rad
+        .iter()
+        .map(|z| format!("{:.4}", z.to_degrees()))
+        .collect();
+    let origin_mm: Vec<String> = cal
+        .origin_offsets_m
+        .iter()
+        .map(|o| format!("[{:.2},{:.2},{:.2}]", o.x * 1e3, o.y * 1e3, o.z * 1e3))
+        .collect();
+    tracing::info!(
+        seed = scenario.file.run.seed,
+        "truth robot calibration errors: joint zero offsets {zero_deg:?} deg, joint origin offsets {origin_mm:?} mm"
+    );
+    let calibration_json = format!(
+        "{{\"zero_offsets_deg\":[{}],\"origin_offsets_mm\":[{}]}}",
+        zero_deg.join(","),
+        origin_mm.join(",")
+    );
     let ctx = Context::start("truth", &args.common)?;
     let truth_out = Producer::<TruthTopic>::create(&ctx.node)?;
     let commands_out = Producer::<CommandsTopic>::create(&ctx.node)?;
@@ -149,6 +170,9 @@ fn run(args: &Args) -> Result<(), ProcessError> {
         }
         // flow control: never more than the window ahead of the slowest live consumer
         while let smsnav_runtime::flow::Verdict::Wait { .. } = gate.verdict(seq, Instant::now()) {
+            // a consumer that (re)joined while truth waits needs the history delivered now
+            truth_out.update_connections()?;
+            commands_out.update_connections()?;
             pump(&mut gate, Duration::from_millis(50))?;
         }
         if rtf > 0.0 {
@@ -198,7 +222,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
         pump(&mut gate, Duration::from_millis(50)).context("draining")?;
     }
     println!(
-        "{{\"role\":\"truth\",\"samples\":{},\"simulated_s\":{},\"wall_s\":{wall:.3}}}",
+        "{{\"role\":\"truth\",\"samples\":{},\"simulated_s\":{},\"wall_s\":{wall:.3},\"calibration\":{calibration_json}}}",
         last + 1,
         scenario.duration_ns as f64 * 1e-9
     );

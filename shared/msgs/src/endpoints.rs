@@ -102,6 +102,21 @@ impl<T: FixedTopic> Producer<T> {
         })
     }
 
+    /// Connects subscribers that joined since the last send and delivers the service history to
+    /// them (iceoryx2 does this only on send). A producer that pauses, e.g. for flow control,
+    /// must call this while it waits, or a late or restarted consumer gets nothing and the
+    /// producer waits for it forever.
+    pub fn update_connections(&self) -> Result<(), MsgsError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.publisher
+            .update_connections()
+            .map_err(transport(format!("update connections on {}", T::SPEC.name)))?;
+        self.notifier
+            .notify()
+            .map_err(transport(format!("notify on {}", T::SPEC.event_name())))?;
+        Ok(())
+    }
+
     /// Writes `value` into a loaned shared-memory sample, sends it and notifies.
     /// Returns the number of subscribers it reached.
     pub fn send(&self, value: &T::Payload) -> Result<usize, MsgsError> {

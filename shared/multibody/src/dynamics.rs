@@ -112,6 +112,22 @@ impl Workspace {
     /// Forward kinematics and twists: poses of all bodies, `^iX_parent`, body twists and
     /// velocity-product accelerations. Every other call runs this first.
     pub fn kinematics(&mut self, model: &Model, st: &State) -> Result<(), DynamicsError> {
+        self.kinematics_impl(model, st, true)
+    }
+
+    /// [`Workspace::kinematics`] without the world poses: enough for
+    /// [`Workspace::aba_after_kinematics`] and body twists, not for anything that reads poses
+    /// (Jacobians, momentum, gravity wrenches), which then see stale poses.
+    pub fn kinematics_local(&mut self, model: &Model, st: &State) -> Result<(), DynamicsError> {
+        self.kinematics_impl(model, st, false)
+    }
+
+    fn kinematics_impl(
+        &mut self,
+        model: &Model,
+        st: &State,
+        world: bool,
+    ) -> Result<(), DynamicsError> {
         let n = model.n_joints();
         check("q", st.q.len(), n)?;
         check("qd", st.qd.len(), n)?;
@@ -144,8 +160,10 @@ impl Workspace {
                 ),
             };
             self.x_up[i] = Transform::from_placement(&joint_from_body).compose(&b.x_tree);
-            self.world_from_body[i] =
-                self.world_from_body[p] * b.parent_from_joint * joint_from_body;
+            if world {
+                self.world_from_body[i] =
+                    self.world_from_body[p] * b.parent_from_joint * joint_from_body;
+            }
             let vj = self.s[i] * st.qd[i - 1];
             self.v[i] = self.x_up[i].apply_motion(&self.v[p]) + vj;
             self.c[i] = cross_motion(&self.v[i], &vj);

@@ -166,7 +166,7 @@ fn chaser_urdf_loads_as_documented() {
     assert_eq!(m.nv(), 13);
     assert_relative_eq!(
         m.total_mass(),
-        1500.0 + 40.0 + 25.0 + 25.0 + 20.0 + 20.0 + 10.0 + 5.0,
+        1500.0 + 40.0 + 25.0 + 25.0 + 20.0 + 20.0 + 10.0 + 5.0 + 4.0 + 0.5,
         epsilon = 1e-9
     );
     for f in [

@@ -12,10 +12,11 @@
 
 use crate::minjerk::MinJerk;
 use nalgebra::{
-    DMatrix, DVector, Isometry3, Matrix3, Matrix6xX, Rotation3, UnitQuaternion, Vector1, Vector3,
+    DVector, Isometry3, Matrix3, Matrix6, Matrix6xX, Rotation3, UnitQuaternion, Vector1, Vector3,
     Vector6,
 };
 use smsnav_multibody::{BaseKind, Model, State, Workspace};
+use std::cell::RefCell;
 
 /// Errors of guidance.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -65,6 +66,36 @@ pub struct Reference {
     pub qdd: Vec<f64>,
 }
 
+/// The arm's redundancy at one posture.
+struct Redundancy {
+    j: Matrix6xX<f64>,
+    chol: Option<nalgebra::Cholesky<f64, nalgebra::U6>>,
+    self_motion: DVector<f64>,
+}
+
+impl Redundancy {
+    /// `J⁺J x`: the part of a joint motion that moves the tool.
+    fn task_part(&self, x: &[f64]) -> DVector<f64> {
+        match &self.chol {
+            Some(c) => jt_mul(
+                &self.j,
+                &c.solve(&(&self.j * DVector::from_column_slice(x))),
+            ),
+            None => DVector::from_column_slice(x),
+        }
+    }
+}
+
+/// `J Jᵀ` of a 6 × n Jacobian, without allocating.
+fn jjt(j: &Matrix6xX<f64>) -> Matrix6<f64> {
+    Matrix6::from_fn(|r, c| j.row(r).dot(&j.row(c)))
+}
+
+/// `Jᵀ y`.
+fn jt_mul(j: &Matrix6xX<f64>, y: &Vector6<f64>) -> DVector<f64> {
+    DVector::from_iterator(j.ncols(), j.column_iter().map(|c| c.dot(y)))
+}
+
 /// Attitude of a frame at `position` (LVLH) whose boresight (+z) points at the LVLH origin and
 /// whose image up (−y) is closest to `up`: `R_lvlh_from_cam`.
 pub fn pointing(position: &Vector3<f64>, up: &Vector3<f64>) -> Rotation3<f64> {
@@ -98,6 +129,7 @@ pub struct Guidance {
     q_rest: Vec<f64>,
     limits: Vec<(f64, f64)>,
     period_s: f64,
+    ws: RefCell<Workspace>,
 }
 
 const DIFF_H_S: f64 = 5e-3;
@@ -170,11 +202,12 @@ impl Guidance {
             ee_up: Vector3::from(t.ee.camera_up_lvlh),
             base_from_base_cam,
             tool_from_ee_cam: tool.1.inverse() * ee_cam.1,
-            arm,
             tool,
             q_rest,
             limits,
             period_s: scenario.truth_period_ns as f64 * 1e-9,
+            ws: RefCell::new(Workspace::new(&arm)),
+            arm,
         })
     }
 
@@ -254,7 +287,7 @@ impl Guidance {
         pull: bool,
     ) -> Result<Vec<f64>, GuidanceError> {
         let n = self.arm.n_joints();
-        let mut ws = Workspace::new(&self.arm);
+        let mut ws = self.ws.borrow_mut();
         let mut q = q0.to_vec();
         let qd = vec![0.0; n];
         let id = Isometry3::identity();
@@ -284,7 +317,6 @@ impl Guidance {
                 &self.tool.1.translation.vector,
                 &mut j,
             );
-            let jt = j.transpose();
             let lambda2 = if residual > 1e-3 {
                 1e-4
             } else if residual > 1e-6 {
@@ -292,9 +324,10 @@ impl Guidance {
             } else {
                 0.0
             };
-            let jjt = &j * &jt + DMatrix::identity(6, 6) * lambda2;
+            // fixed-size 6×6 algebra: J Jᵀ from row products, Jᵀ y from column products
+            let jjt = jjt(&j) + Matrix6::identity() * lambda2;
             let chol = jjt.cholesky().expect("J Jᵀ + λ²I is positive definite");
-            let dq_task = &jt * chol.solve(&DVector::from_column_slice(e.as_slice()));
+            let dq_task = jt_mul(&j, &chol.solve(&e));
             // null-space pull towards the rest posture (I − J⁺J) k (q_rest − q), only while far
             // from the solution: the rest posture is not reachable in general, and a pull that
             // never vanishes leaves a second-order task error behind every step
@@ -303,7 +336,7 @@ impl Guidance {
                     n,
                     self.q_rest.iter().zip(&q).map(|(r, x)| 0.2 * (r - x)),
                 );
-                let jp = &jt * chol.solve(&(&j * &pull));
+                let jp = jt_mul(&j, &chol.solve(&(&j * &pull)));
                 dq_task + (pull - jp)
             } else {
                 dq_task
@@ -321,24 +354,24 @@ impl Guidance {
         Err(GuidanceError::IkFailed { t_s, residual })
     }
 
-    /// The full reference at `t_s`, continuing the IK from `q_guess` (the solution one truth
-    /// period earlier).
-    pub fn reference(&self, t_s: f64, q_guess: &[f64]) -> Result<Reference, GuidanceError> {
-        self.reference_with(t_s, q_guess, false)
+    /// The full reference at `t_s`, continuing `prev`, the reference one truth period earlier.
+    pub fn reference(&self, t_s: f64, prev: &Reference) -> Result<Reference, GuidanceError> {
+        self.reference_with(t_s, Some(prev), false)
     }
 
     /// The reference at the start of the run: the IK starts from the rest posture and its
     /// redundancy is pulled towards it.
     pub fn initial_reference(&self) -> Result<Reference, GuidanceError> {
-        self.reference_with(0.0, &self.q_rest, true)
+        self.reference_with(0.0, None, true)
     }
 
-    /// Redundancy resolution at the velocity level: the self-motion `k (I − J⁺J)(q_mid − q)`,
-    /// rad/s, that drifts the arm towards mid-range without moving the tool (minimum-norm IK
-    /// continuation alone lets a joint run into its limit over a long run).
-    fn null_space_velocity(&self, q: &[f64]) -> DVector<f64> {
+    /// Redundancy resolution at the velocity level at `q`: the self-motion
+    /// `k (I − J⁺J)(q_mid − q)`, rad/s, that drifts the arm towards mid-range without moving the
+    /// tool (minimum-norm IK continuation alone lets a joint run into its limit over a long
+    /// run), and the projector `J⁺J` onto task motions (to predict IK starts).
+    fn redundancy(&self, q: &[f64]) -> Redundancy {
         let n = self.arm.n_joints();
-        let mut ws = Workspace::new(&self.arm);
+        let mut ws = self.ws.borrow_mut();
         let (id, zero, qd) = (Isometry3::identity(), Vector6::zeros(), vec![0.0; n]);
         let st = State {
             base_pose: &id,
@@ -365,37 +398,47 @@ impl Guidance {
                 }
             }),
         );
-        let jt = j.transpose();
-        match (&j * &jt).cholesky() {
-            Some(chol) => &centre - &jt * chol.solve(&(&j * &centre)),
+        let chol = jjt(&j).cholesky();
+        let self_motion = match &chol {
+            Some(c) => &centre - jt_mul(&j, &c.solve(&(&j * &centre))),
             None => DVector::zeros(n), // at a singularity: no self-motion this period
+        };
+        Redundancy {
+            j,
+            chol,
+            self_motion,
         }
     }
 
     fn reference_with(
         &self,
         t_s: f64,
-        q_guess: &[f64],
+        prev: Option<&Reference>,
         pull: bool,
     ) -> Result<Reference, GuidanceError> {
         let h = DIFF_H_S;
-        let start: Vec<f64> = if pull {
-            q_guess.to_vec()
-        } else {
-            let v = self.null_space_velocity(q_guess);
-            q_guess
-                .iter()
-                .zip(v.iter())
-                .map(|(q, v)| q + v * self.period_s)
-                .collect()
+        // Starts: the previous solution moved by the self-motion, plus the task part of the
+        // previous rate as a predictor. Minimum-norm IK steps have no self-motion component, so
+        // the predictor only saves iterations; the self-motion is exactly the one injected.
+        let start: Vec<f64> = match prev {
+            None => self.q_rest.clone(),
+            Some(p) => {
+                let r = self.redundancy(&p.q);
+                let step = r.self_motion.clone() + r.task_part(&p.qd);
+                p.q.iter()
+                    .zip(step.iter())
+                    .map(|(q, v)| q + v * self.period_s)
+                    .collect()
+            }
         };
         let q0 = self.ik(&self.base_from_tool(t_s), &start, t_s, pull)?;
         // the neighbours continue q0 with the same self-motion, so q̇ and q̈ include it
-        let v0 = self.null_space_velocity(&q0);
+        let r0 = self.redundancy(&q0);
+        let qd_task = prev.map_or_else(|| DVector::zeros(q0.len()), |p| r0.task_part(&p.qd));
         let shifted = |sign: f64| -> Vec<f64> {
             q0.iter()
-                .zip(v0.iter())
-                .map(|(q, v)| q + sign * h * v)
+                .zip(r0.self_motion.iter().zip(qd_task.iter()))
+                .map(|(q, (v, t))| q + sign * h * (v + t))
                 .collect()
         };
         let qp = self.ik(&self.base_from_tool(t_s + h), &shifted(1.0), t_s, false)?;

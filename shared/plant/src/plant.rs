@@ -467,7 +467,7 @@ impl Plant {
         let l = &self.layout;
         let n = l.n;
         let t_s = self.t_ns as f64 * 1e-9;
-        let reference = self.guidance.reference(t_s, &self.commands.reference.q)?;
+        let reference = self.guidance.reference(t_s, &self.commands.reference)?;
         let (r_t, v_t) = Plant::target_state(&self.x, l);
         let frame = self.frame_at(&r_t, &v_t);
         let c = frame.inertial_from_lvlh;
@@ -679,17 +679,19 @@ impl Plant {
 
     /// Advances by one integration step (commands are updated at control-period boundaries).
     ///
-    /// The orbital gravity wrenches are evaluated once, at the step's start, and held over the
-    /// four RK4 stages: over 1 ms a link's differential-gravity force (≈ 6e-4 N for 25 kg at
-    /// 20 m) changes by ≈ 1e-8 N, far below anything observable, and the wrenches cost a quarter
-    /// of a derivative evaluation.
+    /// The orbital gravity wrenches are evaluated once per truth sample (at the control update)
+    /// and held over its integration steps: over 10 ms a link's differential-gravity force
+    /// (≈ 6e-4 N for 25 kg at 20 m) changes by ≈ 1e-7 N from the orbit and < 3e-8 N from the
+    /// link's own motion, far below anything observable, for a cost of a full kinematics pass.
     pub fn step(&mut self) -> Result<(), PlantError> {
         let dt = self.step_ns as f64 * 1e-9;
         let t0 = (self.t_ns - self.commands.t_ns) as f64 * 1e-9;
         let x0 = std::mem::replace(&mut self.scratch.x0, DVector::zeros(0));
         let mut x0 = x0;
         x0.copy_from(&self.x);
-        self.update_gravity(&x0)?;
+        if self.t_ns == self.commands.t_ns {
+            self.update_gravity(&x0)?;
+        }
         let mut k = std::mem::take(&mut self.scratch.k);
         let mut tmp = std::mem::replace(&mut self.scratch.tmp, DVector::zeros(0));
         self.derivative(&x0, t0, &mut k[0])?;
