@@ -367,11 +367,6 @@ impl Workspace {
         base_acc_out: &mut Motion,
         qdd_out: &mut [f64],
     ) -> Result<(), DynamicsError> {
-        check("tau", tau.len(), model.nv())?;
-        check("qdd_out", qdd_out.len(), model.n_joints())?;
-        if !fext.is_empty() {
-            check("fext", fext.len(), model.bodies.len())?;
-        }
         self.kinematics(model, st)?;
         self.aba_after_kinematics(model, tau, fext, base_acc_out, qdd_out)
     }
