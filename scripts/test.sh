@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # smsnav test entry point (the README's test command; .ci/run calls it).
 # Installs what it needs, then: format check, clippy (-D warnings), release build of every
-# binary, the Pinocchio oracle (Python, own virtual environment), and every Rust test (unit,
+# binary, the Pinocchio and OpenCV oracles (Python, own virtual environment), and every Rust test (unit,
 # property, multi-process) with cargo-nextest, release profile.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -29,8 +29,9 @@ step "clippy"
 cargo clippy --release --workspace --all-targets --locked -- -D warnings
 step "build"
 cargo build --release --workspace --bins --locked
-step "oracle: multibody vs Pinocchio 4.1 (creates its own virtual environment)"
+step "oracles: multibody vs Pinocchio 4.1, camera vs OpenCV (their own virtual environment)"
 python3 tests/oracle/pinocchio_oracle.py --smsnav "$CARGO_TARGET_DIR/release/smsnav"
+python3 tests/oracle/opencv_oracle.py --smsnav "$CARGO_TARGET_DIR/release/smsnav"
 step "tests"
 SMSNAV_BIN_DIR="$CARGO_TARGET_DIR/release" \
   cargo nextest run --release --workspace --locked --no-fail-fast

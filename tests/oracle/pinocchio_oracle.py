@@ -13,32 +13,14 @@ environment (SMSNAV_ORACLE_VENV, default $CARGO_TARGET_DIR/oracle-venv) on first
 
 import argparse
 import json
-import os
 import subprocess
 import sys
-import venv
 from pathlib import Path
 
-HERE = Path(__file__).resolve().parent
-REPO = HERE.parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from oracle_env import REPO, ensure_venv  # noqa: E402
+
 TOL = 1e-9
-
-
-def ensure_venv() -> None:
-    """Re-executes this script inside the oracle virtual environment, creating it if needed."""
-    target = os.environ.get("CARGO_TARGET_DIR", str(REPO / "target"))
-    env_dir = Path(os.environ.get("SMSNAV_ORACLE_VENV", Path(target) / "oracle-venv"))
-    python = env_dir / "bin" / "python"
-    if Path(sys.prefix).resolve() == env_dir.resolve():
-        return
-    stamp = env_dir / ".requirements"
-    wanted = (HERE / "requirements.txt").read_text()
-    if not python.exists() or not stamp.exists() or stamp.read_text() != wanted:
-        print(f"oracle: creating virtual environment {env_dir}", flush=True)
-        venv.EnvBuilder(with_pip=True, clear=True).create(env_dir)
-        subprocess.check_call([str(python), "-m", "pip", "install", "-q", "-r", str(HERE / "requirements.txt")])
-        stamp.write_text(wanted)
-    os.execv(str(python), [str(python), __file__, *sys.argv[1:]])
 
 
 def robots():
@@ -183,7 +165,7 @@ def check_robot(smsnav: str, name: str, urdf: Path, frames, n_states: int, rng) 
 
 
 def main() -> int:
-    ensure_venv()
+    ensure_venv(__file__)
     import numpy as np
 
     ap = argparse.ArgumentParser(description=__doc__)

@@ -8,6 +8,7 @@
 //!
 //! Exit codes: 0 ok, 1 runtime failure, 2 bad input or configuration.
 
+mod camera_tool;
 mod dynamics_tool;
 mod probe;
 
@@ -47,6 +48,9 @@ enum Command {
     /// Multibody dynamics of a URDF robot for a list of states (JSON in, JSON out): forward and
     /// inverse dynamics, inertia matrix, bias forces, frame Jacobians. See --help for conventions.
     Dynamics(dynamics_tool::DynamicsArgs),
+    /// Project points with the camera model (JSON in, JSON out): pixels and ∂(u, v)/∂p_cam, in
+    /// OpenCV's projectPoints conventions. See --help.
+    CameraProject(camera_tool::CameraArgs),
     /// Remove a run's shared-memory files and service directory (refused while it has live processes).
     IpcClean {
         #[command(flatten)]
@@ -69,6 +73,7 @@ fn run(command: Command) -> Result<(), ProcessError> {
         }
         Command::IpcProbe(cmd) => probe::run(cmd),
         Command::Dynamics(args) => dynamics_tool::run(&args),
+        Command::CameraProject(args) => camera_tool::run(&args),
         Command::IpcClean { common } => {
             init_logging(&common.log_level)?;
             let run_id = smsnav_msgs::RunId::new(&common.run_id)?;
