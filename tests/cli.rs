@@ -135,3 +135,34 @@ fn dynamics_tool_answers_json_and_names_bad_fields() {
     assert_eq!(frame.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&frame.stderr).contains("unknown frame \"nope\""));
 }
+
+/// `smsnav visibility` on a short run: one CSV row per camera frame, and for each camera every
+/// marker is either visible or rejected for a stated reason (the counts add up to 8).
+#[test]
+fn visibility_tool_accounts_for_every_marker() {
+    let scn = common::scenario_with_duration("cli-visibility", 5.0);
+    let out = Command::new(bin("smsnav"))
+        .arg("visibility")
+        .arg(&scn)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header[..3], ["t_s", "base_visible", "ee_visible"]);
+    let rows: Vec<Vec<usize>> = lines
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 6, "frames at 0..=5 s");
+    for r in &rows {
+        let reasons = (header.len() - 3) / 2;
+        let base: usize = r[1] + r[3..3 + reasons].iter().sum::<usize>();
+        let ee: usize = r[2] + r[3 + reasons..].iter().sum::<usize>();
+        assert_eq!((base, ee), (8, 8), "row {r:?}");
+    }
+}

@@ -11,6 +11,7 @@
 mod camera_tool;
 mod dynamics_tool;
 mod probe;
+mod visibility_tool;
 
 use clap::{Parser, Subcommand};
 use smsnav_runtime::{CommonArgs, ProcessError, exit_code, init_logging};
@@ -51,6 +52,9 @@ enum Command {
     /// Project points with the camera model (JSON in, JSON out): pixels and ∂(u, v)/∂p_cam, in
     /// OpenCV's projectPoints conventions. See --help.
     CameraProject(camera_tool::CameraArgs),
+    /// Run a scenario's truth in-process and count, every camera frame, the markers each camera
+    /// sees and why the others are not seen (CSV on stdout; the paper's Fig. 5).
+    Visibility(visibility_tool::VisibilityArgs),
     /// Remove a run's shared-memory files and service directory (refused while it has live processes).
     IpcClean {
         #[command(flatten)]
@@ -74,6 +78,7 @@ fn run(command: Command) -> Result<(), ProcessError> {
         Command::IpcProbe(cmd) => probe::run(cmd),
         Command::Dynamics(args) => dynamics_tool::run(&args),
         Command::CameraProject(args) => camera_tool::run(&args),
+        Command::Visibility(args) => visibility_tool::run(&args),
         Command::IpcClean { common } => {
             init_logging(&common.log_level)?;
             let run_id = smsnav_msgs::RunId::new(&common.run_id)?;

@@ -151,6 +151,47 @@ fn segment_segment_distance(
     ((p1 + d1 * s) - (p2 + d2 * t)).norm()
 }
 
+/// The arm's links as capsules in the frame of `base_pose` (LVLH for the visibility check):
+/// each moving body spans from its frame origin to its first child's (leaf bodies: to twice
+/// their CoM offset), with `radius_m`. Computed with the nominal model and the link angles, so
+/// calibration errors (millimetres) are ignored.
+pub fn arm_capsules(
+    model: &smsnav_multibody::Model,
+    ws: &mut smsnav_multibody::Workspace,
+    base_pose: &Isometry3<f64>,
+    q: &[f64],
+    radius_m: f64,
+) -> Vec<Capsule> {
+    let zero = nalgebra::Vector6::zeros();
+    let qd = vec![0.0; q.len()];
+    let st = smsnav_multibody::State {
+        base_pose,
+        base_twist: &zero,
+        q,
+        qd: &qd,
+    };
+    if ws.kinematics(model, &st).is_err() {
+        return Vec::new();
+    }
+    (1..model.bodies.len())
+        .map(|i| {
+            let a = ws.world_from_body(i).translation.vector;
+            let b = match model.children(i).first() {
+                Some(c) => ws.world_from_body(*c).translation.vector,
+                None => {
+                    (ws.world_from_body(i) * Point3::from(model.bodies[i].inertia.com() * 2.0))
+                        .coords
+                }
+            };
+            Capsule {
+                a,
+                b,
+                radius: radius_m,
+            }
+        })
+        .collect()
+}
+
 /// The target box as the visibility check sees it (target body frame, origin at the centre).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TargetBox {

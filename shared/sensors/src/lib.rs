@@ -6,6 +6,6 @@ pub mod camera;
 pub mod encoders;
 pub mod noise;
 
-pub use camera::{Capsule, Intrinsics, Rejection, Scene, TargetBox, observe};
+pub use camera::{Capsule, Intrinsics, Rejection, Scene, TargetBox, arm_capsules, observe};
 pub use encoders::{Encoders, Reading};
 pub use noise::{CameraFault, CameraNoise, Detection, Frame};
