@@ -166,3 +166,42 @@ fn visibility_tool_accounts_for_every_marker() {
         assert_eq!((base, ee), (8, 8), "row {r:?}");
     }
 }
+
+/// The default scenario shows the paper's Fig. 5 pattern: few markers are visible in the early
+/// phase (first minute) compared with the middle of the run, and markers are visible in all but
+/// a few frames.
+#[test]
+fn default_scenario_visibility_has_the_papers_pattern() {
+    let out = Command::new(bin("smsnav"))
+        .args(["visibility", "configs/default.toml"])
+        .current_dir(repo())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let rows: Vec<Vec<usize>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 601);
+    let mean = |lo: usize, hi: usize| {
+        let sel: Vec<usize> = rows
+            .iter()
+            .filter(|r| r[0] >= lo && r[0] < hi)
+            .map(|r| r[1] + r[2])
+            .collect();
+        sel.iter().sum::<usize>() as f64 / sel.len() as f64
+    };
+    let (early, middle) = (mean(0, 60), mean(150, 450));
+    let empty = rows.iter().filter(|r| r[1] + r[2] == 0).count();
+    eprintln!(
+        "visible markers (both cameras): first minute {early:.2}, 150–450 s {middle:.2}; {empty} frames with none"
+    );
+    assert!(early < 0.7 * middle, "early {early} vs middle {middle}");
+    assert!(empty <= 5, "{empty} frames without any marker");
+}
