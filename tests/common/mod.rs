@@ -178,6 +178,11 @@ pub fn json_u64(line: &str, key: &str) -> Option<u64> {
 /// A copy of the default scenario with `duration_s` changed (and the robot beside it), under the
 /// target's temporary directory; returns its path.
 pub fn scenario_with_duration(tag: &str, duration_s: f64) -> PathBuf {
+    scenario_with(tag, duration_s, "")
+}
+
+/// Like [`scenario_with_duration`], with `extra` TOML appended (e.g. `[[faults]]`).
+pub fn scenario_with(tag: &str, duration_s: f64, extra: &str) -> PathBuf {
     let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
         .join("scenarios")
@@ -194,7 +199,7 @@ pub fn scenario_with_duration(tag: &str, duration_s: f64) -> PathBuf {
     let path = dir.join("scenario.toml");
     std::fs::write(
         &path,
-        text.replace(old, &format!("duration_s = {duration_s:.1} ")),
+        text.replace(old, &format!("duration_s = {duration_s:.1} ")) + extra,
     )
     .unwrap();
     path

@@ -26,10 +26,23 @@ pub enum ProbeCommand {
     Publish(PublishArgs),
     /// Receive and check what a publisher with the same count and salt sends.
     Subscribe(SubscribeArgs),
+    /// Consume the camera's feature frames and the encoders' joint readings of a run, check them
+    /// (valid, in order, at their rates, until the end of the run) and print a digest of every
+    /// value (same seed ⇒ same digest).
+    Sensors(SensorsArgs),
     /// Consume a running truth process's state and commands like a pipeline process would
     /// (reporting progress for flow control) and check them: every sample once, in order, at
     /// the scenario's period, valid; until the end of the run.
     Tap(TapArgs),
+}
+
+#[derive(Args)]
+pub struct SensorsArgs {
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Give up after this long, s.
+    #[arg(long, default_value_t = 120.0)]
+    pub timeout_s: f64,
 }
 
 #[derive(Args)]
@@ -164,6 +177,10 @@ pub fn run(cmd: ProbeCommand) -> Result<(), ProcessError> {
         ProbeCommand::Tap(a) => {
             init_logging(&a.common.log_level)?;
             tap(&a)
+        }
+        ProbeCommand::Sensors(a) => {
+            init_logging(&a.common.log_level)?;
+            sensors(&a)
         }
     }
 }
@@ -554,6 +571,137 @@ fn tap(a: &TapArgs) -> Result<(), ProcessError> {
             errors.len()
         )
         .into());
+    }
+    Ok(())
+}
+
+fn sensors(a: &SensorsArgs) -> Result<(), ProcessError> {
+    use smsnav_msgs::topics::JointsTopic;
+    let scenario = smsnav_runtime::load_scenario(&a.common)?;
+    let timeout = check_timeout(&Traffic {
+        count: 1,
+        salt: 0,
+        timeout_s: a.timeout_s,
+    })?;
+    let (enc_period, cam_period, truth_period) = (
+        scenario.encoder_period_ns,
+        scenario.camera_period_ns,
+        scenario.truth_period_ns,
+    );
+    let ctx = Context::start("probe-sensors", &a.common)?;
+    let joints_in = Consumer::<JointsTopic>::create(&ctx.node)?;
+    let frames_in = SliceConsumer::<FeaturesTopic>::create(&ctx.node)?;
+    let mut reporter = HealthReporter::create(&ctx.node, Source::Probe)?;
+    let waitset = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| anyhow!("create waitset: {e:?}"))?;
+    let _g1 = waitset
+        .attach_notification(joints_in.listener())
+        .map_err(|e| anyhow!("attach: {e:?}"))?;
+    let _g2 = waitset
+        .attach_notification(frames_in.listener())
+        .map_err(|e| anyhow!("attach: {e:?}"))?;
+    let deadline = Instant::now() + timeout;
+    // FNV-1a over every value received, one digest per stream (each stream is in order; their
+    // interleaving depends on timing), combined at the end
+    let fnv = |d: &mut u64, x: u64| {
+        for b in x.to_le_bytes() {
+            *d = (*d ^ b as u64).wrapping_mul(0x100000001b3);
+        }
+    };
+    let (mut joints_digest, mut frames_digest) = (0xcbf29ce484222325u64, 0xcbf29ce484222325u64);
+    let (mut joints, mut frames, mut features, mut nan) = (0u64, 0u64, 0u64, 0u64);
+    let (mut joints_end, mut frames_end) = (false, false);
+    let mut errors: Vec<String> = Vec::new();
+    reporter.report(HealthState::Ready, Progress::NONE)?;
+    let outcome = loop {
+        waitset
+            .wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, POLL)
+            .map_err(|e| anyhow!("wait: {e:?}"))?;
+        joints_in.drain_wakeups()?;
+        frames_in.drain_wakeups()?;
+        while let Some(r) = joints_in.try_recv()? {
+            match r {
+                Received::Valid(s) => {
+                    let j = s.payload();
+                    if j.header.seq != joints || j.header.t_sim_ns != joints * enc_period {
+                        errors.push(format!(
+                            "joints #{joints}: seq {} at {} ns",
+                            j.header.seq, j.header.t_sim_ns
+                        ));
+                    }
+                    for q in &j.q_link_rad[..j.n_joints as usize] {
+                        fnv(&mut joints_digest, q.to_bits());
+                    }
+                    joints_end |= j.header.flags & FLAG_END_OF_RUN != 0;
+                    joints += 1;
+                }
+                Received::Invalid(e) => errors.push(format!("invalid joint readings: {e}")),
+            }
+        }
+        while let Some(r) = frames_in.try_recv()? {
+            match r {
+                Received::Valid(s) => {
+                    let (h, items) = (s.user_header(), s.payload());
+                    let t = h.header.t_sim_ns;
+                    let last = h.header.flags & FLAG_END_OF_RUN != 0;
+                    if h.header.seq != frames || (!cam_period.iter().any(|p| t % p == 0) && !last) {
+                        errors.push(format!("frame #{frames}: seq {} at {t} ns", h.header.seq));
+                    }
+                    fnv(&mut frames_digest, t);
+                    fnv(&mut frames_digest, h.camera_mask as u64);
+                    for f in items {
+                        if f.check().is_err() {
+                            nan += 1;
+                        }
+                        fnv(
+                            &mut frames_digest,
+                            ((f.camera as u64) << 32) | f.marker_id as u64,
+                        );
+                        fnv(&mut frames_digest, f.u_px.to_bits());
+                        fnv(&mut frames_digest, f.v_px.to_bits());
+                    }
+                    features += items.len() as u64;
+                    frames_end |= last;
+                    frames += 1;
+                }
+                Received::Invalid(e) => errors.push(format!("invalid feature frame: {e}")),
+            }
+        }
+        // progress in truth samples: the joints are at the truth rate or slower
+        let done = (joints * enc_period / truth_period).checked_sub(1);
+        let p = Progress {
+            t_ns: done.unwrap_or(0) * truth_period,
+            seq: done,
+            received: joints_in.received() + frames_in.received(),
+            rejected: joints_in.rejected() + frames_in.rejected(),
+        };
+        if joints_end && frames_end {
+            reporter.report(HealthState::Finished, p)?;
+            break Ok(());
+        }
+        reporter.report(HealthState::Running, p)?;
+        if smsnav_runtime::shutdown_requested() {
+            break Err(anyhow!("interrupted by a termination signal"));
+        }
+        if Instant::now() > deadline {
+            break Err(anyhow!(
+                "timed out with {joints} joint readings and {frames} frames"
+            ));
+        }
+    };
+    let mut digest = joints_digest;
+    fnv(&mut digest, frames_digest);
+    println!(
+        "{{\"role\":\"sensors\",\"joints\":{joints},\"frames\":{frames},\"features\":{features},\"unusable_features\":{nan},\"errors\":{},\"digest\":\"{digest:016x}\"}}",
+        errors.len()
+    );
+    for e in errors.iter().take(20) {
+        eprintln!("mismatch: {e}");
+    }
+    outcome?;
+    if !errors.is_empty() {
+        return Err(anyhow!("sensor check: {} error(s)", errors.len()).into());
     }
     Ok(())
 }

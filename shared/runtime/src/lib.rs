@@ -3,9 +3,11 @@
 //! Processes stay thin shells: this crate holds no physics (DESIGN invariant 2).
 
 pub mod flow;
+pub mod follow;
 pub mod health;
 
 pub use flow::FlowGate;
+pub use follow::{Followed, follow_truth};
 pub use health::HealthReporter;
 
 use smsnav_config::{ConfigError, EXIT_BAD_CONFIG, Scenario};

@@ -5,7 +5,9 @@
 pub mod camera;
 pub mod encoders;
 pub mod noise;
+pub mod rig;
 
 pub use camera::{Capsule, Intrinsics, Rejection, Scene, TargetBox, arm_capsules, observe};
 pub use encoders::{Encoders, Reading};
 pub use noise::{CameraFault, CameraNoise, Detection, Frame};
+pub use rig::{CameraRig, Truth};

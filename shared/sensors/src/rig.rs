@@ -1,0 +1,106 @@
+//! The scenario's two cameras as one rig: what both see at a truth sample, with noise and
+//! faults — the whole camera model in one call (in-process runs and the camera process).
+
+use crate::camera::{Intrinsics, Scene, TargetBox, arm_capsules, observe};
+use crate::noise::{CameraNoise, Frame, camera_faults};
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use smsnav_multibody::{BaseKind, Model, ModelError, Workspace};
+
+/// What the rig needs from the truth at one sample (LVLH).
+#[derive(Debug, Clone, Copy)]
+pub struct Truth<'a> {
+    /// Camera poses `lvlh_from_cam`: base, EE.
+    pub cameras: &'a [Isometry3<f64>; 2],
+    /// Base pose `lvlh_from_base` (for the arm's occlusion).
+    pub base: &'a Isometry3<f64>,
+    /// Link angles, rad.
+    pub q_link: &'a [f64],
+    /// Target attitude `lvlh_from_target`.
+    pub target: &'a UnitQuaternion<f64>,
+    /// Unit vector towards the Sun.
+    pub sun_dir: &'a Vector3<f64>,
+    /// Target in the Earth's shadow.
+    pub in_shadow: bool,
+}
+
+/// Both cameras of a scenario.
+pub struct CameraRig {
+    intrinsics: [Intrinsics; 2],
+    margins_px: [f64; 2],
+    occlusion: [bool; 2],
+    noise: [CameraNoise; 2],
+    target_box: TargetBox,
+    markers: Vec<(u32, Vector3<f64>)>,
+    ids: Vec<u32>,
+    model: Model,
+    ws: Workspace,
+    link_radius_m: f64,
+}
+
+impl CameraRig {
+    /// The rig of `scenario` (arm links as capsules of `link_radius_m` for occlusion).
+    pub fn new(
+        scenario: &smsnav_config::Scenario,
+        link_radius_m: f64,
+    ) -> Result<CameraRig, ModelError> {
+        let f = &scenario.file;
+        let cams = [&f.sensors.cameras.base, &f.sensors.cameras.ee];
+        let model = Model::from_urdf_file(&scenario.urdf_path, BaseKind::Floating)?;
+        Ok(CameraRig {
+            intrinsics: cams.map(Intrinsics::from_config),
+            margins_px: cams.map(|c| c.image_margin_px),
+            occlusion: cams.map(|c| c.occlusion_by_arm),
+            noise: [0, 1].map(|i| CameraNoise {
+                seed: f.run.seed,
+                camera: i as u32,
+                sigma_px: cams[i].pixel_sigma_px,
+                faults: camera_faults(&f.faults, i),
+            }),
+            target_box: TargetBox {
+                half_size_m: Vector3::from(f.target.size_m) / 2.0,
+            },
+            markers: f
+                .target
+                .markers
+                .iter()
+                .map(|m| (m.id, Vector3::from(m.position_body_m)))
+                .collect(),
+            ids: f.target.markers.iter().map(|m| m.id).collect(),
+            ws: Workspace::new(&model),
+            model,
+            link_radius_m,
+        })
+    }
+
+    /// Both cameras' frames number `frame_index` at `t_ns`.
+    pub fn frames(&mut self, frame_index: u64, t_ns: u64, truth: &Truth) -> [Frame; 2] {
+        let capsules = arm_capsules(
+            &self.model,
+            &mut self.ws,
+            truth.base,
+            truth.q_link,
+            self.link_radius_m,
+        );
+        [0, 1].map(|c| {
+            let scene = Scene {
+                camera: &truth.cameras[c],
+                target: truth.target,
+                target_box: &self.target_box,
+                sun_dir: truth.sun_dir,
+                in_shadow: truth.in_shadow,
+                occluders: if self.occlusion[c] { &capsules } else { &[] },
+            };
+            let ideal: Vec<_> = self
+                .markers
+                .iter()
+                .map(|(id, p)| {
+                    (
+                        *id,
+                        observe(&self.intrinsics[c], self.margins_px[c], &scene, p),
+                    )
+                })
+                .collect();
+            self.noise[c].frame(frame_index, t_ns, &ideal, &self.ids)
+        })
+    }
+}

@@ -1,0 +1,95 @@
+//! The camera and encoder processes behind a real truth process, checked by
+//! `smsnav ipc-probe sensors`.
+
+mod common;
+
+use common::{TestRun, bin, json_u64, scenario_with};
+use std::time::Duration;
+
+const LIMIT: Duration = Duration::from_secs(120);
+
+/// Runs truth, camera, encoders and the checker on `scenario`; returns the checker's summary.
+fn pipeline(tag: &str, scenario: &std::path::Path) -> String {
+    let run = TestRun::new(tag);
+    let cfg = scenario.to_str().unwrap();
+    let mut check = run.spawn(
+        "check",
+        &bin("smsnav"),
+        &["ipc-probe", "sensors", "--config", cfg],
+    );
+    let mut camera = run.spawn("camera", &bin("smsnav-camera"), &["--config", cfg]);
+    let mut encoders = run.spawn("encoders", &bin("smsnav-encoders"), &["--config", cfg]);
+    let mut truth = run.spawn(
+        "truth",
+        &bin("smsnav-truth"),
+        &["--config", cfg, "--consumers", "3"],
+    );
+    for p in [&mut truth, &mut camera, &mut encoders, &mut check] {
+        let status = p.wait(LIMIT);
+        assert!(status.success(), "{} failed: {}", p.name, p.stderr());
+    }
+    let out = check.stdout();
+    let line = out
+        .lines()
+        .find(|l| l.contains("\"role\":\"sensors\""))
+        .unwrap_or_else(|| panic!("{out}"))
+        .to_string();
+    drop((truth, camera, encoders, check));
+    run.assert_clean();
+    line
+}
+
+fn digest(line: &str) -> &str {
+    line.split("\"digest\":\"")
+        .nth(1)
+        .and_then(|s| s.split('"').next())
+        .unwrap()
+}
+
+/// Setup: a 5 s run of truth, camera and encoders. Expected: 501 joint readings at 10 ms and 6
+/// feature frames at 1 s, all valid and in order, ending with the run; run again with the same
+/// seed, every reading and pixel is bit-identical (same digest); another seed differs.
+#[test]
+fn camera_and_encoders_publish_every_measurement_and_same_seed_gives_same_measurements() {
+    let a = pipeline("sens-a", &scenario_with("sens-a", 5.0, ""));
+    let b = pipeline("sens-b", &scenario_with("sens-b", 5.0, ""));
+    assert_eq!(json_u64(&a, "joints"), Some(501), "{a}");
+    assert_eq!(json_u64(&a, "frames"), Some(6), "{a}");
+    assert_eq!(json_u64(&a, "errors"), Some(0), "{a}");
+    assert!(json_u64(&a, "features").unwrap() > 0, "{a}");
+    assert_eq!(digest(&a), digest(&b), "same scenario and seed: {a} vs {b}");
+    let text = std::fs::read_to_string(scenario_with("sens-c", 5.0, ""))
+        .unwrap()
+        .replace("seed = 20240717", "seed = 7");
+    let other = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("scenarios/sens-c/scenario.toml");
+    std::fs::write(&other, text).unwrap();
+    let c = pipeline("sens-c", &other);
+    assert_ne!(
+        digest(&a),
+        digest(&c),
+        "another seed must change the measurements"
+    );
+}
+
+/// Setup: the same run with NaN pixels on the EE camera over [1, 3) s. Fault: every EE feature
+/// in the window is NaN. Expected: the checker sees unusable features only with the fault,
+/// and the processes keep running and end normally.
+#[test]
+fn a_nan_pixel_fault_reaches_the_feature_stream_only_when_configured() {
+    let fault = "\n[[faults]]\nkind = \"nan_pixels\"\ncamera = \"ee\"\nstart_s = 1.0\nend_s = 3.0\nprobability = 1.0\n";
+    let with = pipeline("sens-nan", &scenario_with("sens-nan", 5.0, fault));
+    let without = pipeline("sens-clean", &scenario_with("sens-clean", 5.0, ""));
+    assert_eq!(
+        json_u64(&without, "unusable_features"),
+        Some(0),
+        "{without}"
+    );
+    let bad = json_u64(&with, "unusable_features").unwrap();
+    assert!(bad > 0, "{with}");
+    assert_eq!(
+        json_u64(&with, "features"),
+        json_u64(&without, "features"),
+        "NaN pixels are reported, not dropped"
+    );
+}
