@@ -32,6 +32,11 @@ cargo build --release --workspace --bins --locked
 step "oracles: multibody vs Pinocchio 4.1, camera vs OpenCV (their own virtual environment)"
 python3 tests/oracle/pinocchio_oracle.py --smsnav "$CARGO_TARGET_DIR/release/smsnav"
 python3 tests/oracle/opencv_oracle.py --smsnav "$CARGO_TARGET_DIR/release/smsnav"
+step "figure: visible markers over the default scenario (the paper's Fig. 5)"
+mkdir -p "$CARGO_TARGET_DIR/figures"
+"$CARGO_TARGET_DIR/release/smsnav" visibility configs/default.toml > "$CARGO_TARGET_DIR/figures/visibility.csv"
+python3 tests/oracle/plot_visibility.py --csv "$CARGO_TARGET_DIR/figures/visibility.csv" \
+  --png "$CARGO_TARGET_DIR/figures/visible_markers.png"
 step "tests"
 SMSNAV_BIN_DIR="$CARGO_TARGET_DIR/release" \
   cargo nextest run --release --workspace --locked --no-fail-fast
