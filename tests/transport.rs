@@ -119,15 +119,7 @@ fn sigterm_shuts_a_waiting_process_down_cleanly() {
         ],
     );
     // wait (bounded) until its node exists, then signal it
-    let deadline = std::time::Instant::now() + Duration::from_secs(20);
-    while run.domain.alive_nodes().unwrap() == 0 {
-        assert!(
-            std::time::Instant::now() < deadline,
-            "node never appeared: {}",
-            sub.stderr()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    run.wait_for_node(Duration::from_secs(20));
     std::thread::sleep(Duration::from_millis(200));
     sub.signal("TERM");
     let status = sub.wait(Duration::from_secs(20));
@@ -165,11 +157,7 @@ fn a_killed_process_leaves_stale_resources_that_the_next_one_cleans() {
             "60",
         ],
     );
-    let deadline = std::time::Instant::now() + Duration::from_secs(20);
-    while run.domain.alive_nodes().unwrap() == 0 {
-        assert!(std::time::Instant::now() < deadline, "node never appeared");
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    run.wait_for_node(Duration::from_secs(20));
     sub.signal("KILL");
     let status = sub.wait(Duration::from_secs(20));
     assert_eq!(status.code(), None, "killed by signal");

@@ -75,6 +75,19 @@ impl TestRun {
         }
     }
 
+    /// Waits (bounded by `timeout`) until a node of this run is alive.
+    pub fn wait_for_node(&self, timeout: Duration) {
+        let deadline = Instant::now() + timeout;
+        while self.domain.alive_nodes().unwrap() == 0 {
+            assert!(
+                Instant::now() < deadline,
+                "no node of {} appeared within {timeout:?}",
+                self.run_id
+            );
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    }
+
     /// Tears the domain down (all children must have exited) and asserts nothing is left in
     /// `/dev/shm` or the root path.
     pub fn assert_clean(&self) {

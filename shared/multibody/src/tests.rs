@@ -99,6 +99,16 @@ struct Sample {
 }
 
 impl Sample {
+    /// Generalized velocity `u = [base twist (floating only); q̇]`.
+    fn u(&self, m: &Model) -> DVector<f64> {
+        let base = if m.base_dof() == 6 {
+            self.twist.as_slice()
+        } else {
+            &[]
+        };
+        DVector::from_iterator(m.nv(), base.iter().chain(self.qd.iter()).copied())
+    }
+
     fn state(&self) -> State<'_> {
         State {
             base_pose: &self.pose,
@@ -319,16 +329,7 @@ fn point_jacobian_and_its_bias_acceleration_match_finite_differences() {
         let nv = m.nv();
         for _ in 0..10 {
             let s = random_sample_for(&mut rng, &m);
-            let u = DVector::from_iterator(
-                nv,
-                (if m.base_dof() == 6 {
-                    s.twist.iter().copied().collect::<Vec<_>>()
-                } else {
-                    vec![]
-                })
-                .into_iter()
-                .chain(s.qd.iter().copied()),
-            );
+            let u = s.u(&m);
             let body = rng.random_range(1..m.bodies.len());
             let p = Vector3::new(0.2, -0.1, 0.3);
             let h = 1e-6;
@@ -384,16 +385,7 @@ fn recursive_h_and_c_equal_their_closed_forms() {
         let nv = m.nv();
         for _ in 0..5 {
             let s = random_sample_for(&mut rng, &m);
-            let u = DVector::from_iterator(
-                nv,
-                (if m.base_dof() == 6 {
-                    s.twist.iter().copied().collect::<Vec<_>>()
-                } else {
-                    vec![]
-                })
-                .into_iter()
-                .chain(s.qd.iter().copied()),
-            );
+            let u = s.u(&m);
             let mut h = DMatrix::zeros(nv, nv);
             ws.crba(&m, &s.state(), &mut h).unwrap();
             let mut c = vec![0.0; nv];
