@@ -66,6 +66,47 @@ fn a_bad_scenario_exits_2_naming_every_bad_field() {
         "{err}"
     );
     assert!(err.contains("2 problem(s)"), "{err}");
+    assert_eq!(
+        err.matches("pixel_sigma_px = -1.0").count(),
+        1,
+        "printed once: {err}"
+    );
+}
+
+/// A reader that stops early (`smsnav visibility | head -n 2`): the tool ends quietly on the
+/// closed pipe (SIGPIPE), without a panic or a backtrace.
+#[test]
+fn a_closed_pipe_ends_a_command_quietly() {
+    use std::io::{BufRead, BufReader};
+    let mut child = Command::new(bin("smsnav"))
+        .args(["visibility", "configs/default.toml"])
+        .current_dir(repo())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut reader = BufReader::new(child.stdout.take().unwrap());
+    let mut line = String::new();
+    reader.read_line(&mut line).unwrap();
+    assert!(line.starts_with("t_s,"), "{line}");
+    drop(reader);
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !err.contains("panicked") && !err.contains("Broken pipe"),
+        "{err}"
+    );
+    use std::os::unix::process::ExitStatusExt;
+    assert_eq!(
+        out.status.signal(),
+        Some(libc_sigpipe()),
+        "{:?}",
+        out.status
+    );
+}
+
+fn libc_sigpipe() -> i32 {
+    13 // SIGPIPE on Linux
 }
 
 #[test]
@@ -131,15 +172,29 @@ fn dynamics_tool_answers_json_and_names_bad_fields() {
     ));
     assert_eq!(short.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&short.stderr).contains("states[0].q: length 6, expected 7"));
+    // a zero quaternion used to be normalized into NaN output
+    let zero_quat = dynamics(&format!(
+        r#"{{"states":[{{"base_quaternion_xyzw":[0,0,0,0],"q":{q},"qd":{q},"tau":{t}}}]}}"#,
+        q = zeros(7),
+        t = zeros(13)
+    ));
+    assert_eq!(zero_quat.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&zero_quat.stderr).contains("states[0].base_quaternion_xyzw"),
+        "{}",
+        String::from_utf8_lossy(&zero_quat.stderr)
+    );
     let frame = dynamics(r#"{"states":[],"jacobians":[{"frame":"nope"}]}"#);
     assert_eq!(frame.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&frame.stderr).contains("unknown frame \"nope\""));
 }
 
-/// `smsnav visibility` on a short run: one CSV row per camera frame, and for each camera every
-/// marker is either visible or rejected for a stated reason (the counts add up to 8).
+/// `smsnav visibility` on a short run: one CSV row per camera frame. Its visible counts are
+/// exactly what the camera step (the camera process's library code) reports for the same truth,
+/// camera by camera; and since the target is a convex box, the corner opposite the camera is
+/// always hidden by the box itself (or already behind the camera or outside the image).
 #[test]
-fn visibility_tool_accounts_for_every_marker() {
+fn visibility_tool_agrees_with_the_camera_step_and_the_box_hides_a_corner() {
     let scn = common::scenario_with_duration("cli-visibility", 5.0);
     let out = Command::new(bin("smsnav"))
         .arg("visibility")
@@ -159,12 +214,41 @@ fn visibility_tool_accounts_for_every_marker() {
         .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
         .collect();
     assert_eq!(rows.len(), 6, "frames at 0..=5 s");
-    for r in &rows {
-        let reasons = (header.len() - 3) / 2;
-        let base: usize = r[1] + r[3..3 + reasons].iter().sum::<usize>();
-        let ee: usize = r[2] + r[3 + reasons..].iter().sum::<usize>();
-        assert_eq!((base, ee), (8, 8), "row {r:?}");
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    for cam in ["base", "ee"] {
+        let hidden = [
+            col(&format!("{cam}_BehindCamera")),
+            col(&format!("{cam}_OutsideImage")),
+            col(&format!("{cam}_FaceTurnedAway")),
+        ];
+        for r in &rows {
+            assert!(
+                hidden.iter().map(|c| r[*c]).sum::<usize>() >= 1,
+                "{cam}: every corner seen at once through a convex box: {r:?}"
+            );
+        }
     }
+    // the same scenario through the camera step, in-process
+    let s = smsnav_config::Scenario::load(&scn).unwrap();
+    let mut truth =
+        smsnav_pipeline::truth::TruthRun::new(&s, smsnav_plant::Options::default()).unwrap();
+    let mut step = smsnav_pipeline::CameraStep::new(&s, 0.1).unwrap();
+    let mut counted = Vec::new();
+    while let Some(sample) = truth.next_sample() {
+        let (_, t, _) = sample.unwrap();
+        if t.header.t_sim_ns % 1_000_000_000 != 0 {
+            continue;
+        }
+        let (_, f) = step.on_truth(&t, false).unwrap().unwrap();
+        let per = |c: u32| f.iter().filter(|x| x.camera == c).count();
+        counted.push(vec![
+            (t.header.t_sim_ns / 1_000_000_000) as usize,
+            per(0),
+            per(1),
+        ]);
+    }
+    let tool: Vec<Vec<usize>> = rows.iter().map(|r| r[..3].to_vec()).collect();
+    assert_eq!(tool, counted, "visibility tool vs camera step");
 }
 
 /// The default scenario shows the paper's Fig. 5 pattern: few markers are visible in the early

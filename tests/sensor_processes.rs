@@ -39,6 +39,33 @@ fn pipeline(tag: &str, scenario: &std::path::Path) -> String {
     line
 }
 
+/// The same measurements computed in-process with the library steps the processes wrap:
+/// (joint readings, frames, features, digest).
+fn in_process(scenario: &std::path::Path) -> (u64, u64, u64, String) {
+    use smsnav_pipeline::{CameraStep, EncoderStep, SensorDigest, truth::TruthRun};
+    let s = smsnav_config::Scenario::load(scenario).unwrap();
+    let mut truth = TruthRun::new(&s, smsnav_plant::Options::default()).unwrap();
+    let (mut camera, mut encoders) = (CameraStep::new(&s, 0.1).unwrap(), EncoderStep::new(&s));
+    let (mut digest, mut features) = (SensorDigest::default(), 0u64);
+    while let Some(sample) = truth.next_sample() {
+        let (_, t, _) = sample.unwrap();
+        let last = t.header.flags & smsnav_msgs::FLAG_END_OF_RUN != 0;
+        if let Some(j) = encoders.on_truth(&t, last).unwrap() {
+            digest.add_joints(&j);
+        }
+        if let Some((h, f)) = camera.on_truth(&t, last).unwrap() {
+            digest.add_frame(&h, f);
+            features += f.len() as u64;
+        }
+    }
+    (
+        encoders.readings(),
+        camera.frames(),
+        features,
+        format!("{:016x}", digest.value()),
+    )
+}
+
 fn digest(line: &str) -> &str {
     line.split("\"digest\":\"")
         .nth(1)
@@ -58,6 +85,13 @@ fn camera_and_encoders_publish_every_measurement_and_same_seed_gives_same_measur
     assert_eq!(json_u64(&a, "errors"), Some(0), "{a}");
     assert!(json_u64(&a, "features").unwrap() > 0, "{a}");
     assert_eq!(digest(&a), digest(&b), "same scenario and seed: {a} vs {b}");
+    // the processes publish exactly what the library computes in-process: every count, angle,
+    // rate, mask and pixel (the digest covers every field)
+    let (joints, frames, features, local) = in_process(&scenario_with("sens-a", 5.0, ""));
+    assert_eq!(json_u64(&a, "joints"), Some(joints), "{a}");
+    assert_eq!(json_u64(&a, "frames"), Some(frames), "{a}");
+    assert_eq!(json_u64(&a, "features"), Some(features), "{a}");
+    assert_eq!(digest(&a), local, "IPC vs in-process: {a}");
     let text = std::fs::read_to_string(scenario_with("sens-c", 5.0, ""))
         .unwrap()
         .replace("seed = 20240717", "seed = 7");
@@ -87,6 +121,18 @@ fn a_nan_pixel_fault_reaches_the_feature_stream_only_when_configured() {
     );
     let bad = json_u64(&with, "unusable_features").unwrap();
     assert!(bad > 0, "{with}");
+    // only the EE camera (bit 1), only inside [1, 3) s
+    assert_eq!(
+        json_u64(&with, "unusable_camera_mask"),
+        Some(0b10),
+        "{with}"
+    );
+    let first = json_u64(&with, "unusable_first_t_ns").unwrap();
+    let last = json_u64(&with, "unusable_last_t_ns").unwrap();
+    assert!(
+        first >= 1_000_000_000 && last < 3_000_000_000,
+        "unusable features at {first}..={last} ns: {with}"
+    );
     assert_eq!(
         json_u64(&with, "features"),
         json_u64(&without, "features"),

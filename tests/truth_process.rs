@@ -2,7 +2,7 @@
 
 mod common;
 
-use common::{TestRun, bin, json_u64, scenario_with_duration};
+use common::{TestRun, bin, json_f64, json_u64, scenario_with_duration};
 use std::time::{Duration, Instant};
 
 const LIMIT: Duration = Duration::from_secs(120);
@@ -40,6 +40,8 @@ fn truth_publishes_every_sample_at_the_declared_rate_and_stops_cleanly() {
     assert_eq!(json_u64(&line, "truth"), Some(501), "{line}");
     assert_eq!(json_u64(&line, "commands"), Some(501), "{line}");
     assert_eq!(json_u64(&line, "errors"), Some(0), "{line}");
+    let range = json_f64(&line, "min_range_m").unwrap();
+    assert!((12.0..=20.0).contains(&range), "base at {range} m: {line}");
     run.assert_clean();
 }
 
@@ -74,9 +76,12 @@ fn a_slow_consumer_loses_no_sample() {
     run.assert_clean();
 }
 
-/// Setup: truth with a 1 s grace period and one tap. Fault: the tap is frozen (SIGSTOP) while
-/// the run is under way. Expected recovery: truth waits at most the grace period for it, then
-/// drops it from flow control and finishes the run by itself (exit 0).
+/// Setup: truth with a 1 s grace period and one tap three times slower than truth.
+/// Fault: the tap is frozen (SIGSTOP) once it has reported progress.
+/// Expected recovery: truth reports that it stopped waiting for the silent consumer (exactly
+/// one drop event; its longest flow-control wait at least the grace period, so it did wait, and
+/// far below the 60 s bound of this test: by construction grace + one 50 ms poll), and finishes
+/// the run by itself (exit 0).
 /// Invariant: a hung consumer never blocks truth forever; the domain is clean afterwards.
 #[test]
 fn a_hung_consumer_does_not_block_truth_forever() {
@@ -93,19 +98,33 @@ fn a_hung_consumer_does_not_block_truth_forever() {
         &bin("smsnav-truth"),
         &["--config", cfg, "--consumers", "1", "--grace-s", "1"],
     );
-    // let the run get going, then freeze the consumer
-    std::thread::sleep(Duration::from_millis(500));
+    // freeze the consumer once the run is under way (an observable event, not a fixed sleep)
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while !tap.stdout().contains("progress 199") {
+        assert!(
+            Instant::now() < deadline,
+            "tap made no progress: {}",
+            tap.stderr()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
     tap.signal("STOP");
-    let t0 = Instant::now();
     let status = truth.wait(Duration::from_secs(60));
-    let waited = t0.elapsed();
     tap.signal("CONT");
     tap.signal("KILL");
     let _ = tap.wait(Duration::from_secs(20));
     assert!(status.success(), "truth: {}", truth.stderr());
-    eprintln!(
-        "truth finished {:.2} s after its consumer froze",
-        waited.as_secs_f64()
+    let out = truth.stdout();
+    let line = out
+        .lines()
+        .find(|l| l.contains("\"role\":\"truth\""))
+        .unwrap_or_else(|| panic!("no truth summary: {out}"));
+    assert_eq!(json_u64(line, "samples"), Some(2001), "{line}");
+    assert_eq!(json_u64(line, "dropped_consumers"), Some(1), "{line}");
+    let waited = json_f64(line, "max_flow_wait_s").unwrap();
+    assert!(
+        waited > 0.9 && waited < 10.0,
+        "truth waited {waited} s for the frozen consumer (grace 1 s): {line}"
     );
     run.assert_clean();
 }
@@ -186,7 +205,8 @@ fn paced_mode_publishes_every_sample_no_faster_than_the_real_time_factor() {
     run.assert_clean();
 }
 
-/// Setup: truth (grace 3 s) and a tap three times slower than truth, 20 s scenario.
+/// Setup: truth (grace 10 s: room for a restart on a loaded machine) and a tap three times
+/// slower than truth, 20 s scenario.
 /// Fault: the tap is SIGKILLed mid-run and a new one is started at once (`--resume`, as the
 /// supervisor would restart it). Expected recovery: truth holds within its window and the grace
 /// period, the new tap catches up from the services' history, and the run completes.
@@ -206,7 +226,7 @@ fn a_consumer_restarted_within_the_grace_period_loses_nothing() {
     let mut truth = run.spawn(
         "truth",
         &bin("smsnav-truth"),
-        &["--config", cfg, "--consumers", "1", "--grace-s", "3"],
+        &["--config", cfg, "--consumers", "1", "--grace-s", "10"],
     );
     // wait (bounded) until the first tap has reported some progress, then kill it
     let deadline = Instant::now() + Duration::from_secs(30);

@@ -188,6 +188,16 @@ pub fn json_u64(line: &str, key: &str) -> Option<u64> {
         .ok()
 }
 
+/// The number after `"key":` in a JSON line.
+pub fn json_f64(line: &str, key: &str) -> Option<f64> {
+    let pat = format!("\"{key}\":");
+    let rest = &line[line.find(&pat)? + pat.len()..];
+    rest.split(|c: char| !(c.is_ascii_digit() || "+-.eE".contains(c)))
+        .next()?
+        .parse()
+        .ok()
+}
+
 /// A copy of the default scenario with `duration_s` changed (and the robot beside it), under the
 /// target's temporary directory; returns its path.
 pub fn scenario_with_duration(tag: &str, duration_s: f64) -> PathBuf {

@@ -5,7 +5,7 @@
 For both default cameras (with and without radial-tangential distortion) and hundreds of random
 poses and points in front of them, `smsnav camera-project` must give the same pixels as
 cv2.projectPoints and the same ∂(u, v)/∂p_cam as the tvec columns of OpenCV's Jacobian, to
-1e-9 relative. Run as `python3 tests/oracle/opencv_oracle.py --smsnav PATH` (own virtual
+1e-12 relative (measured: <= 6e-16). A missing result or a non-finite value fails. Run as `python3 tests/oracle/opencv_oracle.py --smsnav PATH` (own virtual
 environment, shared with the Pinocchio oracle).
 """
 
@@ -18,7 +18,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from oracle_env import ensure_venv  # noqa: E402
 
-TOL = 1e-9
+TOL = 1e-12  # measured worst: 6e-16 (README)
 
 
 def main() -> int:
@@ -52,16 +52,28 @@ def main() -> int:
     if proc.returncode != 0:
         raise SystemExit(f"smsnav camera-project failed:\n{proc.stderr}")
     results = json.loads(proc.stdout)["results"]
+    if len(results) != len(cases):  # zip() would silently drop what the tool did not return
+        raise SystemExit(f"{len(results)} results for {len(cases)} cases")
     worst_uv = worst_j = 0.0
+
+    def rel(ours, ref):
+        ours, ref = np.asarray(ours, float), np.asarray(ref, float)
+        if ours.shape != ref.shape or not (np.all(np.isfinite(ours)) and np.all(np.isfinite(ref))):
+            raise SystemExit(f"bad result: shape {ours.shape} vs {ref.shape}, or a non-finite value")
+        return float(np.max(np.abs(ours - ref)) / np.max(np.abs(ref)))
+
     for case, res in zip(cases, results):
         K = np.array([[case["fx"], 0, case["cx"]], [0, case["fy"], case["cy"]], [0, 0, 1.0]])
         uv, jac = cv2.projectPoints(np.array(case["points"]), np.array(case["rvec"]), np.array(case["tvec"]), K,
                                     np.array(case["distortion"]))
         uv = uv.reshape(-1, 2)
+        n = len(case["points"])
+        if len(res["uv"]) != n or len(res["jacobian"]) != n:
+            raise SystemExit(f"{len(res['uv'])} pixels, {len(res['jacobian'])} Jacobians for {n} points")
         for k, (ours_uv, ours_j) in enumerate(zip(res["uv"], res["jacobian"])):
-            worst_uv = max(worst_uv, float(np.max(np.abs(np.array(ours_uv) - uv[k])) / np.max(np.abs(uv[k]))))
+            worst_uv = max(worst_uv, rel(ours_uv, uv[k]))
             j_cv = jac[2 * k:2 * k + 2, 3:6]  # columns: rvec (3), tvec (3), f, c, distortion
-            worst_j = max(worst_j, float(np.max(np.abs(np.array(ours_j) - j_cv)) / np.max(np.abs(j_cv))))
+            worst_j = max(worst_j, rel(ours_j, j_cv))
     failed = 0
     for name, err in [("pixels", worst_uv), ("jacobian d(u,v)/dp_cam", worst_j)]:
         ok = err <= TOL

@@ -26,7 +26,8 @@ Input (stdin or --input): {\"states\": [STATE...], \"jacobians\": [{\"frame\": N
     \"fext\": [{\"body\": LINK, \"wrench\": [nx, ny, nz, fx, fy, fz]}]  optional; body frame
                                              coordinates, about the body frame origin
   }
-  The base fields are ignored for --base fixed (then tau has only the joint entries).
+  For --base fixed the base pose places the fixed root in the world (gravity acts in world
+  axes), the base twist and base_acc are ignored, and tau has only the joint entries.
 Output: {\"joint_names\": [...], \"nv\": N, \"results\": [{
     \"fd\": {\"base_acc\": [6], \"qdd\": [...]},   base_acc = d/dt of base_twist (base axes)
     \"id\": {\"tau\": [...]},                     generalized forces for base_acc, qdd, fext
@@ -37,7 +38,9 @@ Output: {\"joint_names\": [...], \"nv\": N, \"results\": [{
        jdot_u is the bias acceleration of that point at zero generalized acceleration
   }]}
 Pinocchio's FreeFlyer uses [linear; angular] halves in the same local frame: swap the halves of
-base_twist, base_acc and the base wrench. Gravity is zero (orbital gravity enters as fext).";
+base_twist, base_acc and the base wrench. Gravity is zero unless --gravity is given (orbital
+gravity enters as fext). A base quaternion must have a norm within [0.5, 2]: it is normalized,
+and a zero or non-finite one is refused (exit 2).";
 
 #[derive(clap::Args)]
 #[command(after_long_help = CONVENTIONS)]
@@ -51,6 +54,12 @@ pub struct DynamicsArgs {
     /// Read the states from this file instead of stdin.
     #[arg(long)]
     pub input: Option<PathBuf>,
+    /// Uniform gravity in world axes, m/s², as gx,gy,gz (default 0: free-floating spacecraft).
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    pub gravity: Option<Vec<f64>>,
+    /// Armature per joint (reflected rotor inertia J_m N²), kg·m², as a1,a2,… in joint order.
+    #[arg(long, value_delimiter = ',')]
+    pub armature: Option<Vec<f64>>,
 }
 
 #[derive(Deserialize)]
@@ -138,8 +147,25 @@ pub fn run(a: &DynamicsArgs) -> Result<(), ProcessError> {
     } else {
         BaseKind::Floating
     };
-    let model =
+    let mut model =
         Model::from_urdf_file(&a.urdf, base).map_err(|e| ProcessError::BadInput(e.to_string()))?;
+    if let Some(g) = &a.gravity {
+        if g.len() != 3 || g.iter().any(|x| !x.is_finite() || x.abs() > 1e3) {
+            return Err(ProcessError::BadInput(format!(
+                "--gravity = {g:?}: allowed three finite components within ±1000 m/s²"
+            )));
+        }
+        model.gravity_world = Vector3::new(g[0], g[1], g[2]);
+    }
+    if let Some(a) = &a.armature {
+        if a.len() != model.n_joints() || a.iter().any(|x| !x.is_finite() || *x < 0.0) {
+            return Err(ProcessError::BadInput(format!(
+                "--armature = {a:?}: allowed {} finite values >= 0 (one per joint)",
+                model.n_joints()
+            )));
+        }
+        model.armature = a.clone();
+    }
     let mut text = String::new();
     match &a.input {
         Some(p) => {
@@ -189,6 +215,14 @@ fn evaluate(model: &Model, input: &Input) -> anyhow::Result<Output> {
             }
         }
         let [x, y, z, w] = s.base_quaternion_xyzw;
+        let norm = (x * x + y * y + z * z + w * w).sqrt();
+        if !(0.5..=2.0).contains(&norm) {
+            bail!(
+                "{} = {:?}: norm {norm}, allowed [0.5, 2] (normalized before use)",
+                ctx("base_quaternion_xyzw"),
+                s.base_quaternion_xyzw
+            );
+        }
         let pose = Isometry3::from_parts(
             Translation3::from(Vector3::from(s.base_position_m)),
             UnitQuaternion::new_normalize(Quaternion::new(w, x, y, z)),

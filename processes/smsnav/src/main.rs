@@ -10,6 +10,7 @@
 
 mod camera_tool;
 mod dynamics_tool;
+mod estimate_tool;
 mod probe;
 mod visibility_tool;
 
@@ -55,6 +56,9 @@ enum Command {
     /// Run a scenario's truth in-process and count, every camera frame, the markers each camera
     /// sees and why the others are not seen (CSV on stdout; the paper's Fig. 5).
     Visibility(visibility_tool::VisibilityArgs),
+    /// Run truth, sensors and the estimator in-process and write estimates.csv and summary.json
+    /// (the library code of the pipeline processes; see --help for the columns).
+    Estimate(estimate_tool::EstimateArgs),
     /// Remove a run's shared-memory files and service directory (refused while it has live processes).
     IpcClean {
         #[command(flatten)]
@@ -63,6 +67,7 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    smsnav_runtime::default_sigpipe();
     let cli = Cli::parse();
     exit_code(run(cli.command))
 }
@@ -79,6 +84,7 @@ fn run(command: Command) -> Result<(), ProcessError> {
         Command::Dynamics(args) => dynamics_tool::run(&args),
         Command::CameraProject(args) => camera_tool::run(&args),
         Command::Visibility(args) => visibility_tool::run(&args),
+        Command::Estimate(args) => estimate_tool::run_tool(&args),
         Command::IpcClean { common } => {
             init_logging(&common.log_level)?;
             let run_id = smsnav_msgs::RunId::new(&common.run_id)?;

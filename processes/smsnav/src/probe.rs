@@ -200,9 +200,9 @@ fn check_timeout(t: &Traffic) -> Result<Duration, ProcessError> {
 
 fn publish(a: &PublishArgs) -> Result<(), ProcessError> {
     let timeout = check_timeout(&a.traffic)?;
-    if !(a.grace_s.is_finite() && a.grace_s > 0.0) {
+    if !(a.grace_s.is_finite() && a.grace_s > 0.0 && a.grace_s <= 3600.0) {
         return Err(ProcessError::BadInput(format!(
-            "--grace-s = {}: allowed > 0",
+            "--grace-s = {}: allowed (0, 3600]",
             a.grace_s
         )));
     }
@@ -602,15 +602,11 @@ fn sensors(a: &SensorsArgs) -> Result<(), ProcessError> {
         .attach_notification(frames_in.listener())
         .map_err(|e| anyhow!("attach: {e:?}"))?;
     let deadline = Instant::now() + timeout;
-    // FNV-1a over every value received, one digest per stream (each stream is in order; their
-    // interleaving depends on timing), combined at the end
-    let fnv = |d: &mut u64, x: u64| {
-        for b in x.to_le_bytes() {
-            *d = (*d ^ b as u64).wrapping_mul(0x100000001b3);
-        }
-    };
-    let (mut joints_digest, mut frames_digest) = (0xcbf29ce484222325u64, 0xcbf29ce484222325u64);
+    // every field of both streams, as the in-process runs compute it (tests compare them)
+    let mut digest = smsnav_pipeline::SensorDigest::default();
     let (mut joints, mut frames, mut features, mut nan) = (0u64, 0u64, 0u64, 0u64);
+    // which cameras and which time span the unusable features came from
+    let (mut unusable_cameras, mut unusable_t_ns) = (0u64, (u64::MAX, 0u64));
     let (mut joints_end, mut frames_end) = (false, false);
     let mut errors: Vec<String> = Vec::new();
     reporter.report(HealthState::Ready, Progress::NONE)?;
@@ -630,9 +626,7 @@ fn sensors(a: &SensorsArgs) -> Result<(), ProcessError> {
                             j.header.seq, j.header.t_sim_ns
                         ));
                     }
-                    for q in &j.q_link_rad[..j.n_joints as usize] {
-                        fnv(&mut joints_digest, q.to_bits());
-                    }
+                    digest.add_joints(j);
                     joints_end |= j.header.flags & FLAG_END_OF_RUN != 0;
                     joints += 1;
                 }
@@ -648,18 +642,11 @@ fn sensors(a: &SensorsArgs) -> Result<(), ProcessError> {
                     if h.header.seq != frames || (!cam_period.iter().any(|p| t % p == 0) && !last) {
                         errors.push(format!("frame #{frames}: seq {} at {t} ns", h.header.seq));
                     }
-                    fnv(&mut frames_digest, t);
-                    fnv(&mut frames_digest, h.camera_mask as u64);
-                    for f in items {
-                        if f.check().is_err() {
-                            nan += 1;
-                        }
-                        fnv(
-                            &mut frames_digest,
-                            ((f.camera as u64) << 32) | f.marker_id as u64,
-                        );
-                        fnv(&mut frames_digest, f.u_px.to_bits());
-                        fnv(&mut frames_digest, f.v_px.to_bits());
+                    digest.add_frame(h, items);
+                    for f in items.iter().filter(|f| f.check().is_err()) {
+                        nan += 1;
+                        unusable_cameras |= 1u64 << f.camera.min(63);
+                        unusable_t_ns = (unusable_t_ns.0.min(t), unusable_t_ns.1.max(t));
                     }
                     features += items.len() as u64;
                     frames_end |= last;
@@ -690,10 +677,11 @@ fn sensors(a: &SensorsArgs) -> Result<(), ProcessError> {
             ));
         }
     };
-    let mut digest = joints_digest;
-    fnv(&mut digest, frames_digest);
+    let digest = digest.value();
     println!(
-        "{{\"role\":\"sensors\",\"joints\":{joints},\"frames\":{frames},\"features\":{features},\"unusable_features\":{nan},\"errors\":{},\"digest\":\"{digest:016x}\"}}",
+        "{{\"role\":\"sensors\",\"joints\":{joints},\"frames\":{frames},\"features\":{features},\"unusable_features\":{nan},\"unusable_camera_mask\":{unusable_cameras},\"unusable_first_t_ns\":{},\"unusable_last_t_ns\":{},\"errors\":{},\"digest\":\"{digest:016x}\"}}",
+        if nan > 0 { unusable_t_ns.0 } else { 0 },
+        unusable_t_ns.1,
         errors.len()
     );
     for e in errors.iter().take(20) {

@@ -8,15 +8,14 @@
 //! longer than `--grace-s` (dead, hung, or being restarted) is dropped until it reports again.
 //! The last samples carry `FLAG_END_OF_RUN`.
 
-mod convert;
-
 use anyhow::{Context as _, anyhow};
 use clap::Parser;
 use iceoryx2::prelude::*;
 use smsnav_msgs::endpoints::Received;
 use smsnav_msgs::topics::{CommandsTopic, FLOW_WINDOW_SAMPLES, HealthTopic, TruthTopic};
-use smsnav_msgs::{Consumer, FLAG_END_OF_RUN, HealthState, Producer, Source};
-use smsnav_plant::{Options, Plant};
+use smsnav_msgs::{Consumer, HealthState, Producer, Source};
+use smsnav_pipeline::truth::TruthRun;
+use smsnav_plant::Options;
 use smsnav_runtime::health::Progress;
 use smsnav_runtime::{
     CommonArgs, Context, FlowGate, HealthReporter, ProcessError, exit_code, init_logging,
@@ -73,15 +72,15 @@ fn run(args: &Args) -> Result<(), ProcessError> {
     let rtf = args
         .real_time_factor
         .unwrap_or(scenario.file.run.real_time_factor);
-    if !(rtf.is_finite() && (0.0..=1e4).contains(&rtf)) {
+    if !(rtf == 0.0 || (rtf.is_finite() && (1e-3..=1e4).contains(&rtf))) {
         return Err(ProcessError::BadInput(format!(
-            "--real-time-factor = {rtf}: allowed [0, 10000]"
+            "--real-time-factor = {rtf}: allowed 0 (as fast as possible) or [0.001, 10000]"
         )));
     }
-    let mut plant = Plant::new(&scenario, Options::default())
+    let mut truth = TruthRun::new(&scenario, Options::default())
         .map_err(|e| anyhow!("building the plant: {e}"))?;
     // the truth robot's seeded calibration errors, reported (log and summary)
-    let cal = plant.calibration();
+    let cal = truth.plant().calibration();
     let zero_deg: Vec<String> = cal
         .zero_offsets_rad
         .iter()
@@ -115,7 +114,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
     let mut gate = FlowGate::new(FLOW_WINDOW_SAMPLES, grace);
     let me = std::process::id();
     let period = scenario.truth_period_ns;
-    let last = scenario.duration_ns / period;
+    let last = truth.last_seq();
     tracing::info!(
         samples = last + 1,
         period_ns = period,
@@ -162,21 +161,34 @@ fn run(args: &Args) -> Result<(), ProcessError> {
         }
     }
     let wall0 = Instant::now();
+    let (mut max_flow_wait, mut dropped_consumers) = (Duration::ZERO, 0u32);
     for seq in 0..=last {
-        if seq > 0 {
-            plant
-                .advance_sample()
-                .map_err(|e| anyhow!("plant at sample {seq}: {e}"))?;
-        }
         // flow control: never more than the window ahead of the slowest live consumer
+        let wait_start = Instant::now();
         while let smsnav_runtime::flow::Verdict::Wait { .. } = gate.verdict(seq, Instant::now()) {
             // a consumer that (re)joined while truth waits needs the history delivered now
             truth_out.update_connections()?;
             commands_out.update_connections()?;
             pump(&mut gate, Duration::from_millis(50))?;
         }
+        max_flow_wait = max_flow_wait.max(wait_start.elapsed());
+        for (source, pid, silent) in gate.take_dropped(Instant::now()) {
+            dropped_consumers += 1;
+            tracing::warn!(
+                source = ?Source::try_from(source),
+                pid,
+                silent_s = silent.as_secs_f64(),
+                seq,
+                "consumer silent for longer than the grace period: no longer waited for"
+            );
+        }
         if rtf > 0.0 {
-            let due = wall0 + Duration::from_secs_f64(seq as f64 * period as f64 * 1e-9 / rtf);
+            // bounded: seq · period ≤ the run's duration and rtf ≥ 1e-3 (checked above)
+            let wait = Duration::try_from_secs_f64(seq as f64 * period as f64 * 1e-9 / rtf)
+                .unwrap_or(Duration::MAX);
+            let due = wall0
+                .checked_add(wait)
+                .ok_or_else(|| anyhow::anyhow!("paced time of sample {seq} overflows"))?;
             while Instant::now() < due {
                 pump(
                     &mut gate,
@@ -185,10 +197,12 @@ fn run(args: &Args) -> Result<(), ProcessError> {
                 )?;
             }
         }
-        let out = plant.output();
-        let flags = if seq == last { FLAG_END_OF_RUN } else { 0 };
-        truth_out.send(&convert::truth_state(&out, seq, flags))?;
-        commands_out.send(&convert::commands(&out, seq, flags))?;
+        let (out, state, commands) = truth
+            .next_sample()
+            .ok_or_else(|| anyhow!("the plant ended before sample {seq}"))?
+            .map_err(|e| anyhow!("plant at sample {seq}: {e}"))?;
+        truth_out.send(&state)?;
+        commands_out.send(&commands)?;
         if seq % 100 == 0 {
             // non-blocking look at the health service keeps the gate fresh between waits
             pump(&mut gate, Duration::ZERO)?;
@@ -222,9 +236,10 @@ fn run(args: &Args) -> Result<(), ProcessError> {
         pump(&mut gate, Duration::from_millis(50)).context("draining")?;
     }
     println!(
-        "{{\"role\":\"truth\",\"samples\":{},\"simulated_s\":{},\"wall_s\":{wall:.3},\"calibration\":{calibration_json}}}",
+        "{{\"role\":\"truth\",\"samples\":{},\"simulated_s\":{},\"wall_s\":{wall:.3},\"dropped_consumers\":{dropped_consumers},\"max_flow_wait_s\":{:.3},\"calibration\":{calibration_json}}}",
         last + 1,
-        scenario.duration_ns as f64 * 1e-9
+        scenario.duration_ns as f64 * 1e-9,
+        max_flow_wait.as_secs_f64()
     );
     Ok(())
 }

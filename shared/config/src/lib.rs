@@ -68,6 +68,10 @@ pub struct Scenario {
     pub encoder_period_ns: u64,
     /// Number of actuated joints of the URDF.
     pub n_joints: usize,
+    /// The filter's RK4 step, ns.
+    pub filter_step_ns: u64,
+    /// Period of propagated estimates between updates, ns (0 = only at updates).
+    pub filter_output_period_ns: u64,
 }
 
 impl Scenario {
@@ -103,10 +107,12 @@ impl Scenario {
         let urdf = read_urdf(&mut c, &urdf_path);
         check_chaser(&mut c, &file.chaser, urdf.as_ref());
         check_trajectory(&mut c, &file.trajectory, file.run.duration_s);
+        check_reach(&mut c, &file.trajectory, &file.chaser, urdf.as_ref());
         check_joints(&mut c, &file.joints, urdf.as_ref());
         check_control(&mut c, &file.control);
         let (cam_b, cam_e, enc) = check_sensors(&mut c, &file.sensors, truth_period);
         check_filter(&mut c, &file.filter);
+        let filter_timing = check_filter_timing(&mut c, &file.filter, [cam_b, cam_e]);
         let n_joints = urdf.as_ref().map(|u| u.actuated_joints);
         check_faults(&mut c, &file.faults, file.run.duration_s, n_joints);
         match (
@@ -116,23 +122,48 @@ impl Scenario {
             cam_e,
             enc,
             n_joints,
+            filter_timing,
         ) {
-            (true, Some(tp), Some(b), Some(e), Some(enc), Some(n)) => Ok(Scenario {
-                urdf_path,
-                source_path: path.to_path_buf(),
-                duration_ns: ns(file.run.duration_s),
-                truth_period_ns: tp,
-                integration_step_ns: ns(file.run.integration_step_s),
-                camera_period_ns: [b, e],
-                encoder_period_ns: enc,
-                n_joints: n,
-                file,
-            }),
+            (true, Some(tp), Some(b), Some(e), Some(enc), Some(n), Some((fs, fo))) => {
+                Ok(Scenario {
+                    filter_step_ns: fs,
+                    filter_output_period_ns: fo,
+                    urdf_path,
+                    source_path: path.to_path_buf(),
+                    duration_ns: ns(file.run.duration_s),
+                    truth_period_ns: tp,
+                    integration_step_ns: ns(file.run.integration_step_s),
+                    camera_period_ns: [b, e],
+                    encoder_period_ns: enc,
+                    n_joints: n,
+                    file,
+                })
+            }
             _ => Err(ConfigError::Invalid {
                 path: path.display().to_string(),
                 issues: c.issues,
             }),
         }
+    }
+
+    /// Whether the base control closes a loop on the true base state (any base gain > 0). The
+    /// published commands then carry truth: DESIGN invariant 6 no longer holds for the filter.
+    pub fn base_feedback_on_truth(&self) -> bool {
+        let c = &self.file.control;
+        c.base_kp_n_m + c.base_kd_ns_m + c.base_kp_nm_rad + c.base_kd_nms_rad > 0.0
+    }
+
+    /// Valid but questionable choices, one sentence each (printed by `check-config`).
+    pub fn warnings(&self) -> Vec<String> {
+        let mut w = Vec::new();
+        if self.base_feedback_on_truth() {
+            w.push(
+                "control.base_* gains > 0 close the base loop on the TRUE state: the commands \
+                 stream then feeds truth into the filter's inputs (set them to 0 to judge the filter)"
+                    .to_string(),
+            );
+        }
+        w
     }
 
     /// Orbital period of the target's osculating orbit, s.
@@ -218,6 +249,9 @@ impl Scenario {
             small_angle_scale
         );
         let _ = writeln!(out, "markers                    {}", f.target.markers.len());
+        for warning in self.warnings() {
+            let _ = writeln!(out, "WARNING                    {warning}");
+        }
         let _ = writeln!(out, "faults                     {}", f.faults.len());
         out
     }

@@ -324,14 +324,30 @@ pub struct InitialSigma {
     pub rate_deg_s: f64,
 }
 
-/// Process noise power spectral densities.
+/// Process noise: white accelerations per body (power spectral densities), what the filter's
+/// model leaves out (flexibility, calibration, rotor inertia, integration).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProcessNoise {
-    /// Linear acceleration PSD, m²/s³.
-    pub linear_accel_psd_m2_s3: f64,
-    /// Angular acceleration PSD, rad²/s³.
-    pub angular_accel_psd_rad2_s3: f64,
+    /// Base linear acceleration PSD, m²/s³ (per LVLH axis).
+    pub base_linear_accel_psd_m2_s3: f64,
+    /// Base angular acceleration PSD, rad²/s³ (per body axis).
+    pub base_angular_accel_psd_rad2_s3: f64,
+    /// EE linear acceleration PSD, m²/s³.
+    pub ee_linear_accel_psd_m2_s3: f64,
+    /// EE angular acceleration PSD, rad²/s³.
+    pub ee_angular_accel_psd_rad2_s3: f64,
+}
+
+/// The filter's process model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ProcessModel {
+    /// The paper's eq. (3): the nominal rigid multibody dynamics with the commands as inputs.
+    Dynamics,
+    /// Constant velocity (zero accelerations relative to LVLH, orbital terms kept): the
+    /// baseline without manipulator dynamics that the paper argues against.
+    ConstantVelocity,
 }
 
 /// Estimator settings.
@@ -340,6 +356,13 @@ pub struct ProcessNoise {
 pub struct Filter {
     /// USQUE or UKF.
     pub variant: FilterVariant,
+    /// Manipulator dynamics (eq. 3) or constant velocity.
+    pub process_model: ProcessModel,
+    /// RK4 step of the sigma-point propagation, s; divides every camera period.
+    pub integration_step_s: f64,
+    /// Propagated estimates published between updates, Hz (0 = only at updates); its period is a
+    /// multiple of the integration step.
+    pub output_rate_hz: f64,
     /// GRP parameter a, [0, 1].
     pub grp_a: f64,
     /// GRP parameter f, > 0 (f = 2(a + 1) makes |δp| ≈ rotation angle).

@@ -131,6 +131,29 @@ fn rates_must_give_whole_ns_periods_that_fit_the_truth_clock() {
     assert!(fields.contains(&"sensors.encoders.rate_hz"), "{fields:?}");
     assert!(fields.contains(&"sensors.cameras.ee.rate_hz"), "{fields:?}");
     assert!(fields.contains(&"run.integration_step_s"), "{fields:?}");
+    // whole-ns periods that are no multiple of the 10 ms truth period: 1.005 s and 25 ms
+    let found = issues(load_edited(|t| {
+        set(t, "sensors.cameras.base.rate_hz", (1.0 / 1.005).into());
+        set(t, "sensors.encoders.rate_hz", 40.0.into());
+    }));
+    for field in ["sensors.cameras.base.rate_hz", "sensors.encoders.rate_hz"] {
+        let issue = found.iter().find(|i| i.field == field);
+        assert!(
+            issue.is_some_and(|i| i.to_string().contains("multiple of the truth period")),
+            "{field}: {found:?}"
+        );
+    }
+}
+
+#[test]
+fn base_feedback_on_the_true_state_is_flagged_and_off_by_default() {
+    let s = Scenario::load(&default_path()).unwrap();
+    assert!(!s.base_feedback_on_truth());
+    assert!(s.warnings().is_empty(), "{:?}", s.warnings());
+    assert!(!s.report().contains("WARNING"));
+    let s = load_edited(|t| set(t, "control.base_kd_ns_m", 60.0.into())).unwrap();
+    assert!(s.base_feedback_on_truth());
+    assert!(s.report().contains("WARNING") && s.report().contains("TRUE state"));
 }
 
 #[test]
@@ -225,4 +248,27 @@ fn guidance_must_cover_the_run() {
             .any(|i| i.field.starts_with("trajectory.base.progress")),
         "{found:?}"
     );
+}
+
+#[test]
+fn unreachable_ee_keypoints_are_rejected_with_the_arm_reach() {
+    // the shoulder sits at (1.05, 0, 0) and the arm reaches 3.35 m: 4.5 m out is beyond it
+    let found = issues(load_edited(|t| {
+        let kp = t["trajectory"]["ee"]["keypoints"].as_array_mut().unwrap();
+        let k = kp[2].as_table_mut().unwrap();
+        k.insert(
+            "r_base_m".into(),
+            toml::Value::Array(vec![4.5.into(), 0.0.into(), 0.0.into()]),
+        );
+    }));
+    let issue = found
+        .iter()
+        .find(|i| i.field.starts_with("trajectory.ee.keypoints[2].r_base_m"))
+        .unwrap_or_else(|| panic!("{found:?}"));
+    let text = issue.to_string();
+    assert!(
+        text.contains("3.450 m") && text.contains("3.350 m reach"),
+        "{text}"
+    );
+    assert!(text.contains("[1.050, 0.000, 0.000]"), "{text}");
 }

@@ -143,14 +143,15 @@ pub(crate) fn check_run(c: &mut Checker, r: &Run) -> Option<u64> {
             );
         }
     }
-    c.range(
-        "run.real_time_factor",
-        r.real_time_factor,
-        0.0,
-        1e4,
-        true,
-        true,
-    );
+    if r.real_time_factor != 0.0
+        && !(r.real_time_factor.is_finite() && (1e-3..=1e4).contains(&r.real_time_factor))
+    {
+        c.issue(
+            "run.real_time_factor",
+            r.real_time_factor,
+            "0 (as fast as possible) or [0.001, 10000]",
+        );
+    }
     if r.output_dir.trim().is_empty() {
         c.issue("run.output_dir", &r.output_dir, "a non-empty path");
     }
@@ -316,12 +317,63 @@ pub(crate) fn check_sun(c: &mut Checker, s: &Sun) {
 pub(crate) struct UrdfFacts {
     pub links: BTreeSet<String>,
     pub actuated_joints: usize,
+    robot: urdf_rs::Robot,
+}
+
+/// `R = Rz(yaw) Ry(pitch) Rx(roll)` applied to `v` (URDF rpy convention).
+fn rpy_rotate(rpy: &[f64; 3], v: [f64; 3]) -> [f64; 3] {
+    let (sr, cr) = rpy[0].sin_cos();
+    let (sp, cp) = rpy[1].sin_cos();
+    let (sy, cy) = rpy[2].sin_cos();
+    let x = [v[0], cr * v[1] - sr * v[2], sr * v[1] + cr * v[2]];
+    let y = [cp * x[0] + sp * x[2], x[1], -sp * x[0] + cp * x[2]];
+    [cy * y[0] - sy * y[1], sy * y[0] + cy * y[1], y[2]]
+}
+
+/// The arm's first actuated joint origin in base-link axes (the shoulder) and an upper bound of
+/// its reach to the EE link (the sum of the joint-origin distances after the shoulder), m, or
+/// `None` when the EE link does not hang below the base link.
+fn arm_reach(robot: &urdf_rs::Robot, base: &str, ee: &str) -> Option<([f64; 3], f64)> {
+    // the chain from ee up to base
+    let mut chain = Vec::new();
+    let mut link = ee.to_string();
+    while link != base {
+        let j = robot.joints.iter().find(|j| j.child.link == link)?;
+        chain.push(j);
+        link = j.parent.link.clone();
+        if chain.len() > robot.joints.len() {
+            return None;
+        }
+    }
+    chain.reverse();
+    let first = chain.iter().position(|j| {
+        !matches!(
+            j.joint_type,
+            urdf_rs::JointType::Fixed | urdf_rs::JointType::Floating
+        )
+    })?;
+    // shoulder: compose the fixed transforms down to the first actuated joint's origin
+    let (mut p, mut rots): ([f64; 3], Vec<[f64; 3]>) = ([0.0; 3], Vec::new());
+    for j in &chain[..=first] {
+        let mut d = j.origin.xyz.0;
+        for r in rots.iter().rev() {
+            d = rpy_rotate(r, d);
+        }
+        p = [p[0] + d[0], p[1] + d[1], p[2] + d[2]];
+        rots.push(j.origin.rpy.0);
+    }
+    let reach = chain[first + 1..]
+        .iter()
+        .map(|j| norm(&j.origin.xyz.0))
+        .sum();
+    Some((p, reach))
 }
 
 pub(crate) fn read_urdf(c: &mut Checker, path: &Path) -> Option<UrdfFacts> {
     match urdf_rs::read_file(path) {
         Ok(robot) => Some(UrdfFacts {
             links: robot.links.iter().map(|l| l.name.clone()).collect(),
+            robot: robot.clone(),
             actuated_joints: robot
                 .joints
                 .iter()
@@ -461,6 +513,38 @@ pub(crate) fn check_trajectory(c: &mut Checker, t: &Trajectory, duration_s: f64)
         }
     }
     c.nonzero_vec("trajectory.ee.camera_up_lvlh", &t.ee.camera_up_lvlh);
+}
+
+/// EE keypoints the arm cannot reach are rejected here rather than failing the IK mid-run: a
+/// keypoint must lie strictly inside 98 % of the arm's reach from the shoulder (a necessary
+/// condition; orientation limits are left to the IK, which reports `IkFailed`).
+pub(crate) fn check_reach(c: &mut Checker, t: &Trajectory, ch: &Chaser, urdf: Option<&UrdfFacts>) {
+    let Some((shoulder, reach)) =
+        urdf.and_then(|u| arm_reach(&u.robot, &ch.base_link, &ch.ee_link))
+    else {
+        return;
+    };
+    for (i, k) in t.ee.keypoints.iter().enumerate() {
+        let d = [
+            k.r_base_m[0] - shoulder[0],
+            k.r_base_m[1] - shoulder[1],
+            k.r_base_m[2] - shoulder[2],
+        ];
+        let dist = norm(&d);
+        if dist.is_finite() && dist >= 0.98 * reach {
+            c.issue(
+                format!("trajectory.ee.keypoints[{i}].r_base_m (distance from the shoulder)"),
+                format!("{dist:.3} m"),
+                format!(
+                    "< {:.3} m (98 % of the arm's {reach:.3} m reach from the shoulder at [{:.3}, {:.3}, {:.3}] m)",
+                    0.98 * reach,
+                    shoulder[0],
+                    shoulder[1],
+                    shoulder[2]
+                ),
+            );
+        }
+    }
 }
 
 pub(crate) fn check_joints(c: &mut Checker, j: &Joints, urdf: Option<&UrdfFacts>) {
@@ -621,6 +705,58 @@ pub(crate) fn check_sensors(
 /// Error-state dimension of the filter (two attitudes, positions, rates, velocities).
 pub const FILTER_STATE_DIM: f64 = 24.0;
 
+/// The filter's integration step and output period (ns), checked against the camera periods.
+pub(crate) fn check_filter_timing(
+    c: &mut Checker,
+    f: &Filter,
+    camera_periods_ns: [Option<u64>; 2],
+) -> Option<(u64, u64)> {
+    if !c.range(
+        "filter.integration_step_s",
+        f.integration_step_s,
+        1e-3,
+        1.0,
+        true,
+        true,
+    ) {
+        return None;
+    }
+    let step = ns(f.integration_step_s);
+    if (step as f64 * 1e-9 - f.integration_step_s).abs() > 1e-12 || !step.is_multiple_of(2) {
+        c.issue(
+            "filter.integration_step_s",
+            f.integration_step_s,
+            "a whole, even number of nanoseconds",
+        );
+        return None;
+    }
+    for (name, p) in ["base", "ee"].iter().zip(camera_periods_ns) {
+        if let Some(p) = p
+            && p % step != 0
+        {
+            c.issue(
+                "filter.integration_step_s",
+                f.integration_step_s,
+                format!("a step that divides the {name} camera period ({p} ns)"),
+            );
+        }
+    }
+    let out = if f.output_rate_hz == 0.0 {
+        0
+    } else {
+        let p = c.period_ns("filter.output_rate_hz", f.output_rate_hz)?;
+        if p % step != 0 {
+            c.issue(
+                "filter.output_rate_hz",
+                f.output_rate_hz,
+                format!("a period that is a multiple of filter.integration_step_s ({step} ns)"),
+            );
+        }
+        p
+    };
+    Some((step, out))
+}
+
 pub(crate) fn check_filter(c: &mut Checker, f: &Filter) {
     c.range("filter.grp_a", f.grp_a, 0.0, 1.0, true, true);
     c.range("filter.grp_f", f.grp_f, 0.0, 100.0, false, true);
@@ -671,14 +807,29 @@ pub(crate) fn check_filter(c: &mut Checker, f: &Filter) {
         false,
         true,
     );
-    c.non_negative(
-        "filter.process_noise.linear_accel_psd_m2_s3",
-        f.process_noise.linear_accel_psd_m2_s3,
-    );
-    c.non_negative(
-        "filter.process_noise.angular_accel_psd_rad2_s3",
-        f.process_noise.angular_accel_psd_rad2_s3,
-    );
+    let q = &f.process_noise;
+    for (field, v) in [
+        ("base_linear_accel_psd_m2_s3", q.base_linear_accel_psd_m2_s3),
+        (
+            "base_angular_accel_psd_rad2_s3",
+            q.base_angular_accel_psd_rad2_s3,
+        ),
+        ("ee_linear_accel_psd_m2_s3", q.ee_linear_accel_psd_m2_s3),
+        (
+            "ee_angular_accel_psd_rad2_s3",
+            q.ee_angular_accel_psd_rad2_s3,
+        ),
+    ] {
+        // strictly positive: the posterior bound needs an invertible process noise
+        c.range(
+            &format!("filter.process_noise.{field}"),
+            v,
+            0.0,
+            1.0,
+            false,
+            true,
+        );
+    }
     if f.feature_gate_chi2 != 0.0 {
         c.range(
             "filter.feature_gate_chi2",

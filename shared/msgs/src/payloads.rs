@@ -5,6 +5,9 @@ use iceoryx2::prelude::ZeroCopySend;
 
 /// Joint capacity of every joint array (the default arm has 7).
 pub const MAX_JOINTS: usize = 8;
+/// Largest valid sequence number, 2^53 (≈ 2.9 million years of 100 Hz samples): anything beyond
+/// is corrupt, and keeps `seq + window` arithmetic far from overflow.
+pub const MAX_SEQ: u64 = 1 << 53;
 /// Number of cameras: 0 = base camera, 1 = end-effector camera.
 pub const N_CAMERAS: usize = 2;
 /// Largest marker id a feature may carry (exclusive); the target model decides which exist.
@@ -177,21 +180,27 @@ pub struct TruthState {
 }
 
 /// Commands applied to the plant, known to the filter as inputs (published by `truth`).
+///
+/// What the onboard computer commanded, nothing more: the base wrench in base body axes (the
+/// thrusters' and wheels' own axes) and the joint torques. In the default scenario both are
+/// open-loop functions of the guidance reference; see ARCHITECTURE.md "What each stream knows".
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("smsnav::Commands/v1")]
+#[type_name("smsnav::Commands/v2")]
 pub struct Commands {
     /// Common header; `t_sim_ns` is the time from which the command holds.
     pub header: Header,
     /// Torque on the base about its CoM, N·m, base body axes.
     pub torque_base_body_nm: [f64; 3],
-    /// Force on the base at its CoM, N, LVLH axes.
-    pub force_base_lvlh_n: [f64; 3],
+    /// Force on the base at its CoM, N, base body axes.
+    pub force_base_body_n: [f64; 3],
     /// Number of valid entries in `tau_joint_nm`.
     pub n_joints: u32,
     /// Explicit padding (always 0).
     pub _pad: u32,
-    /// Link-side joint torques, N·m.
+    /// Link-side joint torque commands, N·m: the drives' feed-forward (rigid model along the
+    /// reference, rotors reflected through the gears); each drive closes its own position loop
+    /// on its motor encoder around it.
     pub tau_joint_nm: [f64; MAX_JOINTS],
 }
 

@@ -67,6 +67,14 @@ pub enum ValidationError {
         /// Norm found.
         norm: f64,
     },
+    /// A sequence number beyond [`MAX_SEQ`] (and not the "none yet" marker `u64::MAX`).
+    #[error("{field} = {value} beyond the largest sequence number {max}", max = MAX_SEQ)]
+    SequenceOutOfRange {
+        /// Field name.
+        field: &'static str,
+        /// Value found.
+        value: u64,
+    },
     /// A value outside its physical range (a negative variance, a non-unit direction…).
     #[error("{field} = {value} outside {allowed}")]
     OutOfRange {
@@ -161,6 +169,12 @@ fn boolean(field: &'static str, value: u32) -> Result<(), ValidationError> {
 impl Validate for Header {
     fn validate(&self) -> Result<(), ValidationError> {
         Source::try_from(self.source).map_err(ValidationError::UnknownSource)?;
+        if self.seq > MAX_SEQ {
+            return Err(ValidationError::SequenceOutOfRange {
+                field: "header.seq",
+                value: self.seq,
+            });
+        }
         flags("header.flags", self.flags, HEADER_FLAGS_KNOWN)
     }
 }
@@ -199,7 +213,7 @@ impl Validate for Commands {
     fn validate(&self) -> Result<(), ValidationError> {
         self.header.validate()?;
         finite("torque_base_body_nm", &self.torque_base_body_nm)?;
-        finite("force_base_lvlh_n", &self.force_base_lvlh_n)?;
+        finite("force_base_body_n", &self.force_base_body_n)?;
         let n = count("n_joints", self.n_joints, MAX_JOINTS)?;
         finite("tau_joint_nm", &self.tau_joint_nm[..n])
     }
@@ -340,6 +354,12 @@ impl Validate for Health {
             field: "state",
             code,
         })?;
+        if self.progress_seq != u64::MAX && self.progress_seq > MAX_SEQ {
+            return Err(ValidationError::SequenceOutOfRange {
+                field: "progress_seq",
+                value: self.progress_seq,
+            });
+        }
         Ok(())
     }
 }
@@ -419,6 +439,29 @@ mod tests {
         assert!(matches!(
             h.validate(),
             Err(ValidationError::InvalidCode { field: "state", .. })
+        ));
+        // progress near u64::MAX would overflow a producer's window arithmetic
+        for (seq, ok) in [
+            (u64::MAX, true),
+            (MAX_SEQ, true),
+            (MAX_SEQ + 1, false),
+            (u64::MAX - 1, false),
+        ] {
+            let h = Health {
+                header: Header::new(Source::Camera, 0, 0),
+                progress_seq: seq,
+                ..Health::default()
+            };
+            assert_eq!(h.validate().is_ok(), ok, "progress_seq {seq}");
+        }
+        let mut t = truth();
+        t.header.seq = u64::MAX;
+        assert!(matches!(
+            t.validate(),
+            Err(ValidationError::SequenceOutOfRange {
+                field: "header.seq",
+                ..
+            })
         ));
     }
 

@@ -242,7 +242,8 @@ impl Workspace {
         let off = model.base_dof();
         for i in (1..model.bodies.len()).rev() {
             let p = model.bodies[i].parent.expect("Model invariant");
-            tau_out[off + i - 1] = self.s[i].dot(&self.f[i]);
+            tau_out[off + i - 1] =
+                self.s[i].dot(&self.f[i]) + model.armature_of(i - 1) * qdd[i - 1];
             let fp = self.x_up[i].inv_apply_force(&self.f[i]);
             self.f[p] += fp;
         }
@@ -313,7 +314,7 @@ impl Workspace {
         for i in 1..model.bodies.len() {
             let mut force = self.ic[i].mul(&self.s[i]);
             let gi = off + i - 1;
-            h_out[(gi, gi)] = self.s[i].dot(&force);
+            h_out[(gi, gi)] = self.s[i].dot(&force) + model.armature_of(i - 1);
             let mut j = i;
             while let Some(p) = model.bodies[j].parent {
                 force = self.x_up[j].inv_apply_force(&force);
@@ -399,7 +400,7 @@ impl Workspace {
         for i in (1..nb).rev() {
             let p = model.bodies[i].parent.expect("Model invariant");
             let u = self.ia[i] * self.s[i];
-            let d = self.s[i].dot(&u);
+            let d = self.s[i].dot(&u) + model.armature_of(i - 1);
             if d.is_nan() || d.abs() <= 1e-300 {
                 return Err(DynamicsError::Singular(i));
             }

@@ -111,6 +111,10 @@ pub struct Model {
     /// Uniform gravity in world axes, m/s² (zero for free-floating spacecraft: orbital gravity
     /// enters as external wrenches).
     pub gravity_world: Vector3<f64>,
+    /// Armature per joint (joint order), kg·m² or kg: an inertia acting on the joint coordinate
+    /// alone, `J_m N²` for a geared motor's rotor (Featherstone §9.3; Pinocchio's
+    /// `model.armature`). Zero from the URDF.
+    pub armature: Vec<f64>,
     children: Vec<Vec<usize>>,
 }
 
@@ -219,6 +223,7 @@ impl Model {
             }],
             base,
             gravity_world: Vector3::zeros(),
+            armature: Vec::new(),
             children: vec![Vec::new()],
         };
         // depth-first: (link name, body it belongs to, pose of the link frame in that body)
@@ -337,6 +342,11 @@ impl Model {
         self.children = children;
     }
 
+    /// Armature of joint `j` (0 when none is set).
+    pub fn armature_of(&self, j: usize) -> f64 {
+        self.armature.get(j).copied().unwrap_or(0.0)
+    }
+
     /// Number of joints (actuated DOF).
     pub fn n_joints(&self) -> usize {
         self.bodies.len() - 1
@@ -410,6 +420,7 @@ impl Model {
             frames,
             base,
             gravity_world: Vector3::zeros(),
+            armature: Vec::new(),
             children,
         };
         m.reorder_depth_first();

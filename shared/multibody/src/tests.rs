@@ -154,6 +154,13 @@ fn models() -> Vec<Model> {
     let mut gf = random_model(5, 5, BaseKind::Floating, true);
     gf.gravity_world = Vector3::new(0.3, 0.0, -9.81);
     m.push(gf);
+    // geared joints: reflected rotor inertias (J_m N²) on the chaser and a fixed-base tree
+    let mut ca = chaser();
+    ca.armature = vec![2.0, 2.0, 1.5, 1.5, 0.8, 0.8, 0.4];
+    m.push(ca);
+    let mut fa = random_model(6, 6, BaseKind::Fixed, true);
+    fa.armature = vec![0.3; 6];
+    m.push(fa);
     m
 }
 
@@ -412,6 +419,10 @@ fn recursive_h_and_c_equal_their_closed_forms() {
                 c_closed +=
                     jk.transpose() * (mk * jd6 + crate::spatial::cross_force(&vk6, &(mk * vk6)));
             }
+            // the joints' armatures (reflected rotor inertias) sit on the diagonal
+            for j in 0..m.n_joints() {
+                h_closed[(m.base_dof() + j, m.base_dof() + j)] += m.armature_of(j);
+            }
             assert_relative_eq!(h, h_closed, epsilon = 1e-10, max_relative = 1e-10);
             for i in 0..nv {
                 assert!(
@@ -464,6 +475,39 @@ fn massless_fixed_links_change_nothing_and_massive_ones_merge_exactly() {
     let b_body = m2.bodies.iter().position(|b| b.name == "b").unwrap();
     assert_relative_eq!(m2.bodies[b_body].inertia.mass, 5.0, epsilon = 1e-12);
     assert_relative_eq!(m2.total_mass(), 16.0, epsilon = 1e-12);
+    // CoM and inertia about it, composed by hand in b's link frame (parallel-axis theorem)
+    use nalgebra::{Matrix3, Rotation3};
+    let part = |m: f64, c: Vector3<f64>, r: Rotation3<f64>, d: [f64; 3]| {
+        (
+            m,
+            c,
+            r * Matrix3::from_diagonal(&Vector3::from(d)) * r.transpose(),
+        )
+    };
+    let mut i_b = Matrix3::new(0.1, 0.01, 0.0, 0.01, 0.2, 0.0, 0.0, 0.0, 0.15);
+    let r_b = Rotation3::from_euler_angles(0.3, 0.2, 0.1);
+    i_b = r_b * i_b * r_b.transpose();
+    let r_box = Rotation3::from_euler_angles(0.0, 0.0, 0.7);
+    let parts = [
+        (2.0, Vector3::new(0.0, 0.2, 0.1), i_b),
+        part(
+            3.0,
+            Vector3::new(0.2, 0.1, 0.0) + r_box * Vector3::new(0.05, 0.0, 0.0),
+            r_box * Rotation3::from_euler_angles(0.0, 0.5, 0.0),
+            [0.3, 0.2, 0.1],
+        ),
+    ];
+    let com = parts.iter().map(|(m, c, _)| c * *m).sum::<Vector3<f64>>() / 5.0;
+    let i_com: Matrix3<f64> = parts
+        .iter()
+        .map(|(m, c, i)| {
+            let d = c - com;
+            i + (Matrix3::identity() * d.norm_squared() - d * d.transpose()) * *m
+        })
+        .sum();
+    let merged = &m2.bodies[b_body].inertia;
+    assert_relative_eq!(merged.com(), com, epsilon = 1e-12);
+    assert_relative_eq!(merged.i_com(), i_com, epsilon = 1e-12);
 }
 
 /// RK4 on x = (p0, quaternion components, q, u0, q̇) with `q̇uat = ½ quat ⊗ (0, ω_b)`, the
@@ -570,7 +614,8 @@ fn free_floating_momentum_is_conserved_with_joint_torques_and_energy_without() {
     eprintln!(
         "20 s with joint torques: max relative drift of linear momentum {dp:.1e}, angular momentum {dl:.1e}"
     );
-    assert!(dp <= 1e-9 && dl <= 1e-9, "momentum drift {dp:e} {dl:e}");
+    // measured: 8e-11 (README)
+    assert!(dp <= 3e-10 && dl <= 3e-10, "momentum drift {dp:e} {dl:e}");
     // joints really moved
     assert!((traj.last().unwrap().q[3] - s0.q[3]).abs() > 0.1);
     let (_, _, e0) = momentum(&s0);
@@ -580,7 +625,8 @@ fn free_floating_momentum_is_conserved_with_joint_torques_and_energy_without() {
         de = de.max((momentum(s).2 - e0).abs() / e0);
     }
     eprintln!("20 s with zero torque: max relative drift of kinetic energy {de:.1e}");
-    assert!(de <= 1e-9, "energy drift {de:e}");
+    // measured: 3e-14 (README)
+    assert!(de <= 1e-13, "energy drift {de:e}");
 }
 
 #[test]

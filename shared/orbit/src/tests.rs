@@ -102,8 +102,9 @@ fn val_relative_equations_match_differenced_inertial_propagation_kepler_and_j2()
                 g.j2,
                 rho.norm()
             );
-            assert!(dp <= 1e-6, "position disagreement {dp:e} m");
-            assert!(dv <= 1e-9, "velocity disagreement {dv:e} m/s");
+            // measured: ≤ 1.6e-8 m and ≤ 7e-12 m/s (ARCHITECTURE "Orbital environment")
+            assert!(dp <= 5e-8, "position disagreement {dp:e} m");
+            assert!(dv <= 2e-11, "velocity disagreement {dv:e} m/s");
         }
     }
 }

@@ -326,7 +326,11 @@ impl Guidance {
             };
             // fixed-size 6×6 algebra: J Jᵀ from row products, Jᵀ y from column products
             let jjt = jjt(&j) + Matrix6::identity() * lambda2;
-            let chol = jjt.cholesky().expect("J Jᵀ + λ²I is positive definite");
+            // λ = 0 near convergence: at a singular configuration J Jᵀ is not positive
+            // definite, and the IK reports failure instead of panicking
+            let Some(chol) = jjt.cholesky() else {
+                return Err(GuidanceError::IkFailed { t_s, residual });
+            };
             let dq_task = jt_mul(&j, &chol.solve(&e));
             // null-space pull towards the rest posture (I − J⁺J) k (q_rest − q), only while far
             // from the solution: the rest posture is not reachable in general, and a pull that

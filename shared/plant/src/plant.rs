@@ -17,19 +17,21 @@
 //!   model along the guidance reference (with its predicted gravity wrenches); a motor position
 //!   loop per joint, `τ_m = τ_ff/N + J_m N q̈_ref + Kp (θ_ref − θ) + Kd (θ̇_ref − θ̇)` with
 //!   `θ_ref = N (q_ref + τ_ff/K)` (deflection pre-compensated) ramped with `q̇_ref` inside the
-//!   period; an optional weak PD on the true base pose (gains 0 = pure open loop).
+//!   period; an optional weak PD on the true base pose (gains 0 = pure open loop, the default:
+//!   that PD feeds the truth into the published commands). The motor loops run inside the drives
+//!   on the motor angles and rates; the published joint torques are the commands the onboard
+//!   computer sends the drives, the feed-forward `τ_ff + J_m N² q̈_ref`, a function of the
+//!   reference alone.
 //! * Integration: classical RK4 at the scenario's step with Kahan-compensated accumulation (the
 //!   target orbit lives in the same state vector); the base quaternion is renormalized each step.
 
 use crate::guidance::{Guidance, GuidanceError, Reference};
 use nalgebra::{
-    DVector, Isometry3, Matrix3, Matrix6xX, Quaternion, Translation3, UnitQuaternion, Vector3,
-    Vector6,
+    DVector, Isometry3, Matrix6xX, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6,
 };
 use rand_distr::{Distribution, Normal};
 use smsnav_config::Scenario;
 use smsnav_config::random::{Stream, stream};
-use smsnav_multibody::dynamics::conventions::world_wrench_on_body;
 use smsnav_multibody::{BaseKind, Force, Model, ModelError, Motion, State, Workspace};
 use smsnav_orbit::{Environment, Gravity, LvlhFrame};
 
@@ -83,11 +85,11 @@ pub struct Commands {
     pub t_ns: u64,
     /// Base torque about the base origin, N·m, base axes.
     pub torque_base_body: Vector3<f64>,
-    /// Base force, N, base axes (thrusters are body-fixed).
+    /// Base force, N, base axes (thrusters are body-fixed; this is the published form: the
+    /// onboard computer knows its thrusters' axes, not the true attitude).
     pub force_base_body: Vector3<f64>,
-    /// The same force in LVLH axes at the command time (the published form).
-    pub force_base_lvlh: Vector3<f64>,
-    /// Link-side commanded joint torques `N τ_m` at the command time, N·m.
+    /// Link-side joint torque commands to the drives, N·m: `τ_ff + J_m N² q̈_ref` (the drives'
+    /// position loops add their feedback inside the plant).
     pub tau_joint: Vec<f64>,
     /// Feed-forward link torques τ_ff, N·m.
     tau_ff: Vec<f64>,
@@ -150,6 +152,10 @@ pub struct Options {
     pub control: bool,
     /// Apply the calibration errors to the truth robot.
     pub calibration: bool,
+    /// Perturbation of the true initial base pose away from the reference (translation in
+    /// LVLH, m; rotation applied in base body axes). Identity in every run; tests use it to show
+    /// that open-loop commands do not depend on the true state.
+    pub initial_base_perturbation: Isometry3<f64>,
 }
 
 impl Default for Options {
@@ -158,6 +164,7 @@ impl Default for Options {
             gravity: true,
             control: true,
             calibration: true,
+            initial_base_perturbation: Isometry3::identity(),
         }
     }
 }
@@ -226,6 +233,8 @@ pub struct Plant {
     step_ns: u64,
     control_period_ns: u64,
     commands: Commands,
+    /// The guidance reference one control period ahead (see [`Plant::update_commands`]).
+    next_reference: Option<Reference>,
     scratch: Scratch,
     nominal_ws: Workspace,
     tool: (usize, Isometry3<f64>),
@@ -286,25 +295,6 @@ fn perturbed(nominal: &Model, scenario: &Scenario, on: bool) -> (Model, Calibrat
         b.x_tree = smsnav_multibody::Transform::from_placement(&b.parent_from_joint);
     }
     (truth, cal)
-}
-
-/// Gravity wrenches on every body of `model` (after kinematics in `ws`), body coordinates.
-fn gravity_wrenches(
-    model: &Model,
-    ws: &Workspace,
-    g: &Gravity,
-    r_target: &Vector3<f64>,
-    out: &mut [Force],
-) {
-    for (i, b) in model.bodies.iter().enumerate() {
-        let pose = ws.world_from_body(i);
-        let com = ws.body_com_world(model, i);
-        let rot = pose.rotation.to_rotation_matrix().into_inner();
-        let i_world: Matrix3<f64> = rot * b.inertia.i_com() * rot.transpose();
-        let force = g.differential(r_target, &com) * b.inertia.mass;
-        let torque = g.gravity_gradient_torque(&(r_target + com), &i_world);
-        out[i] = world_wrench_on_body(pose, &torque, &force, &com);
-    }
 }
 
 impl Plant {
@@ -373,11 +363,11 @@ impl Plant {
                 t_ns: 0,
                 torque_base_body: Vector3::zeros(),
                 force_base_body: Vector3::zeros(),
-                force_base_lvlh: Vector3::zeros(),
                 tau_joint: vec![0.0; n],
                 tau_ff: vec![0.0; n],
                 reference: reference.clone(),
             },
+            next_reference: None,
             scratch,
             tool,
             cam_frames,
@@ -393,8 +383,9 @@ impl Plant {
         let frame = self.frame_at(&self.env.r0_inertial_m, &self.env.v0_inertial_m_s);
         let c = frame.inertial_from_lvlh;
         let base = &r.base;
-        let p_i = c * base.r_lvlh;
-        let rot_i = UnitQuaternion::from_rotation_matrix(&c) * base.q_lvlh_from_body;
+        let dp = &self.options.initial_base_perturbation;
+        let p_i = c * (base.r_lvlh + dp.translation.vector);
+        let rot_i = UnitQuaternion::from_rotation_matrix(&c) * base.q_lvlh_from_body * dp.rotation;
         let w_b = base.omega_body + rot_i.inverse() * (c * frame.omega_lvlh);
         let v_i = c * (base.v_lvlh + frame.omega_lvlh.cross(&base.r_lvlh));
         let v_b = rot_i.inverse() * v_i;
@@ -467,7 +458,35 @@ impl Plant {
         let l = &self.layout;
         let n = l.n;
         let t_s = self.t_ns as f64 * 1e-9;
-        let reference = self.guidance.reference(t_s, &self.commands.reference)?;
+        // The joints follow the reference *sequence* q_k of the control ticks, whose self-motion
+        // is injected tick by tick; the guidance's own q̇, q̈ (IK neighbours at ±5 ms continuing
+        // q_k with a frozen self-motion) miss its rate of change by up to 7e-4 rad/s², and a
+        // feed-forward built on them turned the open-loop base by 2.6° in 60 s. So the rates the
+        // controller uses are the central differences of the sequence itself, one tick ahead.
+        let period_s = self.control_period_ns as f64 * 1e-9;
+        let current = match self.next_reference.take() {
+            Some(r) => r,
+            None => self.guidance.reference(t_s, &self.commands.reference)?,
+        };
+        let next = self.guidance.reference(t_s + period_s, &current)?;
+        let prev_q: Vec<f64> = if self.t_ns == 0 {
+            // before the run: the guidance's own derivatives extrapolate one tick back
+            (0..n)
+                .map(|i| {
+                    current.q[i] - period_s * current.qd[i]
+                        + 0.5 * period_s * period_s * current.qdd[i]
+                })
+                .collect()
+        } else {
+            self.commands.reference.q.clone()
+        };
+        let mut reference = current.clone();
+        for (i, q_prev) in prev_q.iter().enumerate() {
+            reference.qd[i] = (next.q[i] - q_prev) / (2.0 * period_s);
+            reference.qdd[i] = (next.q[i] - 2.0 * current.q[i] + q_prev) / (period_s * period_s);
+        }
+        // `current` keeps the guidance's rates: they seed the IK predictor of the next tick
+        self.next_reference = Some(next);
         let (r_t, v_t) = Plant::target_state(&self.x, l);
         let frame = self.frame_at(&r_t, &v_t);
         let c = frame.inertial_from_lvlh;
@@ -506,7 +525,7 @@ impl Plant {
                 self.nominal_ws
                     .kinematics(&self.nominal, &st)
                     .map_err(|e| PlantError::Dynamics(e.to_string()))?;
-                gravity_wrenches(
+                smsnav_orbit::multibody_gravity_wrenches(
                     &self.nominal,
                     &self.nominal_ws,
                     &self.gravity,
@@ -519,7 +538,9 @@ impl Plant {
                 .map_err(|e| PlantError::Dynamics(e.to_string()))?;
             wrench = Vector6::from_column_slice(&tau_ff[..6]);
             ff.copy_from_slice(&tau_ff[6..]);
-            // weak feedback on the true base state (LVLH errors), gains 0 = open loop
+            // Optional weak feedback on the *true* base state (LVLH errors). It feeds the truth
+            // into the published commands, so it is off in the default scenario (open loop, as
+            // in the paper) and `check-config` flags it; gains 0 = open loop.
             let [kp, kd, kpa, kda] = self.base_gains;
             if kp + kd + kpa + kda > 0.0 {
                 let truth = self.base_out(&frame);
@@ -531,19 +552,21 @@ impl Plant {
                 wrench += Vector6::new(t_body.x, t_body.y, t_body.z, f_body.x, f_body.y, f_body.z);
             }
         }
-        let rot_true = Plant::base_pose_of(&self.x).rotation;
-        let force_body = Vector3::new(wrench[3], wrench[4], wrench[5]);
         self.commands = Commands {
             t_ns: self.t_ns,
             torque_base_body: Vector3::new(wrench[0], wrench[1], wrench[2]),
-            force_base_body: force_body,
-            force_base_lvlh: c.inverse() * (rot_true * force_body),
+            force_base_body: Vector3::new(wrench[3], wrench[4], wrench[5]),
             tau_joint: vec![0.0; n],
             tau_ff: ff,
             reference,
         };
+        // the joint torque commands the onboard computer sends its drives: the feed-forward of
+        // the rigid model along the reference with the rotors reflected through the gears
+        // (τ_ff + J_m N² q̈_ref); each drive adds its own position loop on its motor encoder
         for i in 0..n {
-            self.commands.tau_joint[i] = self.drives.gear[i] * self.motor_torque(i, &self.x, 0.0);
+            let d = &self.drives;
+            self.commands.tau_joint[i] = self.commands.tau_ff[i]
+                + d.rotor_inertia[i] * d.gear[i] * d.gear[i] * self.commands.reference.qdd[i];
         }
         Ok(())
     }
@@ -587,7 +610,13 @@ impl Plant {
         s.ws.kinematics(&self.truth, &st)
             .map_err(|e| PlantError::Dynamics(e.to_string()))?;
         let (r_t, _) = Plant::target_state(x, l);
-        gravity_wrenches(&self.truth, &s.ws, &self.gravity, &r_t, &mut s.gravity);
+        smsnav_orbit::multibody_gravity_wrenches(
+            &self.truth,
+            &s.ws,
+            &self.gravity,
+            &r_t,
+            &mut s.gravity,
+        );
         Ok(())
     }
 

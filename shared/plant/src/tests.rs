@@ -11,8 +11,8 @@ fn scenario() -> smsnav_config::Scenario {
     smsnav_config::Scenario::load(&path).unwrap()
 }
 
-/// Documented sizes (ARCHITECTURE.md, "Truth plant"): the default scenario stays within these
-/// (measured: 8.3e-5 rad, 1.1e-5 rad, 8.7 mm, 0.15°).
+/// Documented sizes (ARCHITECTURE.md, "Truth plant"): the default scenario, base open loop,
+/// stays within these (measured: 8.3e-5 rad, 1.1e-5 rad, 12.9 mm, 0.34°).
 const MOTOR_TRACKING_RAD: f64 = 2e-4;
 const DEFLECTION_RAD: f64 = 1e-4;
 const BASE_TRACKING_M: f64 = 0.02;
@@ -171,10 +171,43 @@ fn calibration_errors_make_nominal_kinematics_miss_the_true_ee_pose() {
     );
     assert!(pos > 2e-3 && pos < 0.05, "EE position error {pos}");
     assert!(att > 0.05 && att < 2.0, "EE attitude error {att}");
+    // measured without calibration errors: 1.4e-6 m, 3.2e-5° (joint deflections only)
     assert!(
-        pos0 < 1e-4 && att0 < 1e-2,
+        pos0 < 5e-6 && att0 < 1e-4,
         "without calibration errors: {pos0} {att0}"
     );
+}
+
+/// Setup: the default scenario (open-loop base) twice, the second with the true initial base
+/// pose moved by 10 cm and turned by 2°. Expected: every published command (base wrench, joint
+/// torque commands) is bit-identical sample for sample: they are the feed-forward of the
+/// reference and know nothing of the true state, while the truth itself differs.
+/// Invariant: DESIGN invariant 6 for the commands stream.
+#[test]
+fn open_loop_commands_do_not_depend_on_the_true_state() {
+    let s = scenario();
+    assert!(!s.base_feedback_on_truth());
+    let perturbed = Options {
+        initial_base_perturbation: Isometry3::from_parts(
+            nalgebra::Translation3::new(0.06, -0.05, 0.06),
+            nalgebra::UnitQuaternion::from_scaled_axis(Vector3::new(0.02, -0.02, 0.02)),
+        ),
+        ..Options::default()
+    };
+    let mut a = Plant::new(&s, Options::default()).unwrap();
+    let mut b = Plant::new(&s, perturbed).unwrap();
+    let mut dbase = 0.0f64;
+    for _ in 0..2000 {
+        a.advance_sample().unwrap();
+        b.advance_sample().unwrap();
+        let (oa, ob) = (a.output(), b.output());
+        dbase = dbase.max((oa.base.r_lvlh - ob.base.r_lvlh).norm());
+        assert_eq!(oa.commands.torque_base_body, ob.commands.torque_base_body);
+        assert_eq!(oa.commands.force_base_body, ob.commands.force_base_body);
+        assert_eq!(oa.commands.tau_joint, ob.commands.tau_joint);
+    }
+    eprintln!("20 s: base states differ by up to {dbase:.3} m, commands identical");
+    assert!(dbase > 0.05, "the perturbation reached the truth: {dbase}");
 }
 
 #[test]
@@ -226,6 +259,7 @@ fn free_motion_energy_drift(
             gravity: false,
             control: false,
             calibration: true,
+            ..Options::default()
         },
     )
     .unwrap();
@@ -252,18 +286,27 @@ fn free_motion_energy_drift(
 }
 
 /// Setup: gravity and control off, undamped drives, joints moving and rotors turning 1 % faster
-/// than their links (the springs oscillate), the default 1 ms step.
+/// than their links (the springs oscillate), at 1 ms and at the default 2 ms step.
 /// Expected: the chaser's linear and angular momentum (rotor spins included) are conserved, and
 /// so is its mechanical energy once the work `W` exchanged between rotating stators and rotors
 /// (left out of the reduced rotor model's kinetic energy) is counted.
 #[test]
 fn momentum_and_energy_bookkeeping_with_gravity_and_control_off() {
-    let (dp, dh, de, w) = free_motion_energy_drift(1_000_000, 0.01, 10);
-    eprintln!(
-        "10 s free motion: relative drift of linear momentum {dp:.1e}, angular momentum {dh:.1e}, energy E + W {de:.1e} (|W|/E up to {w:.1e})"
-    );
-    assert!(dp < 1e-9 && dh < 1e-9, "momentum {dp:e} {dh:e}");
-    assert!(de < 1e-6, "energy {de:e}");
+    // (step, momentum bound, energy bound): a few times the figures measured here
+    for (step_ns, momentum_bound, energy_bound) in
+        [(1_000_000, 3e-13, 2e-7), (2_000_000, 1e-12, 2e-6)]
+    {
+        let (dp, dh, de, w) = free_motion_energy_drift(step_ns, 0.01, 10);
+        eprintln!(
+            "10 s free motion, {} ms step: relative drift of linear momentum {dp:.1e}, angular momentum {dh:.1e}, energy E + W {de:.1e} (|W|/E up to {w:.1e})",
+            step_ns / 1_000_000
+        );
+        assert!(
+            dp < momentum_bound && dh < momentum_bound,
+            "momentum {dp:e} {dh:e}"
+        );
+        assert!(de < energy_bound, "energy {de:e}");
+    }
 }
 
 /// Setup: the same free motion with violent spring oscillations (rotors at −50 % of N·q̇).

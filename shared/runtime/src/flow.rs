@@ -24,6 +24,8 @@ struct ConsumerState {
     needs_seq: u64,
     last_report: Instant,
     finished: bool,
+    /// Already reported by [`FlowGate::take_dropped`] (cleared by its next report).
+    dropped: bool,
 }
 
 /// Credit window over the progress of a set of consumers, keyed by (source code, pid).
@@ -69,16 +71,34 @@ impl FlowGate {
         let needs_seq = if report.progress_seq == u64::MAX {
             0
         } else {
-            report.progress_seq + 1
+            report.progress_seq.saturating_add(1)
         };
         let entry = self.consumers.entry(key).or_insert(ConsumerState {
             needs_seq,
             last_report: now,
             finished,
+            dropped: false,
         });
         entry.needs_seq = entry.needs_seq.max(needs_seq);
         entry.last_report = now;
         entry.finished = finished;
+        entry.dropped = false;
+    }
+
+    /// Consumers that fell silent for longer than the grace period since the last call, each
+    /// reported once per silence as `(source code, pid, silent for)`: the producer's record that
+    /// it stopped waiting for them.
+    pub fn take_dropped(&mut self, now: Instant) -> Vec<(u32, u32, Duration)> {
+        let grace = self.grace;
+        let mut out = Vec::new();
+        for (&(source, pid), c) in self.consumers.iter_mut() {
+            let silent = now.saturating_duration_since(c.last_report);
+            if !c.finished && !c.dropped && silent > grace {
+                c.dropped = true;
+                out.push((source, pid, silent));
+            }
+        }
+        out
     }
 
     /// Number of consumers considered live at `now`.
@@ -101,7 +121,7 @@ impl FlowGate {
             .filter(|(_, c)| self.is_live(c, now))
             .min_by_key(|(_, c)| c.needs_seq);
         match slowest {
-            Some((&(source, pid), c)) if seq >= c.needs_seq + self.window => {
+            Some((&(source, pid), c)) if seq >= c.needs_seq.saturating_add(self.window) => {
                 Verdict::Wait { source, pid }
             }
             _ => Verdict::Go,
@@ -174,6 +194,12 @@ mod tests {
         let t2 = t0 + Duration::from_millis(600);
         assert_eq!(g.live(t2), 0);
         assert_eq!(g.verdict(100, t2), Verdict::Go);
+        // the drop is reported once
+        let dropped = g.take_dropped(t2);
+        assert_eq!(dropped.len(), 1);
+        assert_eq!((dropped[0].0, dropped[0].1), (Source::Estimator as u32, 7));
+        assert!(dropped[0].2 > Duration::from_millis(500));
+        assert!(g.take_dropped(t2 + Duration::from_secs(1)).is_empty());
         // a restart (new pid) re-joins with its progress
         g.observe(&report(Source::Estimator, 8, 90, HealthState::Running), t2);
         assert_eq!(g.verdict(95, t2), Verdict::Go);

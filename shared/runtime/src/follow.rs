@@ -24,9 +24,12 @@ pub struct Followed {
 /// Waits for truth samples and hands every valid, in-order one to `handle` (with `last` set on
 /// the end-of-run sample), reporting progress after each batch, until the end of the run or a
 /// termination signal. A restarted process resumes from the first sample the history gives it.
+/// Samples whose joint count is not the scenario's `n_joints` are rejected and counted (they
+/// are valid payloads, but not of this run's arm).
 pub fn follow_truth(
     node: &Node<ipc::Service>,
     reporter: &mut HealthReporter,
+    n_joints: usize,
     mut handle: impl FnMut(&TruthState, bool) -> Result<(), ProcessError>,
 ) -> Result<Followed, ProcessError> {
     let truth = Consumer::<TruthTopic>::create(node)?;
@@ -59,6 +62,16 @@ pub fn follow_truth(
                 }
             };
             let t = s.payload();
+            if t.n_joints as usize != n_joints {
+                seen.rejected += 1;
+                tracing::warn!(
+                    seq = t.header.seq,
+                    got = t.n_joints,
+                    expected = n_joints,
+                    "truth sample with the wrong joint count, rejected"
+                );
+                continue;
+            }
             if next.is_some_and(|n| t.header.seq != n) {
                 seen.out_of_order += 1;
                 tracing::warn!(seq = t.header.seq, expected = ?next, "truth sample out of order, skipped");
@@ -67,15 +80,15 @@ pub fn follow_truth(
             let last = t.header.flags & FLAG_END_OF_RUN != 0;
             handle(t, last)?;
             seen.samples += 1;
-            next = Some(t.header.seq + 1);
+            next = Some(t.header.seq.saturating_add(1));
             last_t = t.header.t_sim_ns;
             end |= last;
         }
         let progress = Progress {
             t_ns: last_t,
-            seq: next.map(|n| n - 1),
+            seq: next.map(|n| n.saturating_sub(1)),
             received: truth.received(),
-            rejected: truth.rejected(),
+            rejected: seen.rejected,
         };
         if end {
             reporter.report(HealthState::Finished, progress)?;

@@ -57,20 +57,29 @@ impl From<MsgsError> for ProcessError {
 }
 
 /// Runs a process body and turns its result into the exit code (0 ok, 1 runtime, 2 bad input),
-/// logging the error once.
+/// printing the error once, on stderr (where the logs go too).
 pub fn exit_code(result: Result<(), ProcessError>) -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(ProcessError::BadInput(msg)) => {
-            tracing::error!("{msg}");
             eprintln!("error: {msg}");
             ExitCode::from(EXIT_BAD_CONFIG as u8)
         }
         Err(ProcessError::Runtime(e)) => {
-            tracing::error!("{e:#}");
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// Restores the default SIGPIPE action, so a command whose output is piped into a reader that
+/// stops early (`smsnav visibility | head`) ends quietly, as Unix tools do, instead of panicking
+/// in `println!` (Rust ignores SIGPIPE by default).
+pub fn default_sigpipe() {
+    // SAFETY: setting a signal's disposition to SIG_DFL at start-up, before any thread exists,
+    // has no preconditions.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
     }
 }
 

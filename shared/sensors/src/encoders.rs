@@ -63,6 +63,19 @@ pub fn encoder_faults(faults: &[Fault]) -> Vec<EncoderFault> {
         .collect()
 }
 
+/// Why a set of motor angles cannot be read.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EncoderError {
+    /// The sample's joint count is not the scenario's.
+    #[error("{got} motor angles, the scenario's arm has {expected} joints")]
+    JointCount {
+        /// Angles given.
+        got: usize,
+        /// Joints of the scenario.
+        expected: usize,
+    },
+}
+
 /// One set of readings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reading {
@@ -100,8 +113,19 @@ impl Encoders {
     }
 
     /// Reads motor angles `q_motor_rad` at sample `index`, time `t_ns`.
-    pub fn read(&mut self, index: u64, t_ns: u64, q_motor_rad: &[f64]) -> Reading {
+    pub fn read(
+        &mut self,
+        index: u64,
+        t_ns: u64,
+        q_motor_rad: &[f64],
+    ) -> Result<Reading, EncoderError> {
         let n = q_motor_rad.len();
+        if n != self.gear.len() {
+            return Err(EncoderError::JointCount {
+                got: n,
+                expected: self.gear.len(),
+            });
+        }
         let mut rng = stream(self.seed, Stream::Encoders, index);
         let per_rad = self.counts_per_rev / std::f64::consts::TAU;
         let mut counts: Vec<i64> = q_motor_rad
@@ -147,11 +171,11 @@ impl Encoders {
             _ => vec![0.0; n],
         };
         self.last = Some((t_ns, counts.clone(), q.clone()));
-        Reading {
+        Ok(Reading {
             counts,
             q_link_rad: q,
             qd_link_rad_s: qd,
-        }
+        })
     }
 }
 
@@ -176,8 +200,8 @@ mod tests {
                 .map(|i| 100.0 * (0.3 + 0.1 * i as f64 + 0.02 * t))
                 .collect::<Vec<f64>>()
         };
-        let r0 = e.read(0, 0, &theta(0.0));
-        let r1 = e.read(1, 10_000_000, &theta(0.01));
+        let r0 = e.read(0, 0, &theta(0.0)).unwrap();
+        let r1 = e.read(1, 10_000_000, &theta(0.01)).unwrap();
         for i in 0..7 {
             assert!(
                 (r1.q_link_rad[i] - theta(0.01)[i] / 100.0).abs() <= 0.5 * lsb + 1e-15,
@@ -192,7 +216,15 @@ mod tests {
         assert_eq!(r0.qd_link_rad_s, vec![0.0; 7]);
         // same seed, same readings (noise off here, but the draw is keyed all the same)
         let mut e2 = Encoders::new(&s);
-        assert_eq!(e2.read(0, 0, &theta(0.0)), r0);
+        assert_eq!(e2.read(0, 0, &theta(0.0)).unwrap(), r0);
+        // a sample with another joint count is refused, not indexed out of bounds
+        assert_eq!(
+            e2.read(1, 10_000_000, &[0.0; 9]),
+            Err(EncoderError::JointCount {
+                got: 9,
+                expected: 7
+            })
+        );
     }
 
     #[test]
@@ -206,7 +238,7 @@ mod tests {
             let th: Vec<f64> = (0..7)
                 .map(|i| 100.0 * (0.1 * i as f64 + 0.05 * k as f64))
                 .collect();
-            readings.push((k, e.read(k, k * 10_000_000, &th)));
+            readings.push((k, e.read(k, k * 10_000_000, &th).unwrap()));
         }
         for (k, r) in &readings {
             let t = *k as f64 * 0.01;

@@ -8,6 +8,6 @@ pub mod noise;
 pub mod rig;
 
 pub use camera::{Capsule, Intrinsics, Rejection, Scene, TargetBox, arm_capsules, observe};
-pub use encoders::{Encoders, Reading};
+pub use encoders::{EncoderError, Encoders, Reading};
 pub use noise::{CameraFault, CameraNoise, Detection, Frame};
-pub use rig::{CameraRig, Truth};
+pub use rig::{CameraRig, RigError, Truth};

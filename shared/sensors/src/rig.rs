@@ -32,9 +32,24 @@ pub struct CameraRig {
     target_box: TargetBox,
     markers: Vec<(u32, Vector3<f64>)>,
     ids: Vec<u32>,
+    periods_ns: [u64; 2],
     model: Model,
     ws: Workspace,
     link_radius_m: f64,
+    joints: usize,
+}
+
+/// Why the rig cannot use a truth sample.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RigError {
+    /// The sample's joint count is not the scenario's (the arm's occlusion needs every joint).
+    #[error("truth sample has {got} joint angles, the scenario's arm has {expected}")]
+    JointCount {
+        /// Joints in the sample.
+        got: usize,
+        /// Joints of the scenario's URDF.
+        expected: usize,
+    },
 }
 
 impl CameraRig {
@@ -66,14 +81,32 @@ impl CameraRig {
                 .map(|m| (m.id, Vector3::from(m.position_body_m)))
                 .collect(),
             ids: f.target.markers.iter().map(|m| m.id).collect(),
+            periods_ns: scenario.camera_period_ns,
             ws: Workspace::new(&model),
+            joints: model.n_joints(),
             model,
             link_radius_m,
         })
     }
 
-    /// Both cameras' frames number `frame_index` at `t_ns`.
-    pub fn frames(&mut self, frame_index: u64, t_ns: u64, truth: &Truth) -> [Frame; 2] {
+    /// Whether `t_ns` is a frame time of camera `c` (0 base, 1 EE).
+    pub fn is_frame_time(&self, c: usize, t_ns: u64) -> bool {
+        t_ns.is_multiple_of(self.periods_ns[c])
+    }
+
+    /// The frames both cameras take at `t_ns`: `Some` for a camera whose frame time it is, its
+    /// noise keyed by its own frame index `t_ns / period` (so cameras at different rates never
+    /// share draws).
+    pub fn frames(&mut self, t_ns: u64, truth: &Truth) -> Result<[Option<Frame>; 2], RigError> {
+        if truth.q_link.len() != self.joints {
+            return Err(RigError::JointCount {
+                got: truth.q_link.len(),
+                expected: self.joints,
+            });
+        }
+        if !(0..2).any(|c| self.is_frame_time(c, t_ns)) {
+            return Ok([None, None]);
+        }
         let capsules = arm_capsules(
             &self.model,
             &mut self.ws,
@@ -81,7 +114,10 @@ impl CameraRig {
             truth.q_link,
             self.link_radius_m,
         );
-        [0, 1].map(|c| {
+        Ok([0, 1].map(|c| {
+            if !self.is_frame_time(c, t_ns) {
+                return None;
+            }
             let scene = Scene {
                 camera: &truth.cameras[c],
                 target: truth.target,
@@ -100,7 +136,7 @@ impl CameraRig {
                     )
                 })
                 .collect();
-            self.noise[c].frame(frame_index, t_ns, &ideal, &self.ids)
-        })
+            Some(self.noise[c].frame(t_ns / self.periods_ns[c], t_ns, &ideal, &self.ids))
+        }))
     }
 }

@@ -1,0 +1,180 @@
+//! The camera and encoder processes' work on one truth sample.
+
+use nalgebra::{Isometry3, Translation3, Vector3};
+use smsnav_geometry::quat_from_xyzw;
+use smsnav_msgs::{
+    FLAG_END_OF_RUN, Feature, FeatureFrameHeader, Header, JointReadings, MAX_JOINTS, Source,
+    TruthState,
+};
+use smsnav_sensors::{CameraRig, EncoderError, Encoders, RigError, Truth};
+
+/// Why a truth sample could not be turned into measurements.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StepError {
+    /// A quaternion of the sample is not a unit quaternion.
+    #[error("truth quaternion {field}: {message}")]
+    Quaternion {
+        /// Which one.
+        field: &'static str,
+        /// Why.
+        message: String,
+    },
+    /// The camera rig refused the sample.
+    #[error(transparent)]
+    Rig(#[from] RigError),
+    /// The encoders refused the sample.
+    #[error(transparent)]
+    Encoders(#[from] EncoderError),
+}
+
+fn pose(field: &'static str, r: &[f64; 3], q: &[f64; 4]) -> Result<Isometry3<f64>, StepError> {
+    let q = quat_from_xyzw(*q).map_err(|e| StepError::Quaternion {
+        field,
+        message: e.to_string(),
+    })?;
+    Ok(Isometry3::from_parts(
+        Translation3::from(Vector3::from(*r)),
+        q,
+    ))
+}
+
+/// The camera process's step: one feature frame per frame time of either camera (and one,
+/// possibly empty, with the end of the run), numbered from 0.
+pub struct CameraStep {
+    rig: CameraRig,
+    seq: u64,
+    features: Vec<Feature>,
+}
+
+impl CameraStep {
+    /// The scenario's cameras; `link_radius_m` is the arm capsules' radius for occlusion.
+    pub fn new(
+        scenario: &smsnav_config::Scenario,
+        link_radius_m: f64,
+    ) -> Result<CameraStep, smsnav_multibody::ModelError> {
+        Ok(CameraStep {
+            rig: CameraRig::new(scenario, link_radius_m)?,
+            seq: 0,
+            features: Vec::with_capacity(64),
+        })
+    }
+
+    /// Frames published so far.
+    pub fn frames(&self) -> u64 {
+        self.seq
+    }
+
+    /// The frame of truth sample `t` (`last`: the run's final sample), if one is due: the header
+    /// and the features, camera by camera in marker order. A camera contributes only at its own
+    /// frame times, and its bit in `camera_mask` says it delivered an image.
+    pub fn on_truth(
+        &mut self,
+        t: &TruthState,
+        last: bool,
+    ) -> Result<Option<(FeatureFrameHeader, &[Feature])>, StepError> {
+        let t_ns = t.header.t_sim_ns;
+        let frame_time = (0..2).any(|c| self.rig.is_frame_time(c, t_ns));
+        if !frame_time && !last {
+            return Ok(None);
+        }
+        self.features.clear();
+        let mut mask = 0u32;
+        if frame_time {
+            let cameras = [
+                pose("camera 0", &t.r_cam_lvlh_m[0], &t.q_lvlh_from_cam_xyzw[0])?,
+                pose("camera 1", &t.r_cam_lvlh_m[1], &t.q_lvlh_from_cam_xyzw[1])?,
+            ];
+            let base = pose("base", &t.base.r_lvlh_m, &t.base.q_lvlh_from_body_xyzw)?;
+            let target = pose("target", &[0.0; 3], &t.q_lvlh_from_target_xyzw)?.rotation;
+            let sun = Vector3::from(t.sun_dir_lvlh);
+            let n = (t.n_joints as usize).min(MAX_JOINTS);
+            let truth = Truth {
+                cameras: &cameras,
+                base: &base,
+                q_link: &t.q_link_rad[..n],
+                target: &target,
+                sun_dir: &sun,
+                in_shadow: t.in_shadow == 1,
+            };
+            for (c, frame) in self.rig.frames(t_ns, &truth)?.iter().enumerate() {
+                let Some(frame) = frame else { continue };
+                if frame.delivered {
+                    mask |= 1 << c;
+                }
+                self.features
+                    .extend(frame.detections.iter().map(|d| Feature {
+                        camera: c as u32,
+                        marker_id: d.marker_id,
+                        u_px: d.uv.x,
+                        v_px: d.uv.y,
+                    }));
+            }
+        }
+        let mut header = FeatureFrameHeader {
+            header: Header::new(Source::Camera, self.seq, t_ns),
+            n_features: self.features.len() as u32,
+            camera_mask: mask,
+        };
+        if last {
+            header.header.flags |= FLAG_END_OF_RUN;
+        }
+        self.seq += 1;
+        Ok(Some((header, &self.features)))
+    }
+}
+
+/// The encoder process's step: one reading per encoder period (and one with the end of the
+/// run), numbered from 0.
+pub struct EncoderStep {
+    encoders: Encoders,
+    period_ns: u64,
+    seq: u64,
+}
+
+impl EncoderStep {
+    /// The scenario's encoders.
+    pub fn new(scenario: &smsnav_config::Scenario) -> EncoderStep {
+        EncoderStep {
+            encoders: Encoders::new(scenario),
+            period_ns: scenario.encoder_period_ns,
+            seq: 0,
+        }
+    }
+
+    /// Readings published so far.
+    pub fn readings(&self) -> u64 {
+        self.seq
+    }
+
+    /// The reading of truth sample `t`, if one is due.
+    pub fn on_truth(
+        &mut self,
+        t: &TruthState,
+        last: bool,
+    ) -> Result<Option<JointReadings>, StepError> {
+        let t_ns = t.header.t_sim_ns;
+        if !t_ns.is_multiple_of(self.period_ns) && !last {
+            return Ok(None);
+        }
+        let n = (t.n_joints as usize).min(MAX_JOINTS);
+        let r = self
+            .encoders
+            .read(t_ns / self.period_ns, t_ns, &t.q_motor_rad[..n])?;
+        let mut j = JointReadings {
+            header: Header::new(Source::Encoders, self.seq, t_ns),
+            n_joints: n as u32,
+            valid_mask: ((1u64 << n) - 1) as u32,
+            counts: [0; MAX_JOINTS],
+            q_link_rad: [0.0; MAX_JOINTS],
+            qd_link_rad_s: [0.0; MAX_JOINTS],
+        };
+        if last {
+            j.header.flags |= FLAG_END_OF_RUN;
+        }
+        j.counts[..n].copy_from_slice(&r.counts);
+        j.q_link_rad[..n].copy_from_slice(&r.q_link_rad);
+        j.qd_link_rad_s[..n].copy_from_slice(&r.qd_link_rad_s);
+        self.seq += 1;
+        Ok(Some(j))
+    }
+}

@@ -1,0 +1,90 @@
+use super::*;
+use smsnav_msgs::{FLAG_END_OF_RUN, Validate};
+use smsnav_plant::Options;
+
+fn scenario(edit: impl FnOnce(String) -> String) -> smsnav_config::Scenario {
+    let path =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/default.toml");
+    let text = edit(std::fs::read_to_string(&path).unwrap());
+    smsnav_config::Scenario::from_toml(&text, &path).unwrap()
+}
+
+/// Regression (review issue, camera noise keyed by the base camera's frame index): with the
+/// base camera at 0.5 Hz and the EE camera at 1 Hz, two consecutive EE frames of the same scene
+/// must carry different noise; the base camera appears only every 2 s.
+#[test]
+fn cameras_at_different_rates_draw_their_own_noise() {
+    let s = scenario(|t| {
+        t.replacen(
+            "rate_hz = 1.0                 # frames per second (paper: intervals ≥ 1 s)",
+            "rate_hz = 0.5",
+            1,
+        )
+    });
+    assert_eq!(s.camera_period_ns, [2_000_000_000, 1_000_000_000]);
+    let mut truth = truth::TruthRun::new(&s, Options::default()).unwrap();
+    let (_, mut state, _) = truth.next_sample().unwrap().unwrap();
+    let mut step = CameraStep::new(&s, 0.1).unwrap();
+    let mut ee_frames = Vec::new();
+    for k in 0..3u64 {
+        // the same scene, presented at frame times 0, 1 and 2 s
+        state.header.t_sim_ns = k * 1_000_000_000;
+        let (h, f) = step.on_truth(&state, false).unwrap().expect("a frame time");
+        assert_eq!(h.camera_mask & 1 != 0, k % 2 == 0, "base camera at 0.5 Hz");
+        assert!(
+            k % 2 == 0 || f.iter().all(|x| x.camera != 0),
+            "no base features off its frame times"
+        );
+        let ee: Vec<(u32, f64, f64)> = f
+            .iter()
+            .filter(|x| x.camera == 1)
+            .map(|x| (x.marker_id, x.u_px, x.v_px))
+            .collect();
+        assert!(!ee.is_empty(), "the EE camera sees the target at t = 0");
+        ee_frames.push(ee);
+    }
+    for w in ee_frames.windows(2) {
+        assert_eq!(w[0].len(), w[1].len(), "same scene, same markers");
+        for (a, b) in w[0].iter().zip(&w[1]) {
+            assert_eq!(a.0, b.0);
+            assert!(a.1 != b.1 && a.2 != b.2, "EE noise repeated: {a:?} {b:?}");
+            assert!((a.1 - b.1).abs() < 10.0, "same scene within noise");
+        }
+    }
+}
+
+/// A truth sample with a joint count other than the scenario's is refused by both steps
+/// (the encoders used to index out of bounds, the camera lost its occlusion silently).
+#[test]
+fn steps_refuse_a_sample_of_another_arm() {
+    let s = scenario(|t| t);
+    let mut truth = truth::TruthRun::new(&s, Options::default()).unwrap();
+    let (_, mut state, _) = truth.next_sample().unwrap().unwrap();
+    state.n_joints = 6;
+    assert_eq!(state.validate(), Ok(()), "a valid payload all the same");
+    assert!(matches!(
+        EncoderStep::new(&s).on_truth(&state, false),
+        Err(StepError::Encoders(_))
+    ));
+    assert!(matches!(
+        CameraStep::new(&s, 0.1).unwrap().on_truth(&state, false),
+        Err(StepError::Rig(_))
+    ));
+}
+
+/// The truth sequence: samples 0 … N at seq × period, only the last flagged end of run.
+#[test]
+fn truth_run_numbers_its_samples_and_flags_the_last() {
+    let s = scenario(|t| t.replacen("duration_s = 600.0", "duration_s = 0.05", 1));
+    let mut truth = truth::TruthRun::new(&s, Options::default()).unwrap();
+    let mut seen = Vec::new();
+    while let Some(r) = truth.next_sample() {
+        let (_, st, cmd) = r.unwrap();
+        assert_eq!(st.header.seq, cmd.header.seq);
+        seen.push((st.header.seq, st.header.t_sim_ns, st.header.flags));
+    }
+    let expected: Vec<(u64, u64, u32)> = (0..=5)
+        .map(|k| (k, k * 10_000_000, if k == 5 { FLAG_END_OF_RUN } else { 0 }))
+        .collect();
+    assert_eq!(seen, expected);
+}
