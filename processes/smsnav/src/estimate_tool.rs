@@ -1,0 +1,157 @@
+//! `smsnav estimate`: truth, sensors and the estimator in one process (the library code the
+//! pipeline processes run), with `estimates.csv` and `summary.json` written to `--out`.
+
+use anyhow::Context as _;
+use smsnav_config::{FilterVariant, ProcessModel};
+use smsnav_runner::{RunOptions, run, summarize};
+use smsnav_runtime::ProcessError;
+use std::path::PathBuf;
+
+/// Columns of estimates.csv (shown in --help).
+pub const COLUMNS: &str = "\
+estimates.csv: one row per published estimate (updates and propagated ones), with a header row:
+  t_s;
+  for B in base, ee and S in true, est:
+    B_S_rx, B_S_ry, B_S_rz       position of the frame origin, m, LVLH
+    B_S_vx, B_S_vy, B_S_vz       velocity relative to LVLH, m/s, LVLH axes
+    B_S_qx, B_S_qy, B_S_qz, B_S_qw   q_lvlh_from_body (Hamilton, scalar last)
+    B_S_wx, B_S_wy, B_S_wz       angular rate relative to LVLH, rad/s, body axes
+  sigma3_0 … sigma3_23           3σ of the error states in msgs::error_state order
+                                 (base GRP, position, rate, velocity; then EE)
+  nis, n_measurements, n_rejected, flags   of the update (nis = 0 for propagated estimates)
+  kin_ee_rx … kin_ee_qw          kinematic reconstruction of the EE pose (estimated base +
+                                 nominal forward kinematics of the encoders)
+innovations.csv: per update and feature: t_s, camera, marker_id, nu_u_px, nu_v_px (measured minus
+  predicted), s_uu_px2, s_uv_px2, s_vv_px2 (innovation covariance), d2 (χ²₂ gate statistic),
+  accepted.
+bound.csv: per frame, √trace of the position (m) and attitude (rad) blocks of the posterior
+  Cramér–Rao bound of the filter's model along the truth, and of the constant-pose-offset bound
+  from every frame so far, for base and EE.
+summary.json: RMS errors over the last 200 s, shares inside ±3σ after 60 s, mean NIS with its
+95 % band, the kinematic reconstruction, the bounds and the filter's efficiency, timing.";
+
+#[derive(clap::Args)]
+#[command(after_long_help = COLUMNS)]
+pub struct EstimateArgs {
+    /// Scenario file.
+    #[arg(default_value = "configs/default.toml")]
+    pub config: PathBuf,
+    /// Output directory (created).
+    #[arg(long, default_value = "runs/estimate")]
+    pub out: PathBuf,
+    /// Filter variant (default: the scenario's filter.variant).
+    #[arg(long, value_parser = ["usque", "ukf"])]
+    pub variant: Option<String>,
+    /// Process model (default: the scenario's filter.process_model).
+    #[arg(long, value_parser = ["dynamics", "constant_velocity"])]
+    pub process_model: Option<String>,
+    /// Process-noise PSDs instead of the scenario's: base linear (m²/s³), base angular
+    /// (rad²/s³), EE linear, EE angular, comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    pub psd: Option<Vec<f64>>,
+    /// Skip the posterior bound (bound.csv and the efficiency figures).
+    #[arg(long)]
+    pub no_bound: bool,
+}
+
+pub fn run_tool(a: &EstimateArgs) -> Result<(), ProcessError> {
+    let scenario = smsnav_config::Scenario::load(&a.config)?;
+    let opts = RunOptions {
+        variant: a.variant.as_deref().map(|v| match v {
+            "ukf" => FilterVariant::Ukf,
+            _ => FilterVariant::Usque,
+        }),
+        process_model: a.process_model.as_deref().map(|v| match v {
+            "constant_velocity" => ProcessModel::ConstantVelocity,
+            _ => ProcessModel::Dynamics,
+        }),
+        run_index: 0,
+        psd: match &a.psd {
+            None => None,
+            Some(v) if v.len() == 4 && v.iter().all(|x| x.is_finite() && *x > 0.0) => {
+                Some([v[0], v[1], v[2], v[3]])
+            }
+            Some(v) => {
+                return Err(ProcessError::BadInput(format!(
+                    "--psd = {v:?}: allowed four positive values"
+                )));
+            }
+        },
+        initial_rotation: None,
+        bound: !a.no_bound,
+    };
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    eprintln!(
+        "running {} in-process ({} s simulated)…",
+        a.config.display(),
+        scenario.duration_ns as f64 * 1e-9
+    );
+    let out = run(&scenario, &opts).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let io = |e: smsnav_runner::RunError| anyhow::anyhow!("{e}");
+    smsnav_runner::run::write_csv(&a.out.join("estimates.csv"), &out.rows).map_err(io)?;
+    smsnav_runner::run::write_innovations_csv(&a.out.join("innovations.csv"), &out).map_err(io)?;
+    if !out.bound.is_empty() {
+        smsnav_runner::run::write_bound_csv(&a.out.join("bound.csv"), &out).map_err(io)?;
+    }
+    let grp = smsnav_geometry::Grp::new(scenario.file.filter.grp_a, scenario.file.filter.grp_f)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let summary = summarize(&out, &grp);
+    let json = serde_json::to_string_pretty(&summary).context("summary")?;
+    std::fs::write(a.out.join("summary.json"), &json).context("writing summary.json")?;
+    let s = &summary;
+    println!(
+        "last {:.0} s RMS: base {:.2} mm {:.4}°, EE {:.2} mm {:.4}° (kinematic EE {:.2} mm {:.4}°, ratio {:.2})",
+        s.window_s[1] - s.window_s[0],
+        s.base.rms_position_mm,
+        s.base.rms_attitude_deg,
+        s.ee.rms_position_mm,
+        s.ee.rms_attitude_deg,
+        s.kinematic_ee.rms_position_mm,
+        s.kinematic_ee.rms_attitude_deg,
+        s.kinematic_over_filter_position
+    );
+    println!(
+        "inside ±3σ after 60 s: min {:.3} over the 24 components; mean NIS {:.2} (dof {:.1}, band [{:.2}, {:.2}]); {} updates",
+        s.inside_3sigma_min,
+        s.mean_nis,
+        s.mean_nis_dof,
+        s.mean_nis_band[0],
+        s.mean_nis_band[1],
+        s.updates
+    );
+    if let Some(b) = &s.bound {
+        println!(
+            "posterior bound (RMS, same window): base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°; efficiency (RMS / bound) base {:.2} {:.2}, EE {:.2} {:.2}",
+            b.pcrb_base[0],
+            b.pcrb_base[1],
+            b.pcrb_ee[0],
+            b.pcrb_ee[1],
+            b.efficiency[0],
+            b.efficiency[1],
+            b.efficiency[2],
+            b.efficiency[3]
+        );
+        println!(
+            "constant offset from the window's frames: base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°; from all frames: base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°; one frame (median): base {:.0} mm, EE {:.0} mm",
+            b.offset_window_base[0],
+            b.offset_window_base[1],
+            b.offset_window_ee[0],
+            b.offset_window_ee[1],
+            b.offset_run_base[0],
+            b.offset_run_base[1],
+            b.offset_run_ee[0],
+            b.offset_run_ee[1],
+            b.single_frame_base[0],
+            b.single_frame_ee[0]
+        );
+    }
+    println!(
+        "wall {:.1} s ({:.0}× real time), filter cycle mean {:.3} ms, max {:.3} ms; outputs in {}",
+        s.wall_s,
+        s.real_time_factor,
+        s.mean_cycle_ms,
+        s.max_cycle_ms,
+        a.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,325 @@
+//! The filter's process model, the paper's eq. (3), and the navigation model it lives in.
+//!
+//! Per sigma point, with the base state `(q0, r0, ω0, v0)` relative to LVLH, the encoder joints
+//! `q, q̇` and the commands `τ = [n_b; f_b; τ_m]` (base wrench in base body axes):
+//!
+//! 1. the base's inertial twist in body axes `ω_b = ω0 + R0ᵀ ω_L`, `v_b = R0ᵀ (v0 + ω_L × r0)`,
+//!    and the base pose in the target-centred frame with inertial axes (`C r0`, `C R0`);
+//! 2. the per-link orbital gravity of the filter's own model (the scenario's gravity field,
+//!    differential gravity + gravity-gradient torque, as the truth but on the **nominal rigid**
+//!    robot: no calibration errors, no joint flexibility); the drives' rotors enter as the
+//!    armature `J_m N²` of each joint (the published joint torques `N τ_m` drive rotor and link
+//!    together; without it the wrist, whose rotor reflects 0.4 kg·m² against a 0.03 kg·m² link,
+//!    accelerated 0.2 rad/s² too fast in the filter);
+//! 3. forward dynamics (ABA) → `θ̈0 = [ω̇_b; v̇_b]` and `θ̈m`;
+//! 4. the EE's inertial acceleration `J0 θ̈0 + J̇0 θ̇0 + Jm θ̈m + J̇m θ̇m` (`point_jacobian`,
+//!    `point_bias_acceleration`);
+//! 5. both bodies' accelerations relative to LVLH: `ω̇ = Rᵀ α + ω × (Rᵀ ω_L) − Rᵀ ω̇_L` and
+//!    `v̇ = a − 2 ω_L × v − ω̇_L × r − ω_L × (ω_L × r)`, each with the body's **own** state (the EE
+//!    states are filter states in their own right: only their accelerations come from the arm).
+//!
+//! What the accelerations depend on: the base attitude (through `R0ᵀ ω_L` and the gravity
+//! directions) and rate, the joints and the commands; the base position only through the
+//! differential gravity, which shifts every point's acceleration by the tidal term `Γ δr0`
+//! (Galilean invariance removes the base velocity; the EE states do not enter at all). The
+//! USQUE propagation uses this to run the forward dynamics for 13 of its 49 sigma points.
+
+use crate::NavError;
+use crate::frames::{FrameAt, OrbitTable};
+use crate::inputs::CommandSample;
+use crate::state::{BodyEst, NavState};
+use nalgebra::{Isometry3, Matrix6xX, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6};
+use smsnav_config::{ProcessModel, Scenario};
+
+use smsnav_multibody::{BaseKind, Force, Model, State, Workspace};
+use smsnav_sensors::Intrinsics;
+
+/// Inertial accelerations relative to the target (target-centred frame), LVLH axes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Accels {
+    /// Base angular acceleration, rad/s².
+    pub alpha_base: Vector3<f64>,
+    /// Base origin acceleration, m/s².
+    pub a_base: Vector3<f64>,
+    /// EE angular acceleration, rad/s².
+    pub alpha_ee: Vector3<f64>,
+    /// EE (tool point) acceleration, m/s².
+    pub a_ee: Vector3<f64>,
+}
+
+impl Accels {
+    /// The same accelerations with every point shifted by `da` (a uniform field).
+    pub fn shifted(&self, da: &Vector3<f64>) -> Accels {
+        Accels {
+            a_base: self.a_base + da,
+            a_ee: self.a_ee + da,
+            ..*self
+        }
+    }
+}
+
+/// Time derivative of one body's state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyDot {
+    /// `q̇`.
+    pub q: Quaternion<f64>,
+    /// `ṙ`, m/s.
+    pub r: Vector3<f64>,
+    /// `ω̇`, rad/s².
+    pub w: Vector3<f64>,
+    /// `v̇`, m/s².
+    pub v: Vector3<f64>,
+}
+
+/// Derivative of both bodies.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NavDot {
+    /// Base.
+    pub base: BodyDot,
+    /// EE.
+    pub ee: BodyDot,
+}
+
+/// The kinematics of one body relative to LVLH driven by its inertial accelerations.
+pub fn body_derivative(
+    b: &BodyEst,
+    alpha_lvlh: &Vector3<f64>,
+    a_lvlh: &Vector3<f64>,
+    at: &FrameAt,
+) -> BodyDot {
+    let (wl, wld) = (&at.frame.omega_lvlh, &at.frame.omega_dot_lvlh);
+    let rt = b.q.inverse();
+    let wl_b = rt * wl;
+    BodyDot {
+        q: b.q.into_inner() * Quaternion::from_imag(b.w) * 0.5,
+        r: b.v,
+        w: rt * alpha_lvlh + b.w.cross(&wl_b) - rt * wld,
+        v: a_lvlh - wl.cross(&b.v) * 2.0 - wld.cross(&b.r) - wl.cross(&wl.cross(&b.r)),
+    }
+}
+
+/// Both bodies' derivative for given accelerations.
+pub fn nav_derivative(x: &NavState, acc: &Accels, at: &FrameAt) -> NavDot {
+    NavDot {
+        base: body_derivative(&x.base, &acc.alpha_base, &acc.a_base, at),
+        ee: body_derivative(&x.ee, &acc.alpha_ee, &acc.a_ee, at),
+    }
+}
+
+/// `x + dt·ẋ` (quaternions renormalized).
+pub fn nav_step(x: &NavState, d: &NavDot, dt: f64) -> NavState {
+    let body = |b: &BodyEst, d: &BodyDot| BodyEst {
+        q: UnitQuaternion::new_normalize(b.q.into_inner() + d.q * dt),
+        r: b.r + d.r * dt,
+        w: b.w + d.w * dt,
+        v: b.v + d.v * dt,
+    };
+    NavState {
+        base: body(&x.base, &d.base),
+        ee: body(&x.ee, &d.ee),
+    }
+}
+
+/// `x + dt (k1 + 2 k2 + 2 k3 + k4) / 6` (RK4 combination).
+pub fn nav_rk4_combine(x: &NavState, k: &[NavDot; 4], dt: f64) -> NavState {
+    let comb = |f: &dyn Fn(&NavDot) -> BodyDot| {
+        let [a, b, c, d] = [f(&k[0]), f(&k[1]), f(&k[2]), f(&k[3])];
+        BodyDot {
+            q: (a.q + b.q * 2.0 + c.q * 2.0 + d.q) / 6.0,
+            r: (a.r + b.r * 2.0 + c.r * 2.0 + d.r) / 6.0,
+            w: (a.w + b.w * 2.0 + c.w * 2.0 + d.w) / 6.0,
+            v: (a.v + b.v * 2.0 + c.v * 2.0 + d.v) / 6.0,
+        }
+    };
+    let d = NavDot {
+        base: comb(&|k| k.base),
+        ee: comb(&|k| k.ee),
+    };
+    nav_step(x, &d, dt)
+}
+
+/// Scratch buffers of the dynamics (one per thread of work; no allocation per call).
+pub struct DynWorkspace {
+    ws: Workspace,
+    jac: Matrix6xX<f64>,
+    fext: Vec<Force>,
+    tau: Vec<f64>,
+    qdd: Vec<f64>,
+    u_dot: Vec<f64>,
+}
+
+/// Everything the filter knows: the nominal robot, the cameras, the target, the orbit.
+pub struct NavModel {
+    /// The nominal (URDF) robot, floating base, no gravity of its own.
+    pub robot: Model,
+    /// The EE (tool) frame: body and `body_from_tool`.
+    pub tool: (usize, Isometry3<f64>),
+    /// Camera mounts: `base_from_cam` (base camera), `tool_from_cam` (EE camera).
+    pub cam_mounts: [Isometry3<f64>; 2],
+    /// Nominal intrinsics of both cameras.
+    pub intrinsics: [Intrinsics; 2],
+    /// Assumed pixel noise, 1σ, px (per camera).
+    pub pixel_sigma_px: [f64; 2],
+    /// Target attitude history and markers.
+    pub target: smsnav_orbit::TargetAttitude,
+    /// Marker positions by id, target body frame, m (`None`: no such marker).
+    pub markers: Vec<Option<Vector3<f64>>>,
+    /// The target's orbit.
+    pub orbit: OrbitTable,
+    /// Which process model.
+    pub process: ProcessModel,
+}
+
+impl NavModel {
+    /// The model of `scenario` with the orbit tabulated every `grid_ns` over the run (plus one
+    /// camera period of margin for propagated outputs).
+    pub fn new(scenario: &Scenario, grid_ns: u64) -> Result<NavModel, NavError> {
+        let f = &scenario.file;
+        let mut robot = Model::from_urdf_file(&scenario.urdf_path, BaseKind::Floating)
+            .map_err(|e| NavError::Model(e.to_string()))?;
+        // the drives' rotors, reflected through their gears (J_m N²): nominal design data. The
+        // published joint torques are the motors' N τ_m, which drive rotor and link together
+        let j = &f.joints;
+        if j.gear_ratio.len() != robot.n_joints() || j.motor_inertia_kgm2.len() != robot.n_joints()
+        {
+            return Err(NavError::Model(
+                "one gear ratio and rotor inertia per joint".into(),
+            ));
+        }
+        robot.armature = j
+            .gear_ratio
+            .iter()
+            .zip(&j.motor_inertia_kgm2)
+            .map(|(n, jm)| jm * n * n)
+            .collect();
+        let frame = |name: &str| -> Result<(usize, Isometry3<f64>), NavError> {
+            let k = robot
+                .frame_index(name)
+                .ok_or_else(|| NavError::Model(format!("no frame {name:?} in the URDF")))?;
+            Ok((robot.frames[k].body, robot.frames[k].body_from_frame))
+        };
+        let tool = frame(&f.chaser.ee_link)?;
+        let base_cam = frame(&f.chaser.base_camera_link)?;
+        let ee_cam = frame(&f.chaser.ee_camera_link)?;
+        if base_cam.0 != 0 || ee_cam.0 != tool.0 {
+            return Err(NavError::Model(
+                "the base camera must sit on the base and the EE camera on the tool's link".into(),
+            ));
+        }
+        let cams = [&f.sensors.cameras.base, &f.sensors.cameras.ee];
+        let max_id = f.target.markers.iter().map(|m| m.id).max().unwrap_or(0) as usize;
+        let mut markers = vec![None; max_id + 1];
+        for m in &f.target.markers {
+            markers[m.id as usize] = Some(Vector3::from(m.position_body_m));
+        }
+        let horizon =
+            scenario.duration_ns + scenario.camera_period_ns[0].max(scenario.camera_period_ns[1]);
+        Ok(NavModel {
+            tool,
+            cam_mounts: [base_cam.1, tool.1.inverse() * ee_cam.1],
+            intrinsics: cams.map(Intrinsics::from_config),
+            pixel_sigma_px: cams.map(|c| c.pixel_sigma_px),
+            target: smsnav_orbit::TargetAttitude::from_config(&f.target),
+            markers,
+            orbit: OrbitTable::new(scenario, grid_ns, horizon)?,
+            process: f.filter.process_model,
+            robot,
+        })
+    }
+
+    /// Scratch buffers for this model.
+    pub fn workspace(&self) -> DynWorkspace {
+        let nb = self.robot.bodies.len();
+        DynWorkspace {
+            ws: Workspace::new(&self.robot),
+            jac: Matrix6xX::zeros(self.robot.nv()),
+            fext: vec![Force::zeros(); nb],
+            tau: vec![0.0; self.robot.nv()],
+            qdd: vec![0.0; self.robot.n_joints()],
+            u_dot: vec![0.0; self.robot.nv()],
+        }
+    }
+
+    /// Number of joints.
+    pub fn n_joints(&self) -> usize {
+        self.robot.n_joints()
+    }
+
+    /// Inertial accelerations of base and EE for the base state `base`, joints `q, qd` and
+    /// command `cmd` at the grid point `at` (eq. 3; steps 1–4 of the module docs).
+    pub fn accelerations(
+        &self,
+        dw: &mut DynWorkspace,
+        at: &FrameAt,
+        base: &BodyEst,
+        q: &[f64],
+        qd: &[f64],
+        cmd: &CommandSample,
+    ) -> Result<Accels, NavError> {
+        let n = self.n_joints();
+        let c = at.frame.inertial_from_lvlh;
+        let c_q = UnitQuaternion::from_rotation_matrix(&c);
+        let wl = at.frame.omega_lvlh;
+        let rot_i = c_q * base.q;
+        let w_b = base.w + base.q.inverse() * wl;
+        let v_b = base.q.inverse() * (base.v + wl.cross(&base.r));
+        let pose = Isometry3::from_parts(Translation3::from(c * base.r), rot_i);
+        let twist = Vector6::new(w_b.x, w_b.y, w_b.z, v_b.x, v_b.y, v_b.z);
+        let st = State {
+            base_pose: &pose,
+            base_twist: &twist,
+            q: &q[..n],
+            qd: &qd[..n],
+        };
+        let dyn_err = |e: smsnav_multibody::DynamicsError| NavError::Dynamics(e.to_string());
+        dw.ws.kinematics(&self.robot, &st).map_err(dyn_err)?;
+        smsnav_orbit::multibody_gravity_wrenches(
+            &self.robot,
+            &dw.ws,
+            self.orbit.gravity(),
+            &at.r_target,
+            &mut dw.fext,
+        );
+        dw.tau[0..3].copy_from_slice(&cmd.torque_body);
+        dw.tau[3..6].copy_from_slice(&cmd.force_body);
+        dw.tau[6..6 + n].copy_from_slice(&cmd.tau[..n]);
+        let mut a0 = Vector6::zeros();
+        dw.ws
+            .aba_after_kinematics(&self.robot, &dw.tau, &dw.fext, &mut a0, &mut dw.qdd)
+            .map_err(dyn_err)?;
+        let (body, p_tool) = (self.tool.0, self.tool.1.translation.vector);
+        dw.ws
+            .point_jacobian(&self.robot, body, &p_tool, &mut dw.jac);
+        let bias = dw.ws.point_bias_acceleration(&self.robot, body, &p_tool);
+        dw.u_dot[..6].copy_from_slice(a0.as_slice());
+        dw.u_dot[6..6 + n].copy_from_slice(&dw.qdd);
+        let mut ee = bias;
+        for (k, ud) in dw.u_dot.iter().enumerate() {
+            ee += dw.jac.column(k) * *ud;
+        }
+        let ct = c.transpose();
+        let alpha_b = Vector3::new(a0[0], a0[1], a0[2]);
+        let a_b = Vector3::new(a0[3], a0[4], a0[5]) + w_b.cross(&v_b);
+        Ok(Accels {
+            alpha_base: base.q * alpha_b,
+            a_base: base.q * a_b,
+            alpha_ee: ct * Vector3::new(ee[0], ee[1], ee[2]),
+            a_ee: ct * Vector3::new(ee[3], ee[4], ee[5]),
+        })
+    }
+}
+
+/// The constant-velocity baseline: rates and velocities constant relative to LVLH (no arm
+/// dynamics, no orbital terms), each body on its own.
+pub fn cv_derivative(x: &NavState) -> NavDot {
+    let body = |b: &BodyEst| BodyDot {
+        q: b.q.into_inner() * Quaternion::from_imag(b.w) * 0.5,
+        r: b.v,
+        w: Vector3::zeros(),
+        v: Vector3::zeros(),
+    };
+    NavDot {
+        base: body(&x.base),
+        ee: body(&x.ee),
+    }
+}

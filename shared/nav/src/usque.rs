@@ -1,0 +1,998 @@
+//! USQUE (Crassidis & Markley, JGCD 26(4), 2003) on two attitude blocks, and the plain UKF the
+//! paper compares it with.
+//!
+//! One cycle, from the last update at `t0` to the next frame at `t1` (domain-notes §2):
+//!
+//! 1. sigma points `χ = x̂ ⊞ ±cols(L)`, `L` the **lower** Cholesky factor of `(n + λ)(P + Q̄)`,
+//!    `Q̄ = Q(t1 − t0)/2` (Crassidis & Markley add half the interval's process noise before the
+//!    sigma points and half after);
+//! 2. USQUE: the attitude of each sigma point is `q̂ δq(δp)` per block (body-frame error, right
+//!    multiplication for Hamilton `q_lvlh_from_body`, GRP → quaternion eq. 34);
+//! 3. every sigma point is integrated with RK4 through the process model (`dynamics`);
+//! 4. errors of the propagated points **relative to propagated sigma point 0**, attitude as the
+//!    GRP of `q(0)⁻¹ q(i)` (with the `δq4 ≥ 0` flip);
+//! 5. weighted mean and covariance, plus `Q̄`;
+//! 6. predicted pixels of every propagated point; `P_yy`, `P_xy`, `P_vv = P_yy + R`;
+//! 7. per-feature χ²₂ gate on each 2-D innovation, then `K = P_xy P_vv⁻¹` by Cholesky solves on
+//!    the accepted features, `x̂⁺ = x̄ + K ν`, `P⁺ = P⁻ − K P_vv Kᵀ`;
+//! 8. the multiplicative reset per block: `q̂⁺ = q(0) δq(δp̂⁺)`, `δp̂⁺ = 0` (the Euclidean parts
+//!    likewise about point 0).
+//!
+//! The UKF variant keeps each quaternion as four additive components (26 states), averages
+//! and updates them as vectors and normalizes: the textbook filter the paper argues against.
+//!
+//! Covariance hygiene: symmetrized after every step and checked by a Cholesky factorization;
+//! if that fails, eigenvalues are clipped to a floor, counted and flagged.
+
+use crate::NavError;
+use crate::dynamics::{
+    Accels, DynWorkspace, NavDot, NavModel, cv_derivative, nav_derivative, nav_rk4_combine,
+    nav_step,
+};
+use crate::inputs::Inputs;
+use crate::measurement::FeatureId;
+use crate::state::{BodyEst, ErrorVec, NavState};
+use nalgebra::{DMatrix, DVector, Quaternion, SMatrix, UnitQuaternion, Vector3};
+use smsnav_config::{FilterVariant, ProcessModel, Scenario};
+use smsnav_geometry::Grp;
+use smsnav_msgs::{
+    ERROR_STATE_DIM, EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_INCONSISTENT, EST_FLAG_UPDATED,
+    Feature, error_state as es,
+};
+use std::sync::Arc;
+
+/// 24 × 24 matrix (error-state covariance).
+pub type Mat24 = SMatrix<f64, ERROR_STATE_DIM, ERROR_STATE_DIM>;
+
+/// Errors the filter reports (it never panics and never publishes a NaN).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FilterError {
+    /// A model or input problem.
+    #[error(transparent)]
+    Nav(#[from] NavError),
+    /// The state or covariance became non-finite; the step was not applied.
+    #[error("the filter state became non-finite at {t_ns} ns; step discarded")]
+    NonFinite {
+        /// Time of the discarded step.
+        t_ns: u64,
+    },
+    /// Asked to go backwards.
+    #[error("cannot propagate from {from_ns} ns back to {to_ns} ns")]
+    Backwards {
+        /// Current time.
+        from_ns: u64,
+        /// Requested time.
+        to_ns: u64,
+    },
+}
+
+/// Weights of the scaled unscented transform (2n + 1 points).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Weights {
+    /// (n + λ): the sigma points sit at ±√(n + λ) standard deviations.
+    pub scale: f64,
+    /// Mean weight of the centre point.
+    pub wm0: f64,
+    /// Covariance weight of the centre point.
+    pub wc0: f64,
+    /// Weight of every other point.
+    pub wi: f64,
+}
+
+impl Weights {
+    /// Weights for dimension `n` and UT parameters α, β, κ.
+    pub fn new(n: usize, alpha: f64, beta: f64, kappa: f64) -> Weights {
+        let n = n as f64;
+        let lambda = alpha * alpha * (n + kappa) - n;
+        let scale = n + lambda;
+        Weights {
+            scale,
+            wm0: lambda / scale,
+            wc0: lambda / scale + (1.0 - alpha * alpha + beta),
+            wi: 0.5 / scale,
+        }
+    }
+
+    fn m(&self, i: usize) -> f64 {
+        if i == 0 { self.wm0 } else { self.wi }
+    }
+
+    fn c(&self, i: usize) -> f64 {
+        if i == 0 { self.wc0 } else { self.wi }
+    }
+}
+
+/// Process-noise PSDs per block.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Psd {
+    /// Base linear acceleration, m²/s³.
+    pub base_lin: f64,
+    /// Base angular acceleration, rad²/s³.
+    pub base_ang: f64,
+    /// EE linear acceleration, m²/s³.
+    pub ee_lin: f64,
+    /// EE angular acceleration, rad²/s³.
+    pub ee_ang: f64,
+}
+
+/// The filter's settings, from the scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FilterConfig {
+    /// USQUE or UKF.
+    pub variant: FilterVariant,
+    /// GRP parameters (USQUE).
+    pub grp: Grp,
+    /// UT α, β, κ.
+    pub ut: [f64; 3],
+    /// Process noise.
+    pub psd: Psd,
+    /// χ²₂ gate (0: off).
+    pub gate_chi2: f64,
+    /// RK4 step, ns.
+    pub step_ns: u64,
+    /// Propagated outputs between updates, ns (0: none).
+    pub output_period_ns: u64,
+    /// Run the forward dynamics once per group of sigma points sharing base attitude and rate
+    /// (exact, see `dynamics`); `false` runs it for every sigma point (for tests).
+    pub share_dynamics: bool,
+}
+
+impl FilterConfig {
+    /// From a validated scenario.
+    pub fn from_scenario(s: &Scenario) -> Result<FilterConfig, NavError> {
+        let f = &s.file.filter;
+        let q = &f.process_noise;
+        Ok(FilterConfig {
+            variant: f.variant,
+            grp: Grp::new(f.grp_a, f.grp_f).map_err(|e| NavError::Model(e.to_string()))?,
+            ut: [f.ut_alpha, f.ut_beta, f.ut_kappa],
+            psd: Psd {
+                base_lin: q.base_linear_accel_psd_m2_s3,
+                base_ang: q.base_angular_accel_psd_rad2_s3,
+                ee_lin: q.ee_linear_accel_psd_m2_s3,
+                ee_ang: q.ee_angular_accel_psd_rad2_s3,
+            },
+            gate_chi2: f.feature_gate_chi2,
+            step_ns: s.filter_step_ns,
+            output_period_ns: s.filter_output_period_ns,
+            share_dynamics: true,
+        })
+    }
+
+    /// Dimension of the filter's (error) state: 24 (USQUE) or 26 (UKF).
+    pub fn dim(&self) -> usize {
+        match self.variant {
+            FilterVariant::Usque => ERROR_STATE_DIM,
+            FilterVariant::Ukf => ERROR_STATE_DIM + 2,
+        }
+    }
+
+    fn weights(&self) -> Weights {
+        let [alpha, beta, kappa] = self.ut;
+        Weights::new(self.dim(), alpha, beta, kappa)
+    }
+}
+
+/// One feature's innovation in an update.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FeatureInnovation {
+    /// Camera and marker.
+    pub id: FeatureId,
+    /// Measured pixel, px.
+    pub measured_px: [f64; 2],
+    /// Predicted pixel (sigma-point mean), px.
+    pub predicted_px: [f64; 2],
+    /// Innovation covariance `[s_uu, s_uv, s_vv]`, px².
+    pub s_px2: [f64; 3],
+    /// Gate statistic.
+    pub d2: f64,
+    /// Passed the gate and entered the update.
+    pub accepted: bool,
+}
+
+/// One published estimate.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Published {
+    /// Time, ns.
+    pub t_ns: u64,
+    /// The estimate.
+    pub state: NavState,
+    /// Error-state covariance in `msgs::error_state` order (GRP for attitude).
+    pub p: Mat24,
+    /// NIS of this update (0 for a propagated estimate).
+    pub nis: f64,
+    /// Scalar measurements in the update.
+    pub n_measurements: u32,
+    /// Features rejected (invalid or gated).
+    pub n_rejected: u32,
+    /// `EST_FLAG_*`.
+    pub flags: u32,
+}
+
+impl Published {
+    /// 3σ of every error state.
+    pub fn sigma3(&self) -> [f64; ERROR_STATE_DIM] {
+        std::array::from_fn(|i| 3.0 * self.p[(i, i)].max(0.0).sqrt())
+    }
+}
+
+/// What one step did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StepReport {
+    /// Per-feature innovations (empty without features).
+    pub innovations: Vec<FeatureInnovation>,
+    /// Features refused before gating (non-finite pixel, unknown marker or camera).
+    pub invalid_features: u32,
+    /// Features rejected by the gate.
+    pub gated_features: u32,
+    /// NIS of the accepted features (0 without an update).
+    pub nis: f64,
+    /// Scalar measurements used.
+    pub n_measurements: u32,
+    /// Covariance repaired in this step.
+    pub repaired: bool,
+    /// Distinct forward-dynamics evaluations in the propagation.
+    pub dynamics_evaluations: u64,
+}
+
+/// The filter: state, covariance, time.
+pub struct Filter {
+    cfg: FilterConfig,
+    model: Arc<NavModel>,
+    /// Current estimate (after the last update).
+    x: NavState,
+    /// Covariance of the filter's own parametrization (dim × dim).
+    p: DMatrix<f64>,
+    t_ns: u64,
+    dw: DynWorkspace,
+    nis_streak: u32,
+    /// Covariance repairs so far.
+    pub repairs: u64,
+}
+
+/// Updates in a row with NIS above its 99.9 % bound before the filter flags divergence.
+pub const DIVERGENCE_STREAK: u32 = 5;
+
+impl Filter {
+    /// A filter at `t_ns` with estimate `x` and error-state covariance `p24` (USQUE order;
+    /// converted for the UKF).
+    pub fn new(
+        cfg: FilterConfig,
+        model: Arc<NavModel>,
+        t_ns: u64,
+        x: NavState,
+        p24: &Mat24,
+    ) -> Filter {
+        let p = match cfg.variant {
+            FilterVariant::Usque => DMatrix::from_fn(24, 24, |i, j| p24[(i, j)]),
+            FilterVariant::Ukf => ukf_cov_from_error(&x, p24),
+        };
+        Filter {
+            dw: model.workspace(),
+            cfg,
+            model,
+            x,
+            p,
+            t_ns,
+            nis_streak: 0,
+            repairs: 0,
+        }
+    }
+
+    /// The settings.
+    pub fn config(&self) -> &FilterConfig {
+        &self.cfg
+    }
+
+    /// The model.
+    pub fn model(&self) -> &Arc<NavModel> {
+        &self.model
+    }
+
+    /// Current time, ns.
+    pub fn t_ns(&self) -> u64 {
+        self.t_ns
+    }
+
+    /// Current estimate.
+    pub fn state(&self) -> &NavState {
+        &self.x
+    }
+
+    /// Current covariance in error-state (USQUE) form.
+    pub fn covariance24(&self) -> Mat24 {
+        self.error_cov(&self.x, &self.p)
+    }
+
+    fn error_cov(&self, x: &NavState, p: &DMatrix<f64>) -> Mat24 {
+        match self.cfg.variant {
+            FilterVariant::Usque => Mat24::from_fn(|i, j| p[(i, j)]),
+            FilterVariant::Ukf => ukf_error_cov(x, p),
+        }
+    }
+
+    fn retract(&self, x: &NavState, e: &[f64]) -> NavState {
+        match self.cfg.variant {
+            FilterVariant::Usque => x.perturbed(&self.cfg.grp, &ErrorVec::from_column_slice(e)),
+            FilterVariant::Ukf => ukf_retract(x, e),
+        }
+    }
+
+    fn local(&self, x: &NavState, reference: &NavState, out: &mut [f64]) {
+        match self.cfg.variant {
+            FilterVariant::Usque => {
+                out.copy_from_slice(x.error_from(reference, &self.cfg.grp).as_slice())
+            }
+            FilterVariant::Ukf => ukf_local(x, reference, out),
+        }
+    }
+
+    /// Discrete process noise over `dt_s` (white accelerations), filter parametrization.
+    fn process_noise(&self, dt_s: f64) -> DMatrix<f64> {
+        let q24 = process_noise24(&self.cfg.psd, dt_s);
+        match self.cfg.variant {
+            FilterVariant::Usque => DMatrix::from_fn(24, 24, |i, j| q24[(i, j)]),
+            FilterVariant::Ukf => ukf_cov_from_error(&self.x, &q24),
+        }
+    }
+
+    /// Propagates to `t1_ns` and updates with `features` (empty: propagation only), appending
+    /// the published estimates (propagated ones at the output period strictly inside the
+    /// interval, then the one at `t1_ns`) to `out`.
+    pub fn step(
+        &mut self,
+        t1_ns: u64,
+        inputs: &Inputs,
+        features: &[Feature],
+        out: &mut Vec<Published>,
+    ) -> Result<StepReport, FilterError> {
+        let t0 = self.t_ns;
+        if t1_ns < t0 {
+            return Err(FilterError::Backwards {
+                from_ns: t0,
+                to_ns: t1_ns,
+            });
+        }
+        let mut report = StepReport::default();
+        let n = self.cfg.dim();
+        let w = self.cfg.weights();
+        let dt_total = (t1_ns - t0) as f64 * 1e-9;
+        let q_half = self.process_noise(dt_total) * 0.5;
+        // 1–2: sigma points
+        let mut pq = &self.p + &q_half;
+        let l = match pq.clone().cholesky() {
+            Some(c) => c.l(),
+            None => {
+                report.repaired = true;
+                self.repairs += 1;
+                pq = repair(&pq);
+                pq.clone()
+                    .cholesky()
+                    .map(|c| c.l())
+                    .ok_or(FilterError::NonFinite { t_ns: t0 })?
+            }
+        } * w.scale.sqrt();
+        let mut sigma: Vec<NavState> = Vec::with_capacity(2 * n + 1);
+        sigma.push(self.x);
+        for sign in [1.0, -1.0] {
+            for k in 0..n {
+                let col: Vec<f64> = l.column(k).iter().map(|v| v * sign).collect();
+                sigma.push(self.retract(&self.x, &col));
+            }
+        }
+        // 3: propagation, with propagated outputs on the way
+        let mut t = t0;
+        let step = self.cfg.step_ns;
+        let mut errs = DMatrix::<f64>::zeros(n, sigma.len());
+        while t < t1_ns {
+            let h_ns = step.min(t1_ns - t);
+            report.dynamics_evaluations += self.rk4_all(&mut sigma, t, h_ns, inputs)?;
+            t += h_ns;
+            let op = self.cfg.output_period_ns;
+            if op > 0 && t < t1_ns && t.is_multiple_of(op) {
+                let frac = (t - t0) as f64 / (t1_ns - t0) as f64;
+                let (mean, p) = self.moments(&sigma, &mut errs, &w, &(&q_half * frac));
+                let state = self.retract(&sigma[0], mean.as_slice());
+                out.push(Published {
+                    t_ns: t,
+                    p: self.error_cov(&state, &p),
+                    state,
+                    nis: 0.0,
+                    n_measurements: 0,
+                    n_rejected: 0,
+                    flags: 0,
+                });
+            }
+        }
+        // 4–5: mean and covariance about propagated point 0
+        let (mean, p_minus) = self.moments(&sigma, &mut errs, &w, &q_half);
+        // 6–7: measurements
+        let t1_s = t1_ns as f64 * 1e-9;
+        let mut ids = Vec::with_capacity(features.len());
+        let mut z = Vec::with_capacity(2 * features.len());
+        for f in features {
+            let id = FeatureId {
+                camera: f.camera,
+                marker: f.marker_id,
+            };
+            if f.u_px.is_finite() && f.v_px.is_finite() && self.model.knows(&id) {
+                ids.push(id);
+                z.push(f.u_px);
+                z.push(f.v_px);
+            } else {
+                report.invalid_features += 1;
+            }
+        }
+        let mut state = self.retract(&sigma[0], mean.as_slice());
+        let mut p_plus = p_minus.clone();
+        let mut flags = 0u32;
+        if !ids.is_empty() {
+            let m = 2 * ids.len();
+            let mut y = DMatrix::<f64>::zeros(m, sigma.len());
+            let mut buf = vec![0.0; m];
+            for (i, s) in sigma.iter().enumerate() {
+                self.model.predict(s, t1_s, &ids, &mut buf);
+                y.column_mut(i).copy_from_slice(&buf);
+            }
+            let r: Vec<f64> = ids
+                .iter()
+                .flat_map(|id| [self.model.pixel_sigma_px[id.camera as usize].powi(2); 2])
+                .collect();
+            let u = unscented_update(&errs, &mean, &p_minus, &y, &r, &z, &w, self.cfg.gate_chi2);
+            for (k, id) in ids.iter().enumerate() {
+                report.innovations.push(FeatureInnovation {
+                    id: *id,
+                    measured_px: [z[2 * k], z[2 * k + 1]],
+                    predicted_px: [u.y_mean[2 * k], u.y_mean[2 * k + 1]],
+                    s_px2: u.s_px2[k],
+                    d2: u.d2[k],
+                    accepted: u.accepted[k],
+                });
+            }
+            report.gated_features += u.accepted.iter().filter(|a| !**a).count() as u32;
+            if let Some(dx) = &u.dx {
+                report.nis = u.nis;
+                report.n_measurements = u.n_measurements;
+                p_plus = u.p_plus;
+                state = self.retract(&sigma[0], (&mean + dx).as_slice());
+                flags |= EST_FLAG_UPDATED;
+            }
+        }
+        // 8: reset (the state above is already reset about point 0), hygiene, checks
+        symmetrize(&mut p_plus);
+        if p_plus.clone().cholesky().is_none() {
+            p_plus = repair(&p_plus);
+            report.repaired = true;
+            self.repairs += 1;
+        }
+        if report.repaired {
+            flags |= EST_FLAG_COVARIANCE_REPAIRED;
+        }
+        if !state.is_finite() || p_plus.iter().any(|v| !v.is_finite()) {
+            return Err(FilterError::NonFinite { t_ns: t1_ns });
+        }
+        if report.n_measurements > 0 {
+            if report.nis > chi2_quantile(report.n_measurements as f64, Z_999) {
+                self.nis_streak += 1;
+            } else {
+                self.nis_streak = 0;
+            }
+        }
+        if self.nis_streak >= DIVERGENCE_STREAK {
+            flags |= EST_FLAG_INCONSISTENT;
+        }
+        self.x = state;
+        self.p = p_plus;
+        self.t_ns = t1_ns;
+        out.push(Published {
+            t_ns: t1_ns,
+            state: self.x,
+            p: self.covariance24(),
+            nis: report.nis,
+            n_measurements: report.n_measurements,
+            n_rejected: report.invalid_features + report.gated_features,
+            flags,
+        });
+        Ok(report)
+    }
+
+    /// Propagates `states` from `t0_ns` to `t1_ns` through the process model (RK4 at the
+    /// filter's step), without touching the filter's own state: the bound's linearization and
+    /// the tests use it. Returns the distinct forward-dynamics evaluations.
+    pub fn propagate_states(
+        &mut self,
+        states: &mut [NavState],
+        t0_ns: u64,
+        t1_ns: u64,
+        inputs: &Inputs,
+    ) -> Result<u64, NavError> {
+        let mut t = t0_ns;
+        let mut evals = 0;
+        while t < t1_ns {
+            let h = self.cfg.step_ns.min(t1_ns - t);
+            evals += self.rk4_all(states, t, h, inputs)?;
+            t += h;
+        }
+        Ok(evals)
+    }
+
+    /// Mean (about point 0) and covariance of the sigma points, plus `q_add`.
+    fn moments(
+        &self,
+        sigma: &[NavState],
+        errs: &mut DMatrix<f64>,
+        w: &Weights,
+        q_add: &DMatrix<f64>,
+    ) -> (DVector<f64>, DMatrix<f64>) {
+        let n = self.cfg.dim();
+        let mut buf = vec![0.0; n];
+        for (i, s) in sigma.iter().enumerate() {
+            self.local(s, &sigma[0], &mut buf);
+            errs.column_mut(i).copy_from_slice(&buf);
+        }
+        let _ = n;
+        weighted_moments(errs, w, q_add)
+    }
+
+    /// One RK4 step of every sigma point over `[t, t + h]`; returns the number of distinct
+    /// forward-dynamics evaluations.
+    fn rk4_all(
+        &mut self,
+        sigma: &mut [NavState],
+        t_ns: u64,
+        h_ns: u64,
+        inputs: &Inputs,
+    ) -> Result<u64, NavError> {
+        let h = h_ns as f64 * 1e-9;
+        let stage_t = [t_ns, t_ns + h_ns / 2, t_ns + h_ns / 2, t_ns + h_ns];
+        let stage_dt = [0.0, h / 2.0, h / 2.0, h];
+        let mut evals = 0u64;
+        let mut k: Vec<[NavDot; 4]> = vec![[zero_dot(); 4]; sigma.len()];
+        let mut stage: Vec<NavState> = sigma.to_vec();
+        let nj = self.model.n_joints();
+        let (mut q, mut qd) = ([0.0; 16], [0.0; 16]);
+        for s in 0..4 {
+            if s > 0 {
+                for (i, x) in sigma.iter().enumerate() {
+                    stage[i] = nav_step(x, &k[i][s - 1], stage_dt[s]);
+                }
+            }
+            let at = *self.model.orbit.at(stage_t[s])?;
+            if self.model.process == ProcessModel::ConstantVelocity {
+                for (i, x) in stage.iter().enumerate() {
+                    k[i][s] = cv_derivative(x);
+                }
+                continue;
+            }
+            inputs.joints_at(stage_t[s], &mut q[..nj], &mut qd[..nj])?;
+            let cmd = *inputs.command_at(stage_t[s])?;
+            let model = Arc::clone(&self.model);
+            let centre = model.accelerations(&mut self.dw, &at, &stage[0].base, &q, &qd, &cmd)?;
+            evals += 1;
+            let tidal = model.orbit.tidal_lvlh(&at);
+            for (i, x) in stage.iter().enumerate() {
+                let acc: Accels = if i == 0 {
+                    centre
+                } else if self.cfg.share_dynamics
+                    && x.base.q == stage[0].base.q
+                    && x.base.w == stage[0].base.w
+                {
+                    // same base attitude and rate: the same dynamics, moved by the tidal
+                    // acceleration of the base's offset (see `dynamics`)
+                    centre.shifted(&(tidal * (x.base.r - stage[0].base.r)))
+                } else {
+                    evals += 1;
+                    model.accelerations(&mut self.dw, &at, &x.base, &q, &qd, &cmd)?
+                };
+                k[i][s] = nav_derivative(x, &acc, &at);
+            }
+        }
+        for (i, x) in sigma.iter_mut().enumerate() {
+            *x = nav_rk4_combine(x, &k[i], h);
+        }
+        Ok(evals)
+    }
+}
+
+/// Discrete process noise of white accelerations over `dt_s`, error-state order: per axis
+/// `[q dt³/3, q dt²/2; q dt²/2, q dt]` for (attitude, rate) and (position, velocity).
+pub fn process_noise24(psd: &Psd, dt_s: f64) -> Mat24 {
+    let blocks = [
+        (es::BASE_ATTITUDE, es::BASE_RATE, psd.base_ang),
+        (es::BASE_POSITION, es::BASE_VELOCITY, psd.base_lin),
+        (es::EE_ATTITUDE, es::EE_RATE, psd.ee_ang),
+        (es::EE_POSITION, es::EE_VELOCITY, psd.ee_lin),
+    ];
+    let mut q24 = Mat24::zeros();
+    let (d2, d3) = (dt_s * dt_s / 2.0, dt_s * dt_s * dt_s / 3.0);
+    for (a, b, s) in blocks {
+        for k in 0..3 {
+            q24[(a + k, a + k)] = s * d3;
+            q24[(a + k, b + k)] = s * d2;
+            q24[(b + k, a + k)] = s * d2;
+            q24[(b + k, b + k)] = s * dt_s;
+        }
+    }
+    q24
+}
+
+fn zero_dot() -> NavDot {
+    let b = crate::dynamics::BodyDot {
+        q: Quaternion::new(0.0, 0.0, 0.0, 0.0),
+        r: Vector3::zeros(),
+        w: Vector3::zeros(),
+        v: Vector3::zeros(),
+    };
+    NavDot { base: b, ee: b }
+}
+
+fn symmetrize(p: &mut DMatrix<f64>) {
+    let t = p.transpose();
+    *p += t;
+    *p *= 0.5;
+}
+
+/// Eigenvalue clipping: the nearest (in spectrum) symmetric matrix with eigenvalues ≥ a floor
+/// relative to the largest.
+fn repair(p: &DMatrix<f64>) -> DMatrix<f64> {
+    let mut s = p.clone();
+    symmetrize(&mut s);
+    let eig = s.symmetric_eigen();
+    let floor = eig.eigenvalues.amax().max(1e-300) * 1e-14;
+    let d = DMatrix::from_diagonal(&eig.eigenvalues.map(|l| l.max(floor)));
+    let mut r = &eig.eigenvectors * d * eig.eigenvectors.transpose();
+    symmetrize(&mut r);
+    r
+}
+
+/// z of the 99.9 % one-sided normal quantile.
+pub const Z_999: f64 = 3.090_232_306_167_813;
+/// z of the 97.5 % quantile.
+pub const Z_975: f64 = 1.959_963_984_540_054;
+
+/// χ² quantile for `k` degrees of freedom at the normal quantile `z` (Wilson–Hilferty: within
+/// 3 % for k ≥ 2 in the tails used here, 0.1 % for k ≥ 100; the mean-NIS bands of a run have
+/// thousands of degrees of freedom).
+pub fn chi2_quantile(k: f64, z: f64) -> f64 {
+    let a = 2.0 / (9.0 * k);
+    k * (1.0 - a + z * a.sqrt()).powi(3)
+}
+
+// --- the UKF's additive quaternion parametrization (per body: q xyzw, r, ω, v) ---
+
+fn ukf_body_components(b: &BodyEst, reference_q: &UnitQuaternion<f64>) -> [f64; 13] {
+    let mut q = b.q.coords;
+    if q.dot(&reference_q.coords) < 0.0 {
+        q = -q;
+    }
+    let mut c = [0.0; 13];
+    c[..4].copy_from_slice(q.as_slice());
+    c[4..7].copy_from_slice(b.r.as_slice());
+    c[7..10].copy_from_slice(b.w.as_slice());
+    c[10..13].copy_from_slice(b.v.as_slice());
+    c
+}
+
+fn ukf_local(x: &NavState, reference: &NavState, out: &mut [f64]) {
+    for (k, (b, r)) in [(&x.base, &reference.base), (&x.ee, &reference.ee)]
+        .into_iter()
+        .enumerate()
+    {
+        let cb = ukf_body_components(b, &r.q);
+        let cr = ukf_body_components(r, &r.q);
+        for i in 0..13 {
+            out[13 * k + i] = cb[i] - cr[i];
+        }
+    }
+}
+
+fn ukf_retract(x: &NavState, e: &[f64]) -> NavState {
+    let body = |b: &BodyEst, e: &[f64]| {
+        let q = Quaternion::new(b.q.w + e[3], b.q.i + e[0], b.q.j + e[1], b.q.k + e[2]);
+        BodyEst {
+            q: UnitQuaternion::new_normalize(q),
+            r: b.r + Vector3::new(e[4], e[5], e[6]),
+            w: b.w + Vector3::new(e[7], e[8], e[9]),
+            v: b.v + Vector3::new(e[10], e[11], e[12]),
+        }
+    };
+    NavState {
+        base: body(&x.base, &e[..13]),
+        ee: body(&x.ee, &e[13..26]),
+    }
+}
+
+/// `Ξ(q)`: `δq = Ξ δθ` for a small body-frame rotation δθ (`q δq(δθ)` to first order), 4 × 3
+/// in xyzw order.
+fn xi(q: &UnitQuaternion<f64>) -> SMatrix<f64, 4, 3> {
+    let mut m = SMatrix::<f64, 4, 3>::zeros();
+    for k in 0..3 {
+        let mut e = Vector3::zeros();
+        e[k] = 0.5;
+        let d = q.into_inner() * Quaternion::from_imag(e);
+        m.set_column(k, &d.coords);
+    }
+    m
+}
+
+/// Map between the 24 error states and the UKF's 26 components: `T` (26 × 24) with
+/// `δc = T δe` (attitude `δq = Ξ δθ`, GRP ≈ θ for a = 1, f = 4).
+fn ukf_map(x: &NavState) -> DMatrix<f64> {
+    let mut t = DMatrix::<f64>::zeros(26, 24);
+    for (k, b) in [&x.base, &x.ee].into_iter().enumerate() {
+        let (r0, c0) = (13 * k, 12 * k);
+        let x = xi(&b.q);
+        for i in 0..4 {
+            for j in 0..3 {
+                t[(r0 + i, c0 + j)] = x[(i, j)];
+            }
+        }
+        for i in 0..9 {
+            t[(r0 + 4 + i, c0 + 3 + i)] = 1.0;
+        }
+    }
+    t
+}
+
+fn ukf_cov_from_error(x: &NavState, p24: &Mat24) -> DMatrix<f64> {
+    let t = ukf_map(x);
+    let p = DMatrix::from_fn(24, 24, |i, j| p24[(i, j)]);
+    let mut c = &t * p * t.transpose();
+    // a small variance along each quaternion's own direction keeps P positive definite
+    for (k, b) in [&x.base, &x.ee].into_iter().enumerate() {
+        for i in 0..4 {
+            for j in 0..4 {
+                c[(13 * k + i, 13 * k + j)] += 1e-12 * b.q.coords[i] * b.q.coords[j];
+            }
+        }
+    }
+    c
+}
+
+fn ukf_error_cov(x: &NavState, p: &DMatrix<f64>) -> Mat24 {
+    // δe = T⁺ δc with T⁺ = (TᵀT)⁻¹Tᵀ (ΞᵀΞ = I/4)
+    let t = ukf_map(x);
+    let tt = t.transpose();
+    let ata = &tt * &t;
+    let pinv = ata
+        .try_inverse()
+        .unwrap_or_else(|| DMatrix::identity(24, 24))
+        * tt;
+    let e = &pinv * p * pinv.transpose();
+    Mat24::from_fn(|i, j| e[(i, j)])
+}
+
+/// Weighted mean and covariance (plus `q_add`) of the columns of `errs` (one per sigma point,
+/// centre first): steps 4–5 of the cycle.
+pub fn weighted_moments(
+    errs: &DMatrix<f64>,
+    w: &Weights,
+    q_add: &DMatrix<f64>,
+) -> (DVector<f64>, DMatrix<f64>) {
+    let mut mean = DVector::<f64>::zeros(errs.nrows());
+    for i in 0..errs.ncols() {
+        mean.axpy(w.m(i), &errs.column(i), 1.0);
+    }
+    let mut p = q_add.clone();
+    for i in 0..errs.ncols() {
+        let d = errs.column(i) - &mean;
+        p.ger(w.c(i), &d, &d, 1.0);
+    }
+    symmetrize(&mut p);
+    (mean, p)
+}
+
+/// The sigma-point offsets `±cols(L)`, `L` the lower Cholesky factor of `scale · p` (step 1);
+/// `None` when `p` is not positive definite.
+pub fn sigma_offsets(p: &DMatrix<f64>, scale: f64) -> Option<DMatrix<f64>> {
+    p.clone().cholesky().map(|c| c.l() * scale.sqrt())
+}
+
+/// What the unscented measurement update gives.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Update {
+    /// State correction `K ν` (`None`: no accepted measurement, or `P_vv` not positive).
+    pub dx: Option<DVector<f64>>,
+    /// `P⁺` (equal to `P⁻` without an update).
+    pub p_plus: DMatrix<f64>,
+    /// NIS of the accepted measurements.
+    pub nis: f64,
+    /// Scalar measurements used.
+    pub n_measurements: u32,
+    /// Predicted measurement (sigma-point mean).
+    pub y_mean: DVector<f64>,
+    /// Per 2-D feature: `[s_uu, s_uv, s_vv]` of `P_vv`.
+    pub s_px2: Vec<[f64; 3]>,
+    /// Per feature: the χ²₂ gate statistic.
+    pub d2: Vec<f64>,
+    /// Per feature: passed the gate.
+    pub accepted: Vec<bool>,
+}
+
+/// Steps 6–7: the unscented update with measurements in 2-D features (`z` and the rows of `y`
+/// pair up as `[u0, v0, u1, v1, …]`), per-feature gate `gate` (0: off), measurement noise
+/// variances `r` (one per scalar).
+#[allow(clippy::too_many_arguments)]
+pub fn unscented_update(
+    errs: &DMatrix<f64>,
+    mean: &DVector<f64>,
+    p_minus: &DMatrix<f64>,
+    y: &DMatrix<f64>,
+    r: &[f64],
+    z: &[f64],
+    w: &Weights,
+    gate: f64,
+) -> Update {
+    let (n, m) = (errs.nrows(), y.nrows());
+    let mut y_mean = DVector::<f64>::zeros(m);
+    for i in 0..y.ncols() {
+        y_mean.axpy(w.m(i), &y.column(i), 1.0);
+    }
+    let mut p_yy = DMatrix::<f64>::zeros(m, m);
+    let mut p_xy = DMatrix::<f64>::zeros(n, m);
+    for i in 0..y.ncols() {
+        let dy = y.column(i) - &y_mean;
+        let dx = errs.column(i) - mean;
+        p_yy.ger(w.c(i), &dy, &dy, 1.0);
+        p_xy.ger(w.c(i), &dx, &dy, 1.0);
+    }
+    for (k, rk) in r.iter().enumerate() {
+        p_yy[(k, k)] += rk;
+    }
+    let nu = DVector::from_column_slice(z) - &y_mean;
+    let nf = m / 2;
+    let (mut s_px2, mut d2s, mut accepted) = (Vec::new(), Vec::new(), Vec::new());
+    let mut rows = Vec::with_capacity(m);
+    for k in 0..nf {
+        let (a, b, c) = (
+            p_yy[(2 * k, 2 * k)],
+            p_yy[(2 * k, 2 * k + 1)],
+            p_yy[(2 * k + 1, 2 * k + 1)],
+        );
+        let det = a * c - b * b;
+        let (nu_u, nu_v) = (nu[2 * k], nu[2 * k + 1]);
+        let d2 = if det > 0.0 {
+            (c * nu_u * nu_u - 2.0 * b * nu_u * nu_v + a * nu_v * nu_v) / det
+        } else {
+            f64::INFINITY
+        };
+        let ok = d2.is_finite() && (gate == 0.0 || d2 <= gate);
+        if ok {
+            rows.push(2 * k);
+            rows.push(2 * k + 1);
+        }
+        s_px2.push([a, b, c]);
+        d2s.push(d2);
+        accepted.push(ok);
+    }
+    let mut out = Update {
+        dx: None,
+        p_plus: p_minus.clone(),
+        nis: 0.0,
+        n_measurements: 0,
+        y_mean,
+        s_px2,
+        d2: d2s,
+        accepted,
+    };
+    if rows.is_empty() {
+        return out;
+    }
+    let ma = rows.len();
+    let pvv = DMatrix::from_fn(ma, ma, |i, j| p_yy[(rows[i], rows[j])]);
+    let pxy = DMatrix::from_fn(n, ma, |i, j| p_xy[(i, rows[j])]);
+    let nu_a = DVector::from_fn(ma, |i, _| nu[rows[i]]);
+    let Some(ch) = pvv.clone().cholesky() else {
+        out.accepted.iter_mut().for_each(|a| *a = false);
+        return out;
+    };
+    // K = P_xy P_vv⁻¹ through Kᵀ = P_vv⁻¹ P_xyᵀ (Cholesky solves, no inverse)
+    let kt = ch.solve(&pxy.transpose());
+    let k = kt.transpose();
+    out.nis = nu_a.dot(&ch.solve(&nu_a));
+    out.n_measurements = ma as u32;
+    out.p_plus = p_minus - &k * &pvv * &kt;
+    out.dx = Some(&k * &nu_a);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    /// A fixed SPD matrix and linear maps for the linear-Gaussian checks.
+    fn spd(n: usize) -> DMatrix<f64> {
+        let a = DMatrix::from_fn(n, n, |i, j| ((i * 7 + j * 3) as f64 * 0.37).sin());
+        &a * a.transpose() + DMatrix::identity(n, n) * 0.5
+    }
+
+    /// On a linear-Gaussian problem the unscented transform is exact: propagating the sigma
+    /// points through `F` gives `F P Fᵀ + Q`, and the unscented update with linear measurements
+    /// `H` is the Kalman filter's update (gain, correction, covariance, NIS). The update runs
+    /// on the propagated points, whose spread is `F P Fᵀ` (Crassidis & Markley add the second
+    /// half of `Q` to `P⁻` only), so it is compared with `Q = 0`.
+    #[test]
+    fn on_a_linear_gaussian_problem_the_filter_is_a_kalman_filter() {
+        let n = 6;
+        let w = Weights::new(n, 1.0, 2.0, 1.0);
+        let p = spd(n);
+        let f = DMatrix::from_fn(n, n, |i, j| {
+            if i == j {
+                1.0
+            } else {
+                0.1 * (i as f64 - j as f64)
+            }
+        });
+        let q = DMatrix::identity(n, n) * 0.01;
+        let l = sigma_offsets(&p, w.scale).unwrap();
+        let mut pts = DMatrix::<f64>::zeros(n, 2 * n + 1);
+        for k in 0..n {
+            pts.set_column(1 + k, &l.column(k));
+            pts.set_column(1 + n + k, &(-l.column(k)));
+        }
+        let prop = &f * &pts;
+        let (mean, p_minus) = weighted_moments(&prop, &w, &q);
+        assert_relative_eq!(mean, DVector::zeros(n), epsilon = 1e-14);
+        let p_kf = &f * &p * f.transpose() + &q;
+        assert_relative_eq!(p_minus, p_kf, epsilon = 1e-12);
+        let (mean, p_minus) = weighted_moments(&prop, &w, &DMatrix::zeros(n, n));
+        let p_kf = &f * &p * f.transpose();
+        // two 2-D features of a linear measurement
+        let h = DMatrix::from_fn(4, n, |i, j| ((i + 2 * j) as f64 * 0.9).cos());
+        let y = &h * &prop;
+        let r = [0.3, 0.3, 0.5, 0.5];
+        let z = [0.4, -0.2, 0.1, 0.3];
+        let u = unscented_update(&prop, &mean, &p_minus, &y, &r, &z, &w, 0.0);
+        let rm = DMatrix::from_diagonal(&DVector::from_column_slice(&r));
+        let s = &h * &p_kf * h.transpose() + &rm;
+        let k = &p_kf * h.transpose() * s.clone().try_inverse().unwrap();
+        let nu = DVector::from_column_slice(&z);
+        assert_relative_eq!(u.dx.clone().unwrap(), &k * &nu, epsilon = 1e-12);
+        assert_relative_eq!(u.p_plus, &p_kf - &k * &s * k.transpose(), epsilon = 1e-12);
+        let nis = (nu.transpose() * s.try_inverse().unwrap() * &nu)[(0, 0)];
+        assert_relative_eq!(u.nis, nis, epsilon = 1e-12);
+        assert_eq!(u.n_measurements, 4);
+    }
+
+    /// The per-feature gate: a 50 px outlier in one feature is rejected by its own χ²₂ test
+    /// while the other feature enters the update (a gate on the stacked vector would not
+    /// separate them).
+    #[test]
+    fn the_gate_rejects_one_outlying_feature_and_keeps_the_other() {
+        let n = 4;
+        let w = Weights::new(n, 1.0, 2.0, 1.0);
+        let p = DMatrix::identity(n, n) * 0.01;
+        let l = sigma_offsets(&p, w.scale).unwrap();
+        let mut pts = DMatrix::<f64>::zeros(n, 2 * n + 1);
+        for k in 0..n {
+            pts.set_column(1 + k, &l.column(k));
+            pts.set_column(1 + n + k, &(-l.column(k)));
+        }
+        let h = DMatrix::identity(n, n) * 10.0; // px per unit
+        let y = &h * &pts;
+        let (mean, p_minus) = weighted_moments(&pts, &w, &DMatrix::zeros(n, n));
+        let z = [0.5, -0.3, 50.0, 0.2];
+        let u = unscented_update(&pts, &mean, &p_minus, &y, &[1.0; 4], &z, &w, 13.82);
+        assert_eq!(u.accepted, vec![true, false]);
+        assert!(u.d2[1] > 13.82 && u.d2[0] < 13.82, "{:?}", u.d2);
+        assert_eq!(u.n_measurements, 2);
+        let dx = u.dx.unwrap();
+        assert!(dx[2].abs() < 1e-12 && dx[0].abs() > 1e-3, "{dx}");
+    }
+
+    /// Wilson–Hilferty against tabulated χ² quantiles.
+    #[test]
+    fn chi2_quantiles_match_the_tables() {
+        for (k, z, table) in [
+            (2.0, Z_999, 13.816),
+            (10.0, Z_975, 20.483),
+            (10.0, -Z_975, 3.247),
+            (100.0, Z_975, 129.561),
+        ] {
+            let q = chi2_quantile(k, z);
+            let tol = if k < 100.0 { 0.03 } else { 1e-3 };
+            assert!((q - table).abs() / table < tol, "k {k}: {q} vs {table}");
+        }
+    }
+}

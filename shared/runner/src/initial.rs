@@ -1,0 +1,109 @@
+//! The filter's initial estimate: the *planned* initial state (the guidance reference at t = 0:
+//! the base where the mission plan puts it, the EE where the nominal arm would place it) moved
+//! by seeded draws of the scenario's `[filter.initial_sigma]`, with the matching covariance.
+//! Nothing of the truth: the true base starts on the plan, the true EE off it by the arm's
+//! calibration errors (≈ 6 mm), which the initial covariance covers.
+
+use crate::RunError;
+use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use rand_distr::{Distribution, StandardNormal};
+use smsnav_config::Scenario;
+use smsnav_config::random::{Stream, stream};
+use smsnav_multibody::{BaseKind, Model};
+use smsnav_nav::dynamics::NavModel;
+use smsnav_nav::usque::{FilterConfig, Mat24};
+use smsnav_nav::{BodyEst, Filter, NavState};
+use smsnav_plant::Guidance;
+use std::sync::Arc;
+
+/// The planned state at `t_s` (guidance reference; rates by central differences over ±5 ms).
+pub fn planned_state(guidance: &Guidance, t_s: f64) -> NavState {
+    let pose = |t: f64| {
+        let b = guidance.base(t);
+        let base = Isometry3::from_parts(b.r_lvlh.into(), b.q_lvlh_from_body);
+        (b, base * guidance.base_from_tool(t))
+    };
+    let h = 5e-3;
+    let (b, ee) = pose(t_s);
+    let (_, ee_p) = pose(t_s + h);
+    let (_, ee_m) = pose(t_s - h);
+    let w_ee = (ee_m.rotation.inverse() * ee_p.rotation).scaled_axis() / (2.0 * h);
+    NavState {
+        base: BodyEst {
+            q: b.q_lvlh_from_body,
+            r: b.r_lvlh,
+            w: b.omega_body,
+            v: b.v_lvlh,
+        },
+        ee: BodyEst {
+            q: ee.rotation,
+            r: ee.translation.vector,
+            w: w_ee,
+            v: (ee_p.translation.vector - ee_m.translation.vector) / (2.0 * h),
+        },
+    }
+}
+
+/// The planned initial state of `scenario`.
+pub fn planned_initial_state(scenario: &Scenario) -> Result<NavState, RunError> {
+    let robot = Model::from_urdf_file(&scenario.urdf_path, BaseKind::Floating)
+        .map_err(|e| RunError::Nav(e.to_string()))?;
+    let guidance = Guidance::new(scenario, &robot).map_err(|e| RunError::Nav(e.to_string()))?;
+    Ok(planned_state(&guidance, 0.0))
+}
+
+/// 1σ of the initial error states (GRP units for attitude).
+pub fn initial_sigma(scenario: &Scenario) -> [f64; 24] {
+    let f = &scenario.file.filter;
+    let s = &f.initial_sigma;
+    let att = s.attitude_deg.to_radians() * f.grp_f / (2.0 * (f.grp_a + 1.0));
+    let block = [
+        att,
+        att,
+        att,
+        s.position_m,
+        s.position_m,
+        s.position_m,
+        s.rate_deg_s.to_radians(),
+        s.rate_deg_s.to_radians(),
+        s.rate_deg_s.to_radians(),
+        s.velocity_m_s,
+        s.velocity_m_s,
+        s.velocity_m_s,
+    ];
+    std::array::from_fn(|i| block[i % 12])
+}
+
+/// `center` moved by a draw of the initial dispersion (stream `FilterInit`, `index`: the
+/// Monte-Carlo run; 0 for a single run). Attitudes: a body-frame rotation of N(0, σ²) per axis.
+pub fn dispersed(scenario: &Scenario, center: &NavState, index: u64) -> NavState {
+    let s = &scenario.file.filter.initial_sigma;
+    let mut rng = stream(scenario.file.run.seed, Stream::FilterInit, index);
+    let mut v3 = |sigma: f64| {
+        let mut d = || -> f64 { StandardNormal.sample(&mut rng) };
+        Vector3::new(d(), d(), d()) * sigma
+    };
+    let mut body = |b: &BodyEst| BodyEst {
+        q: b.q * UnitQuaternion::from_scaled_axis(v3(s.attitude_deg.to_radians())),
+        r: b.r + v3(s.position_m),
+        w: b.w + v3(s.rate_deg_s.to_radians()),
+        v: b.v + v3(s.velocity_m_s),
+    };
+    let base = body(&center.base);
+    let ee = body(&center.ee);
+    NavState { base, ee }
+}
+
+/// The filter every run starts with: the dispersed planned state (run `index`) at t = 0 with
+/// the initial covariance.
+pub fn initial_filter(scenario: &Scenario, index: u64) -> Result<Filter, RunError> {
+    let cfg = FilterConfig::from_scenario(scenario).map_err(|e| RunError::Nav(e.to_string()))?;
+    let model =
+        NavModel::new(scenario, cfg.step_ns / 2).map_err(|e| RunError::Nav(e.to_string()))?;
+    let x0 = dispersed(scenario, &planned_initial_state(scenario)?, index);
+    let sigma = initial_sigma(scenario);
+    let p0 = Mat24::from_diagonal(&nalgebra::SVector::<f64, 24>::from_fn(|i, _| {
+        sigma[i] * sigma[i]
+    }));
+    Ok(Filter::new(cfg, Arc::new(model), 0, x0, &p0))
+}

@@ -1,0 +1,386 @@
+//! One in-process run: truth → sensors → estimator, evaluated against the truth of the same
+//! simulation time.
+
+use crate::RunError;
+use crate::initial::initial_filter;
+use nalgebra::{Isometry3, Vector6};
+use smsnav_config::{FilterVariant, ProcessModel, Scenario};
+use smsnav_msgs::{FLAG_END_OF_RUN, Innovation, MAX_JOINTS};
+use smsnav_multibody::{BaseKind, Model, State, Workspace};
+use smsnav_nav::estimator::{InputCounters, Output};
+use smsnav_nav::usque::Mat24;
+use smsnav_nav::{BodyEst, Estimator, NavState};
+use smsnav_pipeline::truth::TruthRun;
+use smsnav_pipeline::{CameraStep, EncoderStep};
+use smsnav_plant::Options;
+use std::collections::VecDeque;
+use std::io::Write;
+use std::time::Instant;
+
+/// Overrides of the scenario for one run.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Filter variant (default: the scenario's).
+    pub variant: Option<FilterVariant>,
+    /// Process model (default: the scenario's).
+    pub process_model: Option<ProcessModel>,
+    /// Index of the initial-error draw (0 for a single run).
+    pub run_index: u64,
+    /// Process-noise PSDs (base lin, base ang, EE lin, EE ang) instead of the scenario's.
+    pub psd: Option<[f64; 4]>,
+    /// Start from the planned state turned by these body-frame rotations (base, EE; rad)
+    /// instead of a random draw.
+    pub initial_rotation: Option<[nalgebra::Vector3<f64>; 2]>,
+    /// Compute the posterior bound along the truth as well.
+    pub bound: bool,
+}
+
+/// One published estimate with the truth of its time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Row {
+    /// Time, ns.
+    pub t_ns: u64,
+    /// The truth (base frame, tool frame).
+    pub truth: NavState,
+    /// The estimate.
+    pub est: NavState,
+    /// Error-state covariance.
+    pub p: Mat24,
+    /// NIS (0 for propagated estimates).
+    pub nis: f64,
+    /// Scalar measurements used.
+    pub n_measurements: u32,
+    /// Features rejected.
+    pub n_rejected: u32,
+    /// `EST_FLAG_*`.
+    pub flags: u32,
+    /// The kinematic reconstruction of the EE: estimated base ∘ nominal FK of the encoders.
+    pub kin_ee: Isometry3<f64>,
+}
+
+/// Everything a run produced.
+#[derive(Debug, Clone)]
+pub struct RunOutput {
+    /// One row per published estimate.
+    pub rows: Vec<Row>,
+    /// Innovations per update time.
+    pub innovations: Vec<(u64, Vec<Innovation>)>,
+    /// Features per frame and camera.
+    pub visible: Vec<(u64, [u32; 2])>,
+    /// Refused inputs.
+    pub counters: InputCounters,
+    /// Wall time of the whole run, s.
+    pub wall_s: f64,
+    /// Wall time inside the estimator, s.
+    pub filter_wall_s: f64,
+    /// Filter cycles (frames processed).
+    pub cycles: u64,
+    /// Longest filter cycle, s.
+    pub max_cycle_s: f64,
+    /// Simulated duration, s.
+    pub duration_s: f64,
+    /// The bounds at every frame (when asked for).
+    pub bound: Vec<smsnav_nav::bound::BoundRow>,
+}
+
+fn truth_state(o: &smsnav_plant::TruthOut) -> NavState {
+    let b = |x: &smsnav_plant::plant::BodyOut| BodyEst {
+        q: x.q_lvlh_from_body,
+        r: x.r_lvlh,
+        w: x.omega_body,
+        v: x.v_lvlh,
+    };
+    NavState {
+        base: b(&o.base),
+        ee: b(&o.ee),
+    }
+}
+
+/// The scenario with the run's overrides applied.
+pub fn with_options(scenario: &Scenario, o: &RunOptions) -> Scenario {
+    let mut s = scenario.clone();
+    if let Some(v) = o.variant {
+        s.file.filter.variant = v;
+    }
+    if let Some(p) = o.process_model {
+        s.file.filter.process_model = p;
+    }
+    if let Some([a, b, c, d]) = o.psd {
+        let q = &mut s.file.filter.process_noise;
+        q.base_linear_accel_psd_m2_s3 = a;
+        q.base_angular_accel_psd_rad2_s3 = b;
+        q.ee_linear_accel_psd_m2_s3 = c;
+        q.ee_angular_accel_psd_rad2_s3 = d;
+    }
+    s
+}
+
+/// Runs `scenario` in-process.
+pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunOutput, RunError> {
+    let wall0 = Instant::now();
+    let s = with_options(scenario, opts);
+    let mut truth =
+        TruthRun::new(&s, Options::default()).map_err(|e| RunError::Truth(e.to_string()))?;
+    let mut camera = CameraStep::new(&s, 0.1).map_err(|e| RunError::Sensors(e.to_string()))?;
+    let mut encoders = EncoderStep::new(&s);
+    let mut filter = initial_filter(&s, opts.run_index)?;
+    if let Some([rb, re]) = opts.initial_rotation {
+        let mut x = crate::initial::planned_initial_state(&s)?;
+        x.base.q *= nalgebra::UnitQuaternion::from_scaled_axis(rb);
+        x.ee.q *= nalgebra::UnitQuaternion::from_scaled_axis(re);
+        filter = smsnav_nav::Filter::new(
+            filter.config().clone(),
+            filter.model().clone(),
+            0,
+            x,
+            &filter.covariance24(),
+        );
+    }
+    let p0 = filter.covariance24();
+    let mut estimator = Estimator::new(filter);
+    // the whole run's inputs and the truth at frame times, for the bound
+    let mut all_inputs = smsnav_nav::inputs::Inputs::new(truth.plant().nominal_model().n_joints());
+    let mut truth_frames = Vec::new();
+    // nominal forward kinematics for the kinematic reconstruction
+    let robot = Model::from_urdf_file(&s.urdf_path, BaseKind::Floating)
+        .map_err(|e| RunError::Nav(e.to_string()))?;
+    let tool = robot
+        .frame_index(&s.file.chaser.ee_link)
+        .ok_or_else(|| RunError::Nav("no EE frame".into()))?;
+    let mut ws = Workspace::new(&robot);
+    let n = robot.n_joints();
+    let mut recent: VecDeque<(u64, NavState, [f64; MAX_JOINTS])> = VecDeque::new();
+    let mut out = RunOutput {
+        rows: Vec::new(),
+        innovations: Vec::new(),
+        visible: Vec::new(),
+        counters: InputCounters::default(),
+        wall_s: 0.0,
+        filter_wall_s: 0.0,
+        cycles: 0,
+        max_cycle_s: 0.0,
+        duration_s: s.duration_ns as f64 * 1e-9,
+        bound: Vec::new(),
+    };
+    let mut outputs = Vec::new();
+    let mut q_enc = [0.0; MAX_JOINTS];
+    while let Some(sample) = truth.next_sample() {
+        let (o, ts, cmd) = sample.map_err(|e| RunError::Truth(e.to_string()))?;
+        let last = ts.header.flags & FLAG_END_OF_RUN != 0;
+        let _ = estimator.on_commands(&cmd);
+        if opts.bound {
+            let _ = all_inputs.push_commands(&cmd);
+        }
+        if let Some(j) = encoders
+            .on_truth(&ts, last)
+            .map_err(|e| RunError::Sensors(e.to_string()))?
+        {
+            q_enc = j.q_link_rad;
+            let _ = estimator.on_joints(&j);
+            if opts.bound {
+                let _ = all_inputs.push_joints(&j);
+            }
+        }
+        recent.push_back((o.t_ns, truth_state(&o), q_enc));
+        if let Some((h, f)) = camera
+            .on_truth(&ts, last)
+            .map_err(|e| RunError::Sensors(e.to_string()))?
+        {
+            let per = |c: u32| f.iter().filter(|x| x.camera == c).count() as u32;
+            out.visible.push((h.header.t_sim_ns, [per(0), per(1)]));
+            if opts.bound {
+                truth_frames.push(smsnav_nav::bound::TruthFrame {
+                    t_ns: h.header.t_sim_ns,
+                    state: truth_state(&o),
+                    features: f
+                        .iter()
+                        .filter(|x| x.check().is_ok())
+                        .map(|x| smsnav_nav::measurement::FeatureId {
+                            camera: x.camera,
+                            marker: x.marker_id,
+                        })
+                        .filter(|id| estimator.filter().model().knows(id))
+                        .collect(),
+                });
+            }
+            estimator.on_frame(&h, f);
+        }
+        let c0 = Instant::now();
+        outputs.clear();
+        estimator.poll(&mut outputs);
+        let dt = c0.elapsed().as_secs_f64();
+        if !outputs.is_empty() {
+            out.cycles += 1;
+            out.filter_wall_s += dt;
+            out.max_cycle_s = out.max_cycle_s.max(dt);
+        }
+        for item in outputs.drain(..) {
+            match item {
+                Output::Estimate(e, p) => {
+                    let Some((_, tr, q)) = recent.iter().find(|(t, _, _)| *t == e.header.t_sim_ns)
+                    else {
+                        continue;
+                    };
+                    let base = Isometry3::from_parts(p.state.base.r.into(), p.state.base.q);
+                    let twist = Vector6::zeros();
+                    let st = State {
+                        base_pose: &base,
+                        base_twist: &twist,
+                        q: &q[..n],
+                        qd: &[0.0; MAX_JOINTS][..n],
+                    };
+                    ws.kinematics(&robot, &st)
+                        .map_err(|e| RunError::Nav(e.to_string()))?;
+                    out.rows.push(Row {
+                        t_ns: p.t_ns,
+                        truth: *tr,
+                        est: p.state,
+                        p: p.p,
+                        nis: p.nis,
+                        n_measurements: p.n_measurements,
+                        n_rejected: p.n_rejected,
+                        flags: p.flags,
+                        kin_ee: ws.frame_pose(&robot, tool),
+                    });
+                }
+                Output::Innovations(h, items) => out.innovations.push((h.header.t_sim_ns, items)),
+                Output::Checkpoint(_) => {}
+            }
+        }
+        // keep the truth of the last two seconds (estimates come at most one frame late)
+        while recent
+            .front()
+            .is_some_and(|(t, _, _)| *t + 2_000_000_000 < o.t_ns)
+        {
+            recent.pop_front();
+        }
+    }
+    out.counters = estimator.counters;
+    if opts.bound {
+        let mut f = initial_filter(&s, opts.run_index)?;
+        out.bound = smsnav_nav::bound::posterior_bound(&mut f, &truth_frames, &all_inputs, &p0)
+            .map_err(|e| RunError::Nav(e.to_string()))?;
+    }
+    out.wall_s = wall0.elapsed().as_secs_f64();
+    Ok(out)
+}
+
+/// Writes `innovations.csv`: one row per feature of every update.
+pub fn write_innovations_csv(path: &std::path::Path, out: &RunOutput) -> Result<(), RunError> {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(
+        w,
+        "t_s,camera,marker_id,nu_u_px,nu_v_px,s_uu_px2,s_uv_px2,s_vv_px2,d2,accepted"
+    )?;
+    for (t, items) in &out.innovations {
+        for i in items {
+            writeln!(
+                w,
+                "{},{},{},{:e},{:e},{:e},{:e},{:e},{:e},{}",
+                *t as f64 * 1e-9,
+                i.camera,
+                i.marker_id,
+                i.nu_px[0],
+                i.nu_px[1],
+                i.s_px2[0],
+                i.s_px2[1],
+                i.s_px2[2],
+                i.d2,
+                i.accepted
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// Writes `bound.csv`: per frame, the posterior bound and the constant-offset bounds of both
+/// bodies (√trace of the position block in m, of the attitude block in rad).
+pub fn write_bound_csv(path: &std::path::Path, out: &RunOutput) -> Result<(), RunError> {
+    use smsnav_nav::bound::{body_sigma, pose_bound};
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(
+        w,
+        "t_s,base_pcrb_pos_m,base_pcrb_att_rad,ee_pcrb_pos_m,ee_pcrb_att_rad,base_offset_pos_m,base_offset_att_rad,ee_offset_pos_m,ee_offset_att_rad"
+    )?;
+    for r in &out.bound {
+        let (bp, ba) = body_sigma(&r.pcrb, 0);
+        let (ep, ea) = body_sigma(&r.pcrb, 1);
+        let ob = pose_bound(&r.offset_info[0]).unwrap_or((f64::NAN, f64::NAN));
+        let oe = pose_bound(&r.offset_info[1]).unwrap_or((f64::NAN, f64::NAN));
+        writeln!(
+            w,
+            "{},{bp:e},{ba:e},{ep:e},{ea:e},{:e},{:e},{:e},{:e}",
+            r.t_ns as f64 * 1e-9,
+            ob.0,
+            ob.1,
+            oe.0,
+            oe.1
+        )?;
+    }
+    Ok(())
+}
+
+/// Writes `estimates.csv` (header row; see `smsnav estimate --help` for the columns).
+pub fn write_csv(path: &std::path::Path, rows: &[Row]) -> Result<(), RunError> {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let mut head = vec!["t_s".to_string()];
+    for b in ["base", "ee"] {
+        for s in ["true", "est"] {
+            for c in [
+                "rx", "ry", "rz", "vx", "vy", "vz", "qx", "qy", "qz", "qw", "wx", "wy", "wz",
+            ] {
+                head.push(format!("{b}_{s}_{c}"));
+            }
+        }
+    }
+    head.extend((0..24).map(|i| format!("sigma3_{i}")));
+    head.extend(["nis", "n_measurements", "n_rejected", "flags"].map(String::from));
+    head.extend(
+        [
+            "kin_ee_rx",
+            "kin_ee_ry",
+            "kin_ee_rz",
+            "kin_ee_qx",
+            "kin_ee_qy",
+            "kin_ee_qz",
+            "kin_ee_qw",
+        ]
+        .map(String::from),
+    );
+    writeln!(w, "{}", head.join(","))?;
+    let mut line = String::new();
+    for r in rows {
+        use std::fmt::Write as _;
+        line.clear();
+        let _ = write!(line, "{}", r.t_ns as f64 * 1e-9);
+        for (b_true, b_est) in [(&r.truth.base, &r.est.base), (&r.truth.ee, &r.est.ee)] {
+            for b in [b_true, b_est] {
+                let q = b.q.coords;
+                for x in
+                    b.r.iter()
+                        .chain(b.v.iter())
+                        .chain(q.iter())
+                        .chain(b.w.iter())
+                {
+                    let _ = write!(line, ",{x:e}");
+                }
+            }
+        }
+        let s3: [f64; 24] = std::array::from_fn(|i| 3.0 * r.p[(i, i)].max(0.0).sqrt());
+        for x in s3 {
+            let _ = write!(line, ",{x:e}");
+        }
+        let _ = write!(
+            line,
+            ",{:e},{},{},{}",
+            r.nis, r.n_measurements, r.n_rejected, r.flags
+        );
+        let kt = r.kin_ee.translation.vector;
+        let kq = r.kin_ee.rotation.coords;
+        for x in kt.iter().chain(kq.iter()) {
+            let _ = write!(line, ",{x:e}");
+        }
+        writeln!(w, "{line}")?;
+    }
+    Ok(())
+}

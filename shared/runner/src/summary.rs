@@ -1,0 +1,271 @@
+//! The figures of a run (`summary.json`): the same function serves `smsnav estimate` and the
+//! logger.
+
+use crate::run::{Row, RunOutput};
+use serde::Serialize;
+use smsnav_msgs::EST_FLAG_UPDATED;
+use smsnav_nav::usque::{Z_975, chi2_quantile};
+
+/// Errors of one body over a window.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct BodyFigures {
+    /// RMS position error, mm.
+    pub rms_position_mm: f64,
+    /// RMS attitude error, deg.
+    pub rms_attitude_deg: f64,
+    /// Largest position error, mm.
+    pub max_position_mm: f64,
+    /// Largest attitude error, deg.
+    pub max_attitude_deg: f64,
+}
+
+/// The run's figures.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct Summary {
+    /// Window of the RMS figures, s (the last 200 s).
+    pub window_s: [f64; 2],
+    /// Base.
+    pub base: BodyFigures,
+    /// EE.
+    pub ee: BodyFigures,
+    /// EE pose from the estimated base and nominal kinematics of the encoders.
+    pub kinematic_ee: BodyFigures,
+    /// Kinematic-reconstruction RMS position error over the filter's.
+    pub kinematic_over_filter_position: f64,
+    /// Share of estimates after 60 s with each error component inside ±3σ (error-state order).
+    pub inside_3sigma: Vec<f64>,
+    /// Smallest of those shares.
+    pub inside_3sigma_min: f64,
+    /// Mean NIS over the updates.
+    pub mean_nis: f64,
+    /// Mean degrees of freedom of the updates.
+    pub mean_nis_dof: f64,
+    /// 95 % band of the mean NIS (χ² of the summed degrees of freedom over the updates).
+    pub mean_nis_band: [f64; 2],
+    /// Updates.
+    pub updates: u64,
+    /// Estimates published.
+    pub estimates: u64,
+    /// Features per frame, mean, per camera.
+    pub mean_features: [f64; 2],
+    /// Frames without any feature.
+    pub frames_without_features: u64,
+    /// Refused inputs and features.
+    pub rejected_features: u64,
+    /// Failed filter steps.
+    pub failed_steps: u64,
+    /// Wall time of the run, s.
+    pub wall_s: f64,
+    /// Simulated seconds per wall-clock second.
+    pub real_time_factor: f64,
+    /// Mean wall time of one filter cycle (1 s of propagation + update), ms.
+    pub mean_cycle_ms: f64,
+    /// Longest cycle, ms.
+    pub max_cycle_ms: f64,
+    /// The bounds (when computed).
+    pub bound: Option<BoundFigures>,
+}
+
+/// What the measurements allow, and how close the filter comes.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct BoundFigures {
+    /// Posterior bound of the filter's model, RMS over the window: base (mm, deg).
+    pub pcrb_base: [f64; 2],
+    /// Same, EE.
+    pub pcrb_ee: [f64; 2],
+    /// Filter RMS error / bound RMS: base position, base attitude, EE position, EE attitude.
+    pub efficiency: [f64; 4],
+    /// Constant pose offset from the window's frames: base (mm, deg).
+    pub offset_window_base: [f64; 2],
+    /// Same, EE.
+    pub offset_window_ee: [f64; 2],
+    /// Constant pose offset from every frame: base (mm, deg).
+    pub offset_run_base: [f64; 2],
+    /// Same, EE.
+    pub offset_run_ee: [f64; 2],
+    /// One frame alone, median over frames with ≥ 3 markers: base (mm, deg).
+    pub single_frame_base: [f64; 2],
+    /// Same, EE.
+    pub single_frame_ee: [f64; 2],
+}
+
+fn bound_figures(
+    run: &RunOutput,
+    window: [f64; 2],
+    fb: &BodyFigures,
+    fe: &BodyFigures,
+) -> Option<BoundFigures> {
+    use smsnav_nav::bound::{body_sigma, pose_bound};
+    if run.bound.is_empty() {
+        return None;
+    }
+    let rows: Vec<_> = run
+        .bound
+        .iter()
+        .filter(|r| r.t_ns as f64 * 1e-9 >= window[0])
+        .collect();
+    let n = rows.len().max(1) as f64;
+    let rms = |b: usize| {
+        let (mut p, mut a) = (0.0, 0.0);
+        for r in &rows {
+            let (x, y) = body_sigma(&r.pcrb, b);
+            p += x * x;
+            a += y * y;
+        }
+        [(p / n).sqrt() * 1e3, (a / n).sqrt().to_degrees()]
+    };
+    let (pb, pe) = (rms(0), rms(1));
+    let fmt = |x: Option<(f64, f64)>| x.map_or([f64::NAN; 2], |(p, a)| [p * 1e3, a.to_degrees()]);
+    let mut window_info = [smsnav_nav::bound::Mat6::zeros(); 2];
+    for r in &rows {
+        for b in 0..2 {
+            window_info[b] += r.frame_info[b];
+        }
+    }
+    let last = run.bound.last()?;
+    let median = |b: usize| {
+        let mut v: Vec<(f64, f64)> = run
+            .bound
+            .iter()
+            .filter_map(|r| pose_bound(&r.frame_info[b]))
+            .filter(|(p, _)| p.is_finite() && *p < 10.0)
+            .collect();
+        if v.is_empty() {
+            return [f64::NAN; 2];
+        }
+        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let m = v[v.len() / 2];
+        [m.0 * 1e3, m.1.to_degrees()]
+    };
+    Some(BoundFigures {
+        efficiency: [
+            fb.rms_position_mm / pb[0],
+            fb.rms_attitude_deg / pb[1],
+            fe.rms_position_mm / pe[0],
+            fe.rms_attitude_deg / pe[1],
+        ],
+        pcrb_base: pb,
+        pcrb_ee: pe,
+        offset_window_base: fmt(pose_bound(&window_info[0])),
+        offset_window_ee: fmt(pose_bound(&window_info[1])),
+        offset_run_base: fmt(pose_bound(&last.offset_info[0])),
+        offset_run_ee: fmt(pose_bound(&last.offset_info[1])),
+        single_frame_base: median(0),
+        single_frame_ee: median(1),
+    })
+}
+
+/// Position error (m) and attitude error (rad) of `est` against `truth` for one body.
+pub fn body_errors(
+    truth: &smsnav_nav::BodyEst,
+    est_r: &nalgebra::Vector3<f64>,
+    est_q: &nalgebra::UnitQuaternion<f64>,
+) -> (f64, f64) {
+    ((truth.r - est_r).norm(), est_q.angle_to(&truth.q))
+}
+
+fn figures(errs: &[(f64, f64)]) -> BodyFigures {
+    let n = errs.len().max(1) as f64;
+    let rms = |f: &dyn Fn(&(f64, f64)) -> f64| {
+        (errs.iter().map(|e| f(e).powi(2)).sum::<f64>() / n).sqrt()
+    };
+    let max = |f: &dyn Fn(&(f64, f64)) -> f64| errs.iter().map(f).fold(0.0, f64::max);
+    BodyFigures {
+        rms_position_mm: rms(&|e| e.0) * 1e3,
+        rms_attitude_deg: rms(&|e| e.1).to_degrees(),
+        max_position_mm: max(&|e| e.0) * 1e3,
+        max_attitude_deg: max(&|e| e.1).to_degrees(),
+    }
+}
+
+/// The error state of the truth relative to the estimate (the filter's parametrization).
+pub fn error_state(r: &Row, grp: &smsnav_geometry::Grp) -> [f64; 24] {
+    let e = r.truth.error_from(&r.est, grp);
+    std::array::from_fn(|i| e[i])
+}
+
+/// The figures of `run` (`grp`: the filter's GRP parameters, for the error components).
+pub fn summarize(run: &RunOutput, grp: &smsnav_geometry::Grp) -> Summary {
+    let t_end = run.duration_s;
+    let window = [(t_end - 200.0).max(0.0), t_end];
+    let in_window = |r: &&Row| r.t_ns as f64 * 1e-9 >= window[0];
+    let rows: Vec<&Row> = run.rows.iter().filter(in_window).collect();
+    let base: Vec<(f64, f64)> = rows
+        .iter()
+        .map(|r| body_errors(&r.truth.base, &r.est.base.r, &r.est.base.q))
+        .collect();
+    let ee: Vec<(f64, f64)> = rows
+        .iter()
+        .map(|r| body_errors(&r.truth.ee, &r.est.ee.r, &r.est.ee.q))
+        .collect();
+    let kin: Vec<(f64, f64)> = rows
+        .iter()
+        .map(|r| {
+            body_errors(
+                &r.truth.ee,
+                &r.kin_ee.translation.vector,
+                &r.kin_ee.rotation,
+            )
+        })
+        .collect();
+    let after: Vec<&Row> = run
+        .rows
+        .iter()
+        .filter(|r| r.t_ns >= 60_000_000_000)
+        .collect();
+    let mut inside = vec![0.0; 24];
+    for r in &after {
+        let e = error_state(r, grp);
+        for (k, x) in e.iter().enumerate() {
+            if x.abs() <= 3.0 * r.p[(k, k)].max(0.0).sqrt() {
+                inside[k] += 1.0;
+            }
+        }
+    }
+    let na = after.len().max(1) as f64;
+    inside.iter_mut().for_each(|x| *x /= na);
+    let updates: Vec<&Row> = run
+        .rows
+        .iter()
+        .filter(|r| r.flags & EST_FLAG_UPDATED != 0 && r.n_measurements > 0)
+        .collect();
+    let nu = updates.len() as f64;
+    let dof: f64 = updates.iter().map(|r| r.n_measurements as f64).sum();
+    let mean_nis = updates.iter().map(|r| r.nis).sum::<f64>() / nu.max(1.0);
+    let band = if dof > 0.0 {
+        [
+            chi2_quantile(dof, -Z_975) / nu,
+            chi2_quantile(dof, Z_975) / nu,
+        ]
+    } else {
+        [0.0, 0.0]
+    };
+    let frames = run.visible.len().max(1) as f64;
+    let (fb, fe) = (figures(&base), figures(&ee));
+    let fk = figures(&kin);
+    let bound = bound_figures(run, window, &fb, &fe);
+    Summary {
+        bound,
+        window_s: window,
+        kinematic_over_filter_position: fk.rms_position_mm / fe.rms_position_mm.max(1e-12),
+        base: fb,
+        ee: fe,
+        kinematic_ee: fk,
+        inside_3sigma_min: inside.iter().copied().fold(1.0, f64::min),
+        inside_3sigma: inside,
+        mean_nis,
+        mean_nis_dof: dof / nu.max(1.0),
+        mean_nis_band: band,
+        updates: updates.len() as u64,
+        estimates: run.rows.len() as u64,
+        mean_features: [0, 1]
+            .map(|c| run.visible.iter().map(|v| v.1[c] as f64).sum::<f64>() / frames),
+        frames_without_features: run.visible.iter().filter(|v| v.1 == [0, 0]).count() as u64,
+        rejected_features: run.counters.features_rejected,
+        failed_steps: run.counters.steps_failed,
+        wall_s: run.wall_s,
+        real_time_factor: run.duration_s / run.wall_s.max(1e-9),
+        mean_cycle_ms: run.filter_wall_s / (run.cycles.max(1) as f64) * 1e3,
+        max_cycle_ms: run.max_cycle_s * 1e3,
+    }
+}
