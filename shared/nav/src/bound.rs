@@ -140,8 +140,8 @@ pub fn posterior_bound(
         let jsym = (&j + j.transpose()) * 0.5;
         let pcrb = inverse(&jsym).ok_or_else(|| NavError::Model("information singular".into()))?;
         let frame_info = [0usize, 1].map(|b| body_block(&hrh, b));
-        for b in 0..2 {
-            offset[b] += frame_info[b];
+        for (o, f) in offset.iter_mut().zip(&frame_info) {
+            *o += f;
         }
         rows.push(BoundRow {
             t_ns: fr.t_ns,

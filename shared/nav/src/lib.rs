@@ -20,7 +20,7 @@ pub mod usque;
 
 pub use estimator::{Estimator, Output};
 pub use state::{BodyEst, NavState};
-pub use usque::{Filter, FilterError, StepReport};
+pub use usque::{Filter, FilterError, Published, StepReport};
 
 /// Errors of the navigation library.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

@@ -118,8 +118,8 @@ fn bound_figures(
     let fmt = |x: Option<(f64, f64)>| x.map_or([f64::NAN; 2], |(p, a)| [p * 1e3, a.to_degrees()]);
     let mut window_info = [smsnav_nav::bound::Mat6::zeros(); 2];
     for r in &rows {
-        for b in 0..2 {
-            window_info[b] += r.frame_info[b];
+        for (w, f) in window_info.iter_mut().zip(&r.frame_info) {
+            *w += f;
         }
     }
     let last = run.bound.last()?;

@@ -54,6 +54,7 @@ fn one_second_errors(s: &smsnav_config::Scenario, seconds: u64) -> [f64; 6] {
         states.push(truth_state(&o));
     }
     let mut worst = [0.0f64; 6];
+    let mut sq = [0.0f64; 6];
     for k in 0..seconds as usize {
         let t0 = k as u64 * 1_000_000_000;
         let x0 = states[k * 100];
@@ -89,8 +90,14 @@ fn one_second_errors(s: &smsnav_config::Scenario, seconds: u64) -> [f64; 6] {
         ];
         for i in 0..6 {
             worst[i] = worst[i].max(e[i]);
+            sq[i] += e[i] * e[i];
         }
     }
+    let rms: Vec<String> = sq
+        .iter()
+        .map(|x| format!("{:.2e}", (x / seconds as f64).sqrt()))
+        .collect();
+    eprintln!("RMS 1 s propagation errors (base m, rad; EE m, rad, rad/s, m/s): {rms:?}");
     worst
 }
 
@@ -100,7 +107,8 @@ fn the_process_model_follows_the_truth_over_one_second() {
     if let Ok(h) = std::env::var("NAV_STEP_NS") {
         s.filter_step_ns = h.parse().unwrap();
     }
-    let w = one_second_errors(&s, 20);
+    let seconds = std::env::var("NAV_SECONDS").map_or(20, |v| v.parse().unwrap());
+    let w = one_second_errors(&s, seconds);
     eprintln!(
         "worst 1 s propagation errors: base {:.2e} m {:.2e} rad, EE {:.2e} m {:.2e} rad, EE rate {:.2e} rad/s, EE vel {:.2e} m/s",
         w[0], w[1], w[2], w[3], w[4], w[5]

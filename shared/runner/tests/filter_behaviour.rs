@@ -1,0 +1,213 @@
+//! The estimator's behaviour on real frames of the default scenario: bad features gated and
+//! counted, a large initial attitude error, restart from a checkpoint.
+
+use smsnav_msgs::{FLAG_END_OF_RUN, Feature, FeatureFrameHeader};
+use smsnav_nav::estimator::Output;
+use smsnav_nav::{Estimator, Published};
+use smsnav_pipeline::truth::TruthRun;
+use smsnav_pipeline::{CameraStep, EncoderStep};
+use smsnav_runner::{RunOptions, initial_filter, run, summarize};
+
+fn scenario(edit: impl FnOnce(String) -> String) -> smsnav_config::Scenario {
+    let path =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/default.toml");
+    let text = edit(std::fs::read_to_string(&path).unwrap());
+    smsnav_config::Scenario::from_toml(&text, &path).unwrap()
+}
+
+/// The inputs of a run, in the order the pipeline produces them.
+enum Input {
+    Commands(smsnav_msgs::Commands),
+    Joints(smsnav_msgs::JointReadings),
+    Frame(FeatureFrameHeader, Vec<Feature>),
+}
+
+fn inputs(s: &smsnav_config::Scenario) -> Vec<Input> {
+    let mut truth = TruthRun::new(s, smsnav_plant::Options::default()).unwrap();
+    let (mut cam, mut enc) = (CameraStep::new(s, 0.1).unwrap(), EncoderStep::new(s));
+    let mut v = Vec::new();
+    while let Some(x) = truth.next_sample() {
+        let (_, ts, c) = x.unwrap();
+        let last = ts.header.flags & FLAG_END_OF_RUN != 0;
+        v.push(Input::Commands(c));
+        if let Some(j) = enc.on_truth(&ts, last).unwrap() {
+            v.push(Input::Joints(j));
+        }
+        if let Some((h, f)) = cam.on_truth(&ts, last).unwrap() {
+            v.push(Input::Frame(h, f.to_vec()));
+        }
+    }
+    v
+}
+
+fn feed(e: &mut Estimator, i: &Input, out: &mut Vec<Output>) {
+    match i {
+        Input::Commands(c) => {
+            let _ = e.on_commands(c);
+        }
+        Input::Joints(j) => {
+            let _ = e.on_joints(j);
+        }
+        Input::Frame(h, f) => {
+            e.on_frame(h, f);
+        }
+    }
+    e.poll(out);
+}
+
+fn estimates(out: &[Output]) -> Vec<(smsnav_msgs::Estimate, Published)> {
+    out.iter()
+        .filter_map(|o| match o {
+            Output::Estimate(e, p) => Some((**e, (**p).clone())),
+            _ => None,
+        })
+        .collect()
+}
+
+/// Setup: the default scenario's first 120 s. Fault: in the frame at 100 s one feature is
+/// moved by 50 px and another is NaN. Expected: both are refused and counted in that update
+/// (`n_rejected = 2`, the outlier's innovation not accepted), the rest of the frame is used,
+/// and nothing non-finite is published.
+#[test]
+fn a_50_px_outlier_and_a_nan_feature_are_gated_and_counted() {
+    let s = scenario(|t| t.replacen("duration_s = 600.0", "duration_s = 120.0", 1));
+    let mut e = Estimator::new(initial_filter(&s, 0).unwrap());
+    let mut out = Vec::new();
+    let mut seen = false;
+    for mut i in inputs(&s) {
+        if let Input::Frame(h, f) = &mut i
+            && h.header.t_sim_ns == 100_000_000_000
+        {
+            assert!(f.len() >= 4, "enough features at 100 s: {}", f.len());
+            f[0].u_px += 50.0;
+            f[1].v_px = f64::NAN;
+            seen = true;
+        }
+        feed(&mut e, &i, &mut out);
+    }
+    assert!(seen);
+    let at100: Vec<_> = estimates(&out)
+        .into_iter()
+        .filter(|(m, _)| m.header.t_sim_ns == 100_000_000_000)
+        .collect();
+    let (msg, _) = at100.last().unwrap();
+    assert_eq!(msg.n_rejected, 2, "{msg:?}");
+    assert!(msg.n_measurements >= 4);
+    let innovations = out
+        .iter()
+        .find_map(|o| match o {
+            Output::Innovations(h, items) if h.header.t_sim_ns == 100_000_000_000 => Some(items),
+            _ => None,
+        })
+        .unwrap();
+    assert_eq!(
+        innovations[0].accepted, 0,
+        "the outlier is gated: {:?}",
+        innovations[0]
+    );
+    assert!(innovations[0].d2 > 13.82);
+    assert!(
+        estimates(&out)
+            .iter()
+            .all(|(m, _)| m.sigma3.iter().all(|x| x.is_finite())
+                && m.base.r_lvlh_m.iter().all(|x| x.is_finite()))
+    );
+}
+
+/// Setup: base and EE start 30° off in attitude (about different axes), the initial attitude
+/// σ raised to 10° per axis (30° is 3σ), 300 s. Expected: the filter converges: attitude
+/// errors after 200 s below 0.2°, positions below 5 cm, no failed step.
+#[test]
+fn a_30_degree_initial_attitude_error_still_converges() {
+    let s = scenario(|t| {
+        t.replacen("duration_s = 600.0", "duration_s = 300.0", 1)
+            .replacen("attitude_deg = 0.7 ", "attitude_deg = 10.0 ", 1)
+    });
+    let deg = std::f64::consts::PI / 180.0;
+    let out = run(
+        &s,
+        &RunOptions {
+            initial_rotation: Some([
+                nalgebra::Vector3::new(30.0 * deg, 0.0, 0.0),
+                nalgebra::Vector3::new(0.0, 0.0, -30.0 * deg),
+            ]),
+            ..RunOptions::default()
+        },
+    )
+    .unwrap();
+    let grp = smsnav_geometry::Grp::A1_F4;
+    let first = &out.rows[0];
+    let e0 = first.est.base.q.angle_to(&first.truth.base.q).to_degrees();
+    assert!(e0 > 29.0, "initial base error {e0}°");
+    let m = summarize(&out, &grp);
+    eprintln!(
+        "30° start: last 200 s base {:.2} mm {:.3}°, EE {:.2} mm {:.3}°",
+        m.base.rms_position_mm,
+        m.base.rms_attitude_deg,
+        m.ee.rms_position_mm,
+        m.ee.rms_attitude_deg
+    );
+    let late: Vec<_> = out
+        .rows
+        .iter()
+        .filter(|r| r.t_ns >= 200_000_000_000)
+        .collect();
+    for r in &late {
+        assert!(r.est.base.q.angle_to(&r.truth.base.q).to_degrees() < 0.2);
+        assert!(r.est.ee.q.angle_to(&r.truth.ee.q).to_degrees() < 0.2);
+        assert!((r.est.base.r - r.truth.base.r).norm() < 0.05);
+        assert!((r.est.ee.r - r.truth.ee.r).norm() < 0.05);
+    }
+    assert_eq!(out.counters.steps_failed, 0);
+}
+
+/// Setup: the first 60 s; a second estimator resumes from the first one's checkpoint at 30 s
+/// and is fed what followed. Expected: every estimate after the checkpoint is bit-identical
+/// to the uninterrupted run's (state, covariance, NIS), flags aside (the first carries
+/// `EST_FLAG_RESUMED`).
+#[test]
+fn restart_from_a_checkpoint_continues_bit_identically() {
+    let s = scenario(|t| t.replacen("duration_s = 600.0", "duration_s = 60.0", 1));
+    let all = inputs(&s);
+    let mut a = Estimator::new(initial_filter(&s, 0).unwrap());
+    let mut out_a = Vec::new();
+    let mut checkpoint = None;
+    let mut resume_at = 0;
+    for (k, i) in all.iter().enumerate() {
+        feed(&mut a, i, &mut out_a);
+        if checkpoint.is_none()
+            && let Some(cp) = out_a.iter().rev().find_map(|o| match o {
+                Output::Checkpoint(c) if c.header.t_sim_ns == 30_000_000_000 => Some(**c),
+                _ => None,
+            })
+        {
+            checkpoint = Some(cp);
+            resume_at = k + 1;
+        }
+    }
+    let cp = checkpoint.expect("a checkpoint at 30 s");
+    let mut b = Estimator::resume(initial_filter(&s, 0).unwrap(), &cp).unwrap();
+    let mut out_b = Vec::new();
+    // what the publishers' history replays: everything after the checkpoint's inputs
+    for i in &all[resume_at..] {
+        feed(&mut b, i, &mut out_b);
+    }
+    let ea: Vec<_> = estimates(&out_a)
+        .into_iter()
+        .filter(|(m, _)| m.header.t_sim_ns > 30_000_000_000)
+        .collect();
+    let eb = estimates(&out_b);
+    assert!(
+        !eb.is_empty() && eb.len() == ea.len(),
+        "{} vs {}",
+        eb.len(),
+        ea.len()
+    );
+    for ((ma, pa), (mb, pb)) in ea.iter().zip(&eb) {
+        assert_eq!(pa.state, pb.state, "at {} ns", ma.header.t_sim_ns);
+        assert_eq!(pa.p, pb.p);
+        assert_eq!(pa.nis, pb.nis);
+        assert_eq!(ma.header.seq, mb.header.seq);
+    }
+    assert_ne!(eb[0].0.flags & smsnav_msgs::EST_FLAG_RESUMED, 0);
+}
