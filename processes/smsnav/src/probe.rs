@@ -30,6 +30,9 @@ pub enum ProbeCommand {
     /// (valid, in order, at their rates, until the end of the run) and print a digest of every
     /// value (same seed ⇒ same digest).
     Sensors(SensorsArgs),
+    /// Consume the estimator's estimates of a run until the end of the run and print their
+    /// number and a digest of every field (the in-process runner computes the same digest).
+    Estimates(SensorsArgs),
     /// Consume a running truth process's state and commands like a pipeline process would
     /// (reporting progress for flow control) and check them: every sample once, in order, at
     /// the scenario's period, valid; until the end of the run.
@@ -177,6 +180,10 @@ pub fn run(cmd: ProbeCommand) -> Result<(), ProcessError> {
         ProbeCommand::Tap(a) => {
             init_logging(&a.common.log_level)?;
             tap(&a)
+        }
+        ProbeCommand::Estimates(a) => {
+            init_logging(&a.common.log_level)?;
+            estimates(&a)
         }
         ProbeCommand::Sensors(a) => {
             init_logging(&a.common.log_level)?;
@@ -575,108 +582,71 @@ fn tap(a: &TapArgs) -> Result<(), ProcessError> {
     Ok(())
 }
 
+enum SensorIn {
+    Joints(smsnav_msgs::JointReadings),
+    Frame(smsnav_msgs::FeatureFrameHeader, Vec<smsnav_msgs::Feature>),
+}
+
 fn sensors(a: &SensorsArgs) -> Result<(), ProcessError> {
     use smsnav_msgs::topics::JointsTopic;
+    use smsnav_runtime::inputs::{Fixed, Slice};
     let scenario = smsnav_runtime::load_scenario(&a.common)?;
     let timeout = check_timeout(&Traffic {
         count: 1,
         salt: 0,
         timeout_s: a.timeout_s,
     })?;
-    let (enc_period, cam_period, truth_period) = (
-        scenario.encoder_period_ns,
-        scenario.camera_period_ns,
-        scenario.truth_period_ns,
-    );
+    let (enc_period, cam_period) = (scenario.encoder_period_ns, scenario.camera_period_ns);
     let ctx = Context::start("probe-sensors", &a.common)?;
-    let joints_in = Consumer::<JointsTopic>::create(&ctx.node)?;
-    let frames_in = SliceConsumer::<FeaturesTopic>::create(&ctx.node)?;
+    let joints_in =
+        Fixed::<JointsTopic, SensorIn>::create(&ctx.node, "joints", |j| SensorIn::Joints(*j))?;
+    let frames_in = Slice::<FeaturesTopic, SensorIn>::create(&ctx.node, "features", |h, f| {
+        SensorIn::Frame(*h, f.to_vec())
+    })?;
     let mut reporter = HealthReporter::create(&ctx.node, Source::Probe)?;
-    let waitset = WaitSetBuilder::new()
-        .create::<ipc::Service>()
-        .map_err(|e| anyhow!("create waitset: {e:?}"))?;
-    let _g1 = waitset
-        .attach_notification(joints_in.listener())
-        .map_err(|e| anyhow!("attach: {e:?}"))?;
-    let _g2 = waitset
-        .attach_notification(frames_in.listener())
-        .map_err(|e| anyhow!("attach: {e:?}"))?;
-    let deadline = Instant::now() + timeout;
     // every field of both streams, as the in-process runs compute it (tests compare them)
     let mut digest = smsnav_pipeline::SensorDigest::default();
     let (mut joints, mut frames, mut features, mut nan) = (0u64, 0u64, 0u64, 0u64);
     // which cameras and which time span the unusable features came from
     let (mut unusable_cameras, mut unusable_t_ns) = (0u64, (u64::MAX, 0u64));
-    let (mut joints_end, mut frames_end) = (false, false);
     let mut errors: Vec<String> = Vec::new();
-    reporter.report(HealthState::Ready, Progress::NONE)?;
-    let outcome = loop {
-        waitset
-            .wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, POLL)
-            .map_err(|e| anyhow!("wait: {e:?}"))?;
-        joints_in.drain_wakeups()?;
-        frames_in.drain_wakeups()?;
-        while let Some(r) = joints_in.try_recv()? {
-            match r {
-                Received::Valid(s) => {
-                    let j = s.payload();
+    let outcome = smsnav_runtime::follow_inputs(
+        &mut reporter,
+        scenario.truth_period_ns,
+        Some(Instant::now() + timeout),
+        &[&joints_in, &frames_in],
+        |input| {
+            match input {
+                SensorIn::Joints(j) => {
                     if j.header.seq != joints || j.header.t_sim_ns != joints * enc_period {
                         errors.push(format!(
                             "joints #{joints}: seq {} at {} ns",
                             j.header.seq, j.header.t_sim_ns
                         ));
                     }
-                    digest.add_joints(j);
-                    joints_end |= j.header.flags & FLAG_END_OF_RUN != 0;
+                    digest.add_joints(&j);
                     joints += 1;
                 }
-                Received::Invalid(e) => errors.push(format!("invalid joint readings: {e}")),
-            }
-        }
-        while let Some(r) = frames_in.try_recv()? {
-            match r {
-                Received::Valid(s) => {
-                    let (h, items) = (s.user_header(), s.payload());
+                SensorIn::Frame(h, items) => {
                     let t = h.header.t_sim_ns;
                     let last = h.header.flags & FLAG_END_OF_RUN != 0;
                     if h.header.seq != frames || (!cam_period.iter().any(|p| t % p == 0) && !last) {
                         errors.push(format!("frame #{frames}: seq {} at {t} ns", h.header.seq));
                     }
-                    digest.add_frame(h, items);
+                    digest.add_frame(&h, &items);
                     for f in items.iter().filter(|f| f.check().is_err()) {
                         nan += 1;
                         unusable_cameras |= 1u64 << f.camera.min(63);
                         unusable_t_ns = (unusable_t_ns.0.min(t), unusable_t_ns.1.max(t));
                     }
                     features += items.len() as u64;
-                    frames_end |= last;
                     frames += 1;
                 }
-                Received::Invalid(e) => errors.push(format!("invalid feature frame: {e}")),
             }
-        }
-        // progress in truth samples: the joints are at the truth rate or slower
-        let done = (joints * enc_period / truth_period).checked_sub(1);
-        let p = Progress {
-            t_ns: done.unwrap_or(0) * truth_period,
-            seq: done,
-            received: joints_in.received() + frames_in.received(),
-            rejected: joints_in.rejected() + frames_in.rejected(),
-        };
-        if joints_end && frames_end {
-            reporter.report(HealthState::Finished, p)?;
-            break Ok(());
-        }
-        reporter.report(HealthState::Running, p)?;
-        if smsnav_runtime::shutdown_requested() {
-            break Err(anyhow!("interrupted by a termination signal"));
-        }
-        if Instant::now() > deadline {
-            break Err(anyhow!(
-                "timed out with {joints} joint readings and {frames} frames"
-            ));
-        }
-    };
+            Ok(())
+        },
+        || Ok(()),
+    );
     let digest = digest.value();
     println!(
         "{{\"role\":\"sensors\",\"joints\":{joints},\"frames\":{frames},\"features\":{features},\"unusable_features\":{nan},\"unusable_camera_mask\":{unusable_cameras},\"unusable_first_t_ns\":{},\"unusable_last_t_ns\":{},\"errors\":{},\"digest\":\"{digest:016x}\"}}",
@@ -692,6 +662,42 @@ fn sensors(a: &SensorsArgs) -> Result<(), ProcessError> {
         return Err(anyhow!("sensor check: {} error(s)", errors.len()).into());
     }
     Ok(())
+}
+
+fn estimates(a: &SensorsArgs) -> Result<(), ProcessError> {
+    use smsnav_msgs::topics::EstimateTopic;
+    use smsnav_runtime::inputs::Fixed;
+    let scenario = smsnav_runtime::load_scenario(&a.common)?;
+    let timeout = check_timeout(&Traffic {
+        count: 1,
+        salt: 0,
+        timeout_s: a.timeout_s,
+    })?;
+    let ctx = Context::start("probe-estimates", &a.common)?;
+    let input =
+        Fixed::<EstimateTopic, smsnav_msgs::Estimate>::create(&ctx.node, "estimates", |e| *e)?;
+    let mut reporter = HealthReporter::create(&ctx.node, Source::Probe)?;
+    let mut digest = smsnav_pipeline::EstimateDigest::default();
+    let (mut n, mut updates, mut last_t) = (0u64, 0u64, 0u64);
+    let outcome = smsnav_runtime::follow_inputs(
+        &mut reporter,
+        scenario.truth_period_ns,
+        Some(Instant::now() + timeout),
+        &[&input],
+        |e| {
+            digest.add(&e);
+            n += 1;
+            updates += (e.flags & smsnav_msgs::EST_FLAG_UPDATED != 0) as u64;
+            last_t = e.header.t_sim_ns;
+            Ok(())
+        },
+        || Ok(()),
+    );
+    println!(
+        "{{\"role\":\"estimates\",\"estimates\":{n},\"updates\":{updates},\"last_t_ns\":{last_t},\"digest\":\"{:016x}\"}}",
+        digest.value()
+    );
+    outcome.map(|_| ())
 }
 
 #[cfg(test)]

@@ -438,3 +438,29 @@ const _: () = {
     assert!(size_of::<Health>() == 24 + 8 + 32 + 8);
     assert!(offset_of!(Health, progress_t_ns) == 32);
 };
+
+/// Payloads and slice headers that start with the common [`Header`].
+pub trait HasHeader {
+    /// The common header.
+    fn header(&self) -> &Header;
+}
+
+macro_rules! has_header {
+    ($($t:ty),*) => {$(
+        impl HasHeader for $t {
+            fn header(&self) -> &Header {
+                &self.header
+            }
+        }
+    )*};
+}
+has_header!(
+    TruthState,
+    Commands,
+    JointReadings,
+    FeatureFrameHeader,
+    Estimate,
+    InnovationHeader,
+    EstimatorCheckpoint,
+    Health
+);

@@ -67,3 +67,45 @@ impl SensorDigest {
         d
     }
 }
+
+/// A digest of the estimate stream: every field of every estimate, in order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EstimateDigest(u64);
+
+impl Default for EstimateDigest {
+    fn default() -> Self {
+        EstimateDigest(OFFSET)
+    }
+}
+
+impl EstimateDigest {
+    /// Adds an estimate.
+    pub fn add(&mut self, e: &smsnav_msgs::Estimate) {
+        let d = &mut self.0;
+        fnv(d, e.header.seq);
+        fnv(d, e.header.t_sim_ns);
+        fnv(d, e.header.flags as u64);
+        for b in [&e.base, &e.ee] {
+            for x in b
+                .r_lvlh_m
+                .iter()
+                .chain(&b.v_lvlh_m_s)
+                .chain(&b.q_lvlh_from_body_xyzw)
+                .chain(&b.omega_body_rad_s)
+            {
+                fnv(d, x.to_bits());
+            }
+        }
+        for x in &e.sigma3 {
+            fnv(d, x.to_bits());
+        }
+        fnv(d, e.nis.to_bits());
+        fnv(d, ((e.n_measurements as u64) << 32) | e.n_rejected as u64);
+        fnv(d, e.flags as u64);
+    }
+
+    /// The digest, as printed (`{:016x}`).
+    pub fn value(&self) -> u64 {
+        self.0
+    }
+}

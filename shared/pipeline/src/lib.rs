@@ -8,7 +8,7 @@ pub mod digest;
 pub mod sensors;
 pub mod truth;
 
-pub use digest::SensorDigest;
+pub use digest::{EstimateDigest, SensorDigest};
 pub use sensors::{CameraStep, EncoderStep, StepError};
 
 #[cfg(test)]

@@ -5,10 +5,12 @@
 pub mod flow;
 pub mod follow;
 pub mod health;
+pub mod inputs;
 
 pub use flow::FlowGate;
 pub use follow::{Followed, follow_truth};
 pub use health::HealthReporter;
+pub use inputs::{FollowedInputs, InputStream, follow_inputs};
 
 use smsnav_config::{ConfigError, EXIT_BAD_CONFIG, Scenario};
 use smsnav_msgs::{IpcDomain, MsgsError, RunId};

@@ -1,0 +1,287 @@
+//! The loop of a process that consumes several streams (the estimator; the probes): one
+//! WaitSet over every input's listener (no busy polling), validation, in-order checks per
+//! stream, hand-over of every valid sample in simulation-time order, and progress reports for
+//! truth's flow control as the **minimum** over the inputs (the tap's first version reported
+//! one input and lost the other's samples).
+
+use crate::health::{HealthReporter, Progress};
+use crate::{ProcessError, shutdown_requested};
+use anyhow::anyhow;
+use iceoryx2::prelude::*;
+use smsnav_msgs::endpoints::Received;
+use smsnav_msgs::payloads::HasHeader;
+use smsnav_msgs::{Consumer, FLAG_END_OF_RUN, FixedTopic, HealthState, SliceConsumer, SliceTopic};
+use std::time::Duration;
+
+/// Per-stream counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct StreamCounts {
+    /// Valid samples handed over.
+    pub samples: u64,
+    /// Samples rejected by validation.
+    pub rejected: u64,
+    /// Samples out of order (not the next sequence number), skipped.
+    pub out_of_order: u64,
+}
+
+/// One input stream whose samples become `E`.
+pub trait InputStream<E> {
+    /// The stream's listener (attached to the follower's WaitSet).
+    fn listener(&self) -> &iceoryx2::port::listener::Listener<ipc::Service>;
+    /// Drains the stream: every valid, in-order sample as `(t_ns, E)`.
+    fn drain(&self, out: &mut Vec<(u64, E)>) -> Result<(), ProcessError>;
+    /// Time of the last sample handed over, ns.
+    fn last_t_ns(&self) -> Option<u64>;
+    /// Whether the end of the run was seen.
+    fn ended(&self) -> bool;
+    /// Counters.
+    fn counts(&self) -> StreamCounts;
+    /// Samples received (valid or not).
+    fn received(&self) -> u64;
+}
+
+#[derive(Debug, Default)]
+struct Order {
+    next: Option<u64>,
+    last_t: Option<u64>,
+    end: bool,
+    counts: StreamCounts,
+}
+
+impl Order {
+    /// Whether a sample with `header` is the next one (the first one received starts the
+    /// stream: a restarted consumer resumes from the history's oldest sample).
+    fn accept(&mut self, name: &str, h: &smsnav_msgs::Header) -> bool {
+        if self.next.is_some_and(|n| h.seq != n) {
+            self.counts.out_of_order += 1;
+            tracing::warn!(stream = name, seq = h.seq, expected = ?self.next, "sample out of order, skipped");
+            return false;
+        }
+        self.next = Some(h.seq.saturating_add(1));
+        self.last_t = Some(h.t_sim_ns);
+        self.end |= h.flags & FLAG_END_OF_RUN != 0;
+        self.counts.samples += 1;
+        true
+    }
+}
+
+/// A fixed-size stream mapped by `map`.
+pub struct Fixed<T: FixedTopic, E> {
+    name: &'static str,
+    consumer: Consumer<T>,
+    map: fn(&T::Payload) -> E,
+    order: std::cell::RefCell<Order>,
+}
+
+impl<T: FixedTopic, E> Fixed<T, E>
+where
+    T::Payload: HasHeader,
+{
+    /// Subscribes to `T` on `node`.
+    pub fn create(
+        node: &Node<ipc::Service>,
+        name: &'static str,
+        map: fn(&T::Payload) -> E,
+    ) -> Result<Self, ProcessError> {
+        Ok(Fixed {
+            name,
+            consumer: Consumer::<T>::create(node)?,
+            map,
+            order: std::cell::RefCell::new(Order::default()),
+        })
+    }
+}
+
+impl<T: FixedTopic, E> InputStream<E> for Fixed<T, E>
+where
+    T::Payload: HasHeader,
+{
+    fn listener(&self) -> &iceoryx2::port::listener::Listener<ipc::Service> {
+        self.consumer.listener()
+    }
+    fn drain(&self, out: &mut Vec<(u64, E)>) -> Result<(), ProcessError> {
+        let mut order = self.order.borrow_mut();
+        self.consumer.drain_wakeups()?;
+        while let Some(r) = self.consumer.try_recv()? {
+            match r {
+                Received::Valid(s) => {
+                    let p = s.payload();
+                    if order.accept(self.name, p.header()) {
+                        out.push((p.header().t_sim_ns, (self.map)(p)));
+                    }
+                }
+                Received::Invalid(e) => {
+                    order.counts.rejected += 1;
+                    tracing::warn!(stream = self.name, "rejected sample: {e}");
+                }
+            }
+        }
+        Ok(())
+    }
+    fn last_t_ns(&self) -> Option<u64> {
+        self.order.borrow().last_t
+    }
+    fn ended(&self) -> bool {
+        self.order.borrow().end
+    }
+    fn counts(&self) -> StreamCounts {
+        self.order.borrow().counts
+    }
+    fn received(&self) -> u64 {
+        self.consumer.received()
+    }
+}
+
+/// A slice stream mapped by `map`.
+pub struct Slice<T: SliceTopic, E> {
+    name: &'static str,
+    consumer: SliceConsumer<T>,
+    map: fn(&T::Header, &[T::Item]) -> E,
+    order: std::cell::RefCell<Order>,
+}
+
+impl<T: SliceTopic, E> Slice<T, E>
+where
+    T::Header: HasHeader,
+{
+    /// Subscribes to `T` on `node`.
+    pub fn create(
+        node: &Node<ipc::Service>,
+        name: &'static str,
+        map: fn(&T::Header, &[T::Item]) -> E,
+    ) -> Result<Self, ProcessError> {
+        Ok(Slice {
+            name,
+            consumer: SliceConsumer::<T>::create(node)?,
+            map,
+            order: std::cell::RefCell::new(Order::default()),
+        })
+    }
+}
+
+impl<T: SliceTopic, E> InputStream<E> for Slice<T, E>
+where
+    T::Header: HasHeader,
+{
+    fn listener(&self) -> &iceoryx2::port::listener::Listener<ipc::Service> {
+        self.consumer.listener()
+    }
+    fn drain(&self, out: &mut Vec<(u64, E)>) -> Result<(), ProcessError> {
+        let mut order = self.order.borrow_mut();
+        self.consumer.drain_wakeups()?;
+        while let Some(r) = self.consumer.try_recv()? {
+            match r {
+                Received::Valid(s) => {
+                    let h = s.user_header();
+                    if order.accept(self.name, h.header()) {
+                        out.push((h.header().t_sim_ns, (self.map)(h, s.payload())));
+                    }
+                }
+                Received::Invalid(e) => {
+                    order.counts.rejected += 1;
+                    tracing::warn!(stream = self.name, "rejected sample: {e}");
+                }
+            }
+        }
+        Ok(())
+    }
+    fn last_t_ns(&self) -> Option<u64> {
+        self.order.borrow().last_t
+    }
+    fn ended(&self) -> bool {
+        self.order.borrow().end
+    }
+    fn counts(&self) -> StreamCounts {
+        self.order.borrow().counts
+    }
+    fn received(&self) -> u64 {
+        self.consumer.received()
+    }
+}
+
+/// What [`follow_inputs`] did.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct FollowedInputs {
+    /// Per stream, in the order given.
+    pub streams: Vec<StreamCounts>,
+}
+
+/// Follows `streams` until every one has seen the end of the run (or a termination signal, or
+/// `deadline`):
+/// each batch's samples go to `handle` in simulation-time order (ties in stream order), then
+/// `after_batch` runs; progress is reported after every batch as the minimum over the streams
+/// of their last sample's time, in truth samples of `truth_period_ns` (for truth's flow
+/// control; a stream that has seen nothing yet holds progress at "none").
+pub fn follow_inputs<E>(
+    reporter: &mut HealthReporter,
+    truth_period_ns: u64,
+    deadline: Option<std::time::Instant>,
+    streams: &[&dyn InputStream<E>],
+    mut handle: impl FnMut(E) -> Result<(), ProcessError>,
+    mut after_batch: impl FnMut() -> Result<(), ProcessError>,
+) -> Result<FollowedInputs, ProcessError> {
+    let waitset = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| anyhow!("create waitset: {e:?}"))?;
+    let mut guards = Vec::with_capacity(streams.len());
+    for s in streams.iter() {
+        guards.push(
+            waitset
+                .attach_notification(s.listener())
+                .map_err(|e| anyhow!("attach listener: {e:?}"))?,
+        );
+    }
+    reporter.report(HealthState::Ready, Progress::NONE)?;
+    let mut batch: Vec<(u64, usize, E)> = Vec::new();
+    let mut drained: Vec<(u64, E)> = Vec::new();
+    loop {
+        waitset
+            .wait_and_process_once_with_timeout(
+                |_| CallbackProgression::Stop,
+                Duration::from_millis(100),
+            )
+            .map_err(|e| anyhow!("wait: {e:?}"))?;
+        batch.clear();
+        for (k, s) in streams.iter().enumerate() {
+            drained.clear();
+            s.drain(&mut drained)?;
+            batch.extend(drained.drain(..).map(|(t, e)| (t, k, e)));
+        }
+        batch.sort_by_key(|(t, k, _)| (*t, *k));
+        for (_, _, e) in batch.drain(..) {
+            handle(e)?;
+        }
+        after_batch()?;
+        let min_t = streams
+            .iter()
+            .map(|s| s.last_t_ns())
+            .collect::<Option<Vec<u64>>>()
+            .and_then(|v| v.into_iter().min());
+        let progress = Progress {
+            t_ns: min_t.unwrap_or(0),
+            seq: min_t.map(|t| t / truth_period_ns.max(1)),
+            received: streams.iter().map(|s| s.received()).sum(),
+            rejected: streams.iter().map(|s| s.counts().rejected).sum(),
+        };
+        let done = FollowedInputs {
+            streams: streams.iter().map(|s| s.counts()).collect(),
+        };
+        if streams.iter().all(|s| s.ended()) {
+            reporter.report(HealthState::Finished, progress)?;
+            return Ok(done);
+        }
+        reporter.report(HealthState::Running, progress)?;
+        if shutdown_requested() {
+            reporter.report(HealthState::Failed, progress)?;
+            return Err(anyhow!("interrupted by a termination signal").into());
+        }
+        if deadline.is_some_and(|d| std::time::Instant::now() > d) {
+            reporter.report(HealthState::Failed, progress)?;
+            return Err(anyhow!(
+                "timed out; samples per stream: {:?}",
+                done.streams.iter().map(|c| c.samples).collect::<Vec<_>>()
+            )
+            .into());
+        }
+    }
+}
