@@ -37,6 +37,9 @@ mkdir -p "$CARGO_TARGET_DIR/figures"
 "$CARGO_TARGET_DIR/release/smsnav" visibility configs/default.toml > "$CARGO_TARGET_DIR/figures/visibility.csv"
 python3 tests/oracle/plot_visibility.py --csv "$CARGO_TARGET_DIR/figures/visibility.csv" \
   --png "$CARGO_TARGET_DIR/figures/visible_markers.png"
+step "figures: the estimator on the default scenario (the paper's Figs. 6 and 7)"
+"$CARGO_TARGET_DIR/release/smsnav" estimate configs/default.toml --out "$CARGO_TARGET_DIR/figures/estimate"
+python3 tests/oracle/plot_estimate.py --dir "$CARGO_TARGET_DIR/figures/estimate"
 step "tests"
 SMSNAV_BIN_DIR="$CARGO_TARGET_DIR/release" \
   cargo nextest run --release --workspace --locked --no-fail-fast

@@ -119,6 +119,14 @@ pub fn run_tool(a: &EstimateArgs) -> Result<(), ProcessError> {
         s.mean_nis_band[1],
         s.updates
     );
+    println!(
+        "normalized innovations: mean {:.3}, std {:.3}, autocorrelation lags 1–10 within ±{:.3}",
+        s.innovation_mean_normalized,
+        s.innovation_std_normalized,
+        s.innovation_autocorrelation
+            .iter()
+            .fold(0.0f64, |a, r| a.max(r.abs()))
+    );
     if let Some(b) = &s.bound {
         println!(
             "posterior bound (RMS, same window): base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°; efficiency (RMS / bound) base {:.2} {:.2}, EE {:.2} {:.2}",
@@ -154,4 +162,28 @@ pub fn run_tool(a: &EstimateArgs) -> Result<(), ProcessError> {
         a.out.display()
     );
     Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct BoundArgs {
+    /// Scenario file.
+    #[arg(default_value = "configs/default.toml")]
+    pub config: PathBuf,
+    /// Output directory for bound.csv (created).
+    #[arg(long, default_value = "runs/bound")]
+    pub out: PathBuf,
+}
+
+/// `smsnav bound`: the posterior bound and the constant-offset bounds along the scenario's
+/// truth, with the features each camera actually sees (the run that produces them also runs
+/// the filter, whose efficiency is printed).
+pub fn run_bound(a: &BoundArgs) -> Result<(), ProcessError> {
+    run_tool(&EstimateArgs {
+        config: a.config.clone(),
+        out: a.out.clone(),
+        variant: None,
+        process_model: None,
+        psd: None,
+        no_bound: false,
+    })
 }

@@ -59,6 +59,9 @@ enum Command {
     /// Run truth, sensors and the estimator in-process and write estimates.csv and summary.json
     /// (the library code of the pipeline processes; see --help for the columns).
     Estimate(estimate_tool::EstimateArgs),
+    /// The posterior Cramér–Rao bound of the filter's model along the scenario's truth and the
+    /// constant-pose-offset bounds (bound.csv), with the filter's efficiency against them.
+    Bound(estimate_tool::BoundArgs),
     /// Remove a run's shared-memory files and service directory (refused while it has live processes).
     IpcClean {
         #[command(flatten)]
@@ -85,6 +88,7 @@ fn run(command: Command) -> Result<(), ProcessError> {
         Command::CameraProject(args) => camera_tool::run(&args),
         Command::Visibility(args) => visibility_tool::run(&args),
         Command::Estimate(args) => estimate_tool::run_tool(&args),
+        Command::Bound(args) => estimate_tool::run_bound(&args),
         Command::IpcClean { common } => {
             init_logging(&common.log_level)?;
             let run_id = smsnav_msgs::RunId::new(&common.run_id)?;

@@ -78,6 +78,16 @@ pub fn quat_from_xyzw(xyzw: [f64; 4]) -> Result<UnitQuaternion<f64>, GeometryErr
     Ok(UnitQuaternion::new_normalize(q))
 }
 
+/// Like [`quat_from_xyzw`], but keeps the components bit for bit instead of renormalizing:
+/// for restoring an attitude this system wrote itself (a checkpoint), so a resumed filter
+/// continues with exactly the numbers it had.
+pub fn quat_from_xyzw_exact(xyzw: [f64; 4]) -> Result<UnitQuaternion<f64>, GeometryError> {
+    quat_from_xyzw(xyzw)?;
+    Ok(UnitQuaternion::new_unchecked(Quaternion::new(
+        xyzw[3], xyzw[0], xyzw[1], xyzw[2],
+    )))
+}
+
 /// `[x, y, z, w]` (scalar last) components of an attitude.
 pub fn quat_to_xyzw(q: &UnitQuaternion<f64>) -> [f64; 4] {
     let c = q.as_ref().coords;

@@ -130,12 +130,8 @@ pub fn posterior_bound(
             let dt = (fr.t_ns - prev.t_ns) as f64 * 1e-9;
             let q_inv = inverse(&to_dm(&process_noise24(&psd, dt)))
                 .ok_or_else(|| NavError::Model("process noise not positive definite".into()))?;
-            let d11 = f.transpose() * &q_inv * &f;
-            let d12 = -(f.transpose() * &q_inv);
-            let d22 = &q_inv + &hrh;
-            let inner = inverse(&(&j + &d11))
+            j = tichavsky_step(&j, &f, &q_inv, &hrh)
                 .ok_or_else(|| NavError::Model("information not positive".into()))?;
-            j = &d22 - d12.transpose() * inner * &d12;
         }
         let jsym = (&j + j.transpose()) * 0.5;
         let pcrb = inverse(&jsym).ok_or_else(|| NavError::Model("information singular".into()))?;
@@ -151,6 +147,21 @@ pub fn posterior_bound(
         });
     }
     Ok(rows)
+}
+
+/// One step of the information recursion: `J' = D22 − D21 (J + D11)⁻¹ D12` with
+/// `D11 = Fᵀ Q⁻¹ F`, `D12 = −Fᵀ Q⁻¹ = D21ᵀ`, `D22 = Q⁻¹ + Hᵀ R⁻¹ H` (`hrh`).
+pub fn tichavsky_step(
+    j: &DMatrix<f64>,
+    f: &DMatrix<f64>,
+    q_inv: &DMatrix<f64>,
+    hrh: &DMatrix<f64>,
+) -> Option<DMatrix<f64>> {
+    let d11 = f.transpose() * q_inv * f;
+    let d12 = -(f.transpose() * q_inv);
+    let d22 = q_inv + hrh;
+    let inner = inverse(&(j + d11))?;
+    Some(&d22 - d12.transpose() * inner * &d12)
 }
 
 /// The pose block (attitude, position) of body `b` (0 base, 1 EE) of a 24 × 24 information.
@@ -182,4 +193,49 @@ pub fn body_sigma(p: &Mat24, b: usize) -> (f64, f64) {
     };
     let tr = |o: usize| (p[(o, o)] + p[(o + 1, o + 1)] + p[(o + 2, o + 2)]).sqrt();
     (tr(r), tr(a))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    /// On a linear-Gaussian problem the posterior bound is the Kalman filter's covariance:
+    /// the information recursion equals the Riccati recursion `P⁻ = F P Fᵀ + Q`,
+    /// `P⁺ = (P⁻⁻¹ + Hᵀ R⁻¹ H)⁻¹` step by step.
+    #[test]
+    fn on_a_linear_gaussian_problem_the_bound_is_the_kalman_covariance() {
+        let n = 6;
+        let f = DMatrix::from_fn(n, n, |i, j| {
+            if i == j {
+                1.0
+            } else if j == i + 1 {
+                0.5
+            } else {
+                0.02 * (i as f64 - j as f64)
+            }
+        });
+        let q = DMatrix::from_fn(
+            n,
+            n,
+            |i, j| if i == j { 0.01 * (1.0 + i as f64) } else { 0.0 },
+        );
+        let h = DMatrix::from_fn(2, n, |i, j| ((i * 3 + j) as f64 * 0.7).sin());
+        let r_inv = DMatrix::identity(2, 2) * 4.0;
+        let hrh = h.transpose() * &r_inv * &h;
+        let q_inv = inverse(&q).unwrap();
+        let mut p = DMatrix::identity(n, n);
+        let mut j = inverse(&p).unwrap();
+        for _ in 0..20 {
+            let pm = &f * &p * f.transpose() + &q;
+            p = inverse(&(inverse(&pm).unwrap() + &hrh)).unwrap();
+            j = tichavsky_step(&j, &f, &q_inv, &hrh).unwrap();
+            assert_relative_eq!(
+                inverse(&j).unwrap(),
+                p.clone(),
+                epsilon = 1e-10,
+                max_relative = 1e-9
+            );
+        }
+    }
 }

@@ -2,7 +2,7 @@
 //! to LVLH (26 components), and its 24-dimensional error state.
 
 use nalgebra::{SVector, UnitQuaternion, Vector3};
-use smsnav_geometry::{Grp, quat_from_xyzw, quat_to_xyzw};
+use smsnav_geometry::{Grp, quat_from_xyzw_exact, quat_to_xyzw};
 use smsnav_msgs::{BodyState, ERROR_STATE_DIM, error_state as es};
 
 /// Error-state vector (GRP, m, rad/s, m/s per body; `msgs::error_state` order).
@@ -32,10 +32,11 @@ impl BodyEst {
         }
     }
 
-    /// From the shared-memory form.
+    /// From the shared-memory form, bit for bit (a checkpoint restores exactly the state it
+    /// saved).
     pub fn from_msg(b: &BodyState) -> Result<BodyEst, smsnav_geometry::GeometryError> {
         Ok(BodyEst {
-            q: quat_from_xyzw(b.q_lvlh_from_body_xyzw)?,
+            q: quat_from_xyzw_exact(b.q_lvlh_from_body_xyzw)?,
             r: Vector3::from(b.r_lvlh_m),
             w: Vector3::from(b.omega_body_rad_s),
             v: Vector3::from(b.v_lvlh_m_s),

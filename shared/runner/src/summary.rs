@@ -64,6 +64,57 @@ pub struct Summary {
     pub max_cycle_ms: f64,
     /// The bounds (when computed).
     pub bound: Option<BoundFigures>,
+    /// Mean of the normalized innovations (ν/√s per pixel axis) over every accepted feature.
+    pub innovation_mean_normalized: f64,
+    /// Their standard deviation (1 for a consistent filter).
+    pub innovation_std_normalized: f64,
+    /// Normalized autocorrelation at lags 1–10 (updates), averaged over the per-feature series
+    /// (camera, marker, axis) with at least 50 samples (the paper's Fig. 7).
+    pub innovation_autocorrelation: Vec<f64>,
+}
+
+/// Normalized innovations per (camera, marker, axis), in time order.
+fn innovation_series(run: &RunOutput) -> std::collections::BTreeMap<(u32, u32, usize), Vec<f64>> {
+    let mut m = std::collections::BTreeMap::new();
+    for (_, items) in &run.innovations {
+        for i in items.iter().filter(|i| i.accepted == 1) {
+            for (axis, (nu, s)) in [(i.nu_px[0], i.s_px2[0]), (i.nu_px[1], i.s_px2[2])]
+                .into_iter()
+                .enumerate()
+            {
+                if s > 0.0 {
+                    m.entry((i.camera, i.marker_id, axis))
+                        .or_insert_with(Vec::new)
+                        .push(nu / s.sqrt());
+                }
+            }
+        }
+    }
+    m
+}
+
+/// (mean, std, autocorrelation at lags 1–10) of the normalized innovations.
+pub fn innovation_whiteness(run: &RunOutput) -> (f64, f64, Vec<f64>) {
+    let series = innovation_series(run);
+    let all: Vec<f64> = series.values().flatten().copied().collect();
+    let n = all.len().max(1) as f64;
+    let mean = all.iter().sum::<f64>() / n;
+    let std = (all.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+    let long: Vec<&Vec<f64>> = series.values().filter(|v| v.len() >= 50).collect();
+    let rho = (1..=10)
+        .map(|k| {
+            let mut acc = 0.0;
+            for v in &long {
+                let m = v.iter().sum::<f64>() / v.len() as f64;
+                let d: Vec<f64> = v.iter().map(|x| x - m).collect();
+                let den: f64 = d.iter().map(|x| x * x).sum();
+                let num: f64 = d.windows(k + 1).map(|w| w[0] * w[k]).sum();
+                acc += num / den.max(1e-300);
+            }
+            acc / long.len().max(1) as f64
+        })
+        .collect();
+    (mean, std, rho)
 }
 
 /// What the measurements allow, and how close the filter comes.
@@ -244,8 +295,13 @@ pub fn summarize(run: &RunOutput, grp: &smsnav_geometry::Grp) -> Summary {
     let (fb, fe) = (figures(&base), figures(&ee));
     let fk = figures(&kin);
     let bound = bound_figures(run, window, &fb, &fe);
+    let (innovation_mean_normalized, innovation_std_normalized, innovation_autocorrelation) =
+        innovation_whiteness(run);
     Summary {
         bound,
+        innovation_mean_normalized,
+        innovation_std_normalized,
+        innovation_autocorrelation,
         window_s: window,
         kinematic_over_filter_position: fk.rms_position_mm / fe.rms_position_mm.max(1e-12),
         base: fb,

@@ -47,6 +47,24 @@ fn usque_meets_the_acceptance_figures_on_the_default_scenario() {
         m.mean_nis_band
     );
     assert_eq!(m.failed_steps, 0);
+    // innovations: zero-mean, unit spread, white (the paper's Fig. 7)
+    assert!(
+        m.innovation_mean_normalized.abs() < 0.1,
+        "{}",
+        m.innovation_mean_normalized
+    );
+    assert!(
+        (m.innovation_std_normalized - 1.0).abs() < 0.2,
+        "{}",
+        m.innovation_std_normalized
+    );
+    for r in &m.innovation_autocorrelation {
+        assert!(
+            r.abs() < 0.15,
+            "autocorrelation {:?}",
+            m.innovation_autocorrelation
+        );
+    }
     let b = m.bound.expect("bound");
     for e in b.efficiency {
         assert!(e > 0.5 && e <= 1.5, "efficiency {:?}", b.efficiency);
