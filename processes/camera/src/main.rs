@@ -47,13 +47,19 @@ fn run(args: &Args) -> Result<(), ProcessError> {
     let out = SliceProducer::<FeaturesTopic>::create(&ctx.node)?;
     let mut reporter = HealthReporter::create(&ctx.node, Source::Camera)?;
     let mut total = 0u64;
-    let followed = follow_truth(&ctx.node, &mut reporter, scenario.n_joints, |t, last| {
-        if let Some((header, features)) = step.on_truth(t, last).map_err(|e| anyhow!("{e}"))? {
-            out.send(&header, features)?;
-            total += features.len() as u64;
-        }
-        Ok(())
-    })?;
+    let followed = follow_truth(
+        &ctx.node,
+        &mut reporter,
+        scenario.truth_period_ns,
+        scenario.n_joints,
+        |t, last| {
+            if let Some((header, features)) = step.on_truth(t, last).map_err(|e| anyhow!("{e}"))? {
+                out.send(&header, features)?;
+                total += features.len() as u64;
+            }
+            Ok(())
+        },
+    )?;
     println!(
         "{{\"role\":\"camera\",\"truth\":{},\"frames\":{},\"features\":{total}}}",
         followed.samples,

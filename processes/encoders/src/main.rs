@@ -35,12 +35,18 @@ fn run(args: &Args) -> Result<(), ProcessError> {
     let out = Producer::<JointsTopic>::create(&ctx.node)?;
     let mut reporter = HealthReporter::create(&ctx.node, Source::Encoders)?;
     let mut step = EncoderStep::new(&scenario);
-    let followed = follow_truth(&ctx.node, &mut reporter, scenario.n_joints, |t, last| {
-        if let Some(j) = step.on_truth(t, last).map_err(|e| anyhow!("{e}"))? {
-            out.send(&j)?;
-        }
-        Ok(())
-    })?;
+    let followed = follow_truth(
+        &ctx.node,
+        &mut reporter,
+        scenario.truth_period_ns,
+        scenario.n_joints,
+        |t, last| {
+            if let Some(j) = step.on_truth(t, last).map_err(|e| anyhow!("{e}"))? {
+                out.send(&j)?;
+            }
+            Ok(())
+        },
+    )?;
     println!(
         "{{\"role\":\"encoders\",\"truth\":{},\"readings\":{},\"rejected\":{}}}",
         followed.samples,

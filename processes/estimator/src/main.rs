@@ -157,7 +157,12 @@ fn run(args: &Args) -> Result<(), ProcessError> {
         },
         || {
             outputs.clear();
-            est.borrow_mut().poll(&mut outputs);
+            let mut e = est.borrow_mut();
+            e.poll(&mut outputs);
+            if let Some(err) = e.last_error.take() {
+                tracing::warn!("filter step skipped, last estimate kept: {err}");
+            }
+            drop(e);
             for o in outputs.drain(..) {
                 match o {
                     Output::Estimate(mut m, _) => {

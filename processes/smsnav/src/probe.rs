@@ -430,8 +430,14 @@ fn subscribe(a: &SubscribeArgs) -> Result<(), ProcessError> {
     Ok(())
 }
 
+enum TapIn {
+    Truth(smsnav_msgs::Header, [f64; 3]),
+    Commands(smsnav_msgs::Header),
+}
+
 fn tap(a: &TapArgs) -> Result<(), ProcessError> {
     use smsnav_msgs::topics::CommandsTopic;
+    use smsnav_runtime::inputs::Fixed;
     let scenario = smsnav_runtime::load_scenario(&a.common)?;
     if !(a.delay_ms.is_finite() && (0.0..=1000.0).contains(&a.delay_ms)) {
         return Err(ProcessError::BadInput(format!(
@@ -447,122 +453,68 @@ fn tap(a: &TapArgs) -> Result<(), ProcessError> {
     let period = scenario.truth_period_ns;
     let expected = scenario.duration_ns / period + 1;
     let ctx = Context::start("probe-tap", &a.common)?;
-    let truth_in = Consumer::<TruthTopic>::create(&ctx.node)?;
-    let commands_in = Consumer::<CommandsTopic>::create(&ctx.node)?;
+    let truth_in = Fixed::<TruthTopic, TapIn>::create(&ctx.node, "truth", |t| {
+        TapIn::Truth(t.header, t.base.r_lvlh_m)
+    })?;
+    let commands_in = Fixed::<CommandsTopic, TapIn>::create(&ctx.node, "commands", |c| {
+        TapIn::Commands(c.header)
+    })?;
     let mut reporter = HealthReporter::create(&ctx.node, Source::Probe)?;
-    let waitset = WaitSetBuilder::new()
-        .create::<ipc::Service>()
-        .map_err(|e| anyhow!("create waitset: {e:?}"))?;
-    let _g1 = waitset
-        .attach_notification(truth_in.listener())
-        .map_err(|e| anyhow!("attach: {e:?}"))?;
-    let _g2 = waitset
-        .attach_notification(commands_in.listener())
-        .map_err(|e| anyhow!("attach: {e:?}"))?;
-    let deadline = Instant::now() + timeout;
     // `truth`/`commands` are the next expected sequence numbers; `first` the first one checked
     let (mut truth, mut commands, mut errors) = (0u64, 0u64, Vec::<String>::new());
     let mut first: Option<u64> = None;
-    let (mut truth_end, mut commands_end) = (false, false);
     let mut min_range = f64::INFINITY;
-    reporter.report(HealthState::Ready, Progress::NONE)?;
-    let outcome = loop {
-        waitset
-            .wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, POLL)
-            .map_err(|e| anyhow!("wait: {e:?}"))?;
-        truth_in.drain_wakeups()?;
-        commands_in.drain_wakeups()?;
-        // Inputs are consumed in lockstep: one truth sample, then the commands up to it; the
-        // progress reported is the minimum over both, so flow control protects every input.
-        loop {
-            let mut any = false;
-            if truth <= commands
-                && let Some(r) = truth_in.try_recv()?
-            {
-                any = true;
-                match r {
-                    Received::Valid(s) => {
-                        let h = s.payload().header;
-                        if first.is_none() {
-                            first = Some(if a.resume { h.seq } else { 0 });
-                            truth = first.unwrap_or(0);
-                            commands = truth;
-                        }
-                        if h.seq != truth || h.t_sim_ns != truth * period {
-                            errors.push(format!(
-                                "truth #{truth}: seq {} at {} ns",
-                                h.seq, h.t_sim_ns
-                            ));
-                        }
-                        let r = s.payload().base.r_lvlh_m;
-                        min_range = min_range.min((r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt());
-                        truth_end |= h.flags & FLAG_END_OF_RUN != 0;
-                        truth += 1;
-                        if a.delay_ms > 0.0 {
-                            std::thread::sleep(Duration::from_secs_f64(a.delay_ms * 1e-3));
-                        }
+    // the follower reports the minimum progress over both inputs, so flow control protects
+    // every input (the tap's first version reported truth only and lost commands)
+    let outcome = smsnav_runtime::follow_inputs(
+        &mut reporter,
+        period,
+        Some(Instant::now() + timeout),
+        &[&truth_in, &commands_in],
+        |input| {
+            match input {
+                TapIn::Truth(h, r) => {
+                    if first.is_none() {
+                        first = Some(if a.resume { h.seq } else { 0 });
+                        truth = first.unwrap_or(0);
+                        commands = commands.max(truth);
                     }
-                    Received::Invalid(e) => errors.push(format!("invalid truth sample: {e}")),
+                    if h.seq != truth || h.t_sim_ns != truth * period {
+                        errors.push(format!(
+                            "truth #{truth}: seq {} at {} ns",
+                            h.seq, h.t_sim_ns
+                        ));
+                    }
+                    min_range = min_range.min((r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt());
+                    truth += 1;
+                    if a.delay_ms > 0.0 {
+                        std::thread::sleep(Duration::from_secs_f64(a.delay_ms * 1e-3));
+                    }
+                    if truth.is_multiple_of(100) && commands >= truth - 1 {
+                        println!("progress {}", truth - 1);
+                    }
+                }
+                TapIn::Commands(h) => {
+                    if first.is_none() && a.resume {
+                        first = Some(h.seq);
+                        truth = h.seq;
+                        commands = h.seq;
+                    }
+                    if h.seq != commands {
+                        errors.push(format!("commands #{commands}: seq {}", h.seq));
+                    }
+                    commands += 1;
                 }
             }
-            if commands < truth
-                && let Some(r) = commands_in.try_recv()?
-            {
-                any = true;
-                match r {
-                    Received::Valid(s) => {
-                        let h = s.payload().header;
-                        if h.seq != commands {
-                            errors.push(format!("commands #{commands}: seq {}", h.seq));
-                        }
-                        commands_end |= h.flags & FLAG_END_OF_RUN != 0;
-                        commands += 1;
-                    }
-                    Received::Invalid(e) => errors.push(format!("invalid commands: {e}")),
-                }
-            }
-            let done = truth.min(commands);
-            if any && done > 0 && done % 100 == 0 && truth == done {
-                println!("progress {}", done - 1);
-            }
-            if any && done > 0 && done % 50 == 0 {
-                let p = Progress {
-                    t_ns: (done - 1) * period,
-                    seq: Some(done - 1),
-                    received: truth_in.received(),
-                    rejected: truth_in.rejected(),
-                };
-                reporter.report(HealthState::Running, p)?;
-            }
-            if !any {
-                break;
-            }
-        }
-        let done = truth.min(commands);
-        let p = Progress {
-            t_ns: done.saturating_sub(1) * period,
-            seq: done.checked_sub(1),
-            received: truth_in.received(),
-            rejected: truth_in.rejected(),
-        };
-        if truth_end && commands_end {
-            reporter.report(HealthState::Finished, p)?;
-            break Ok(());
-        }
-        reporter.report(HealthState::Running, p)?;
-        if smsnav_runtime::shutdown_requested() {
-            break Err(anyhow!(
-                "interrupted by a termination signal after {truth} truth samples"
-            ));
-        }
-        if Instant::now() > deadline {
-            break Err(anyhow!(
-                "timed out with {truth} of {expected} truth samples"
-            ));
-        }
-    };
+            Ok(())
+        },
+        || Ok(()),
+    );
     let first_seq = first.unwrap_or(0);
-    let (received_truth, received_commands) = (truth - first_seq, commands - first_seq);
+    let (received_truth, received_commands) = (
+        truth.saturating_sub(first_seq),
+        commands.saturating_sub(first_seq),
+    );
     let expected = expected - first_seq;
     println!(
         "{{\"role\":\"tap\",\"first_seq\":{first_seq},\"truth\":{received_truth},\"commands\":{received_commands},\"expected\":{expected},\"errors\":{},\"min_range_m\":{min_range:.3}}}",

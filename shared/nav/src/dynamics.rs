@@ -30,7 +30,6 @@ use crate::inputs::CommandSample;
 use crate::state::{BodyEst, NavState};
 use nalgebra::{Isometry3, Matrix6xX, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6};
 use smsnav_config::{ProcessModel, Scenario};
-
 use smsnav_multibody::{BaseKind, Force, Model, State, Workspace};
 use smsnav_sensors::Intrinsics;
 

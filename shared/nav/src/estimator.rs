@@ -50,6 +50,8 @@ pub struct Estimator {
     resumed: bool,
     /// Refusals so far.
     pub counters: InputCounters,
+    /// Why the last failed step failed (the process logs it; the library has no logger).
+    pub last_error: Option<FilterError>,
     published: Vec<Published>,
 }
 
@@ -65,6 +67,7 @@ impl Estimator {
             seq: 0,
             resumed: false,
             counters: InputCounters::default(),
+            last_error: None,
             published: Vec::new(),
         }
     }
@@ -165,7 +168,7 @@ impl Estimator {
             Err(e) => {
                 // never publish a broken state: skip the frame, keep the last good estimate
                 self.counters.steps_failed += 1;
-                tracing_free_warn(&e);
+                self.last_error = Some(e);
                 self.last_frame = Some((h.header.seq, t1));
                 return;
             }
@@ -271,9 +274,4 @@ impl Estimator {
         }
         cp
     }
-}
-
-fn tracing_free_warn(e: &FilterError) {
-    // the library has no logger: the process reports the counter; keep the reason on stderr
-    eprintln!("estimator: step skipped: {e}");
 }

@@ -83,7 +83,8 @@ pub struct RunOutput {
     pub bound: Vec<smsnav_nav::bound::BoundRow>,
 }
 
-fn truth_state(o: &smsnav_plant::TruthOut) -> NavState {
+/// The truth's base and tool frames as a navigation state (what the evaluation compares with).
+pub fn truth_state(o: &smsnav_plant::TruthOut) -> NavState {
     let b = |x: &smsnav_plant::plant::BodyOut| BodyEst {
         q: x.q_lvlh_from_body,
         r: x.r_lvlh,

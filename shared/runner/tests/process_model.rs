@@ -1,33 +1,20 @@
 //! The filter's process model along the truth: propagate the true initial state with the
 //! commands and the encoders, without measurements, and compare with the truth.
 
-use nalgebra::Vector3;
 use smsnav_msgs::FLAG_END_OF_RUN;
 use smsnav_nav::dynamics::NavModel;
 use smsnav_nav::estimator::Output;
 use smsnav_nav::usque::{FilterConfig, Mat24};
-use smsnav_nav::{BodyEst, Estimator, Filter, NavState};
+use smsnav_nav::{Estimator, Filter};
 use smsnav_pipeline::EncoderStep;
 use smsnav_pipeline::truth::TruthRun;
+use smsnav_runner::run::truth_state;
 use std::sync::Arc;
 
 fn scenario() -> smsnav_config::Scenario {
     let path =
         std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/default.toml");
     smsnav_config::Scenario::load(&path).unwrap()
-}
-
-fn truth_state(o: &smsnav_plant::TruthOut) -> NavState {
-    let b = |x: &smsnav_plant::plant::BodyOut| BodyEst {
-        q: x.q_lvlh_from_body,
-        r: x.r_lvlh,
-        w: x.omega_body,
-        v: x.v_lvlh,
-    };
-    NavState {
-        base: b(&o.base),
-        ee: b(&o.ee),
-    }
 }
 
 /// Propagates the truth's state at `t0` over `seconds` (frames without features every second,
@@ -113,6 +100,5 @@ fn the_process_model_follows_the_truth_over_one_second() {
         "worst 1 s propagation errors: base {:.2e} m {:.2e} rad, EE {:.2e} m {:.2e} rad, EE rate {:.2e} rad/s, EE vel {:.2e} m/s",
         w[0], w[1], w[2], w[3], w[4], w[5]
     );
-    let _ = Vector3::<f64>::zeros();
     assert!(w[0] < 1e-3 && w[2] < 1e-3, "{w:?}");
 }
