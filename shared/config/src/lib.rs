@@ -248,6 +248,11 @@ impl Scenario {
             (s * small_angle_scale).powi(2),
             small_angle_scale
         );
+        let _ = writeln!(
+            out,
+            "filter                     {:?} with the {:?} model, RK4 step {} ns, estimates every {} ns between updates",
+            fl.variant, fl.process_model, self.filter_step_ns, self.filter_output_period_ns
+        );
         let _ = writeln!(out, "markers                    {}", f.target.markers.len());
         for warning in self.warnings() {
             let _ = writeln!(out, "WARNING                    {warning}");
