@@ -65,6 +65,21 @@ impl Order {
     }
 }
 
+/// The per-stream bookkeeping both stream kinds share.
+macro_rules! order_accessors {
+    () => {
+        fn last_t_ns(&self) -> Option<u64> {
+            self.order.borrow().last_t
+        }
+        fn ended(&self) -> bool {
+            self.order.borrow().end
+        }
+        fn counts(&self) -> StreamCounts {
+            self.order.borrow().counts
+        }
+    };
+}
+
 /// A fixed-size stream mapped by `map`.
 pub struct Fixed<T: FixedTopic, E> {
     name: &'static str,
@@ -118,15 +133,7 @@ where
         }
         Ok(())
     }
-    fn last_t_ns(&self) -> Option<u64> {
-        self.order.borrow().last_t
-    }
-    fn ended(&self) -> bool {
-        self.order.borrow().end
-    }
-    fn counts(&self) -> StreamCounts {
-        self.order.borrow().counts
-    }
+    order_accessors!();
     fn received(&self) -> u64 {
         self.consumer.received()
     }
@@ -185,15 +192,7 @@ where
         }
         Ok(())
     }
-    fn last_t_ns(&self) -> Option<u64> {
-        self.order.borrow().last_t
-    }
-    fn ended(&self) -> bool {
-        self.order.borrow().end
-    }
-    fn counts(&self) -> StreamCounts {
-        self.order.borrow().counts
-    }
+    order_accessors!();
     fn received(&self) -> u64 {
         self.consumer.received()
     }
