@@ -438,21 +438,15 @@ enum TapIn {
 fn tap(a: &TapArgs) -> Result<(), ProcessError> {
     use smsnav_msgs::topics::CommandsTopic;
     use smsnav_runtime::inputs::Fixed;
-    let scenario = smsnav_runtime::load_scenario(&a.common)?;
     if !(a.delay_ms.is_finite() && (0.0..=1000.0).contains(&a.delay_ms)) {
         return Err(ProcessError::BadInput(format!(
             "--delay-ms = {}: allowed [0, 1000]",
             a.delay_ms
         )));
     }
-    let timeout = check_timeout(&Traffic {
-        count: 1,
-        salt: 0,
-        timeout_s: a.timeout_s,
-    })?;
+    let (scenario, timeout, ctx) = start_probe(&a.common, a.timeout_s, "probe-tap")?;
     let period = scenario.truth_period_ns;
     let expected = scenario.duration_ns / period + 1;
-    let ctx = Context::start("probe-tap", &a.common)?;
     let truth_in = Fixed::<TruthTopic, TapIn>::create(&ctx.node, "truth", |t| {
         TapIn::Truth(t.header, t.base.r_lvlh_m)
     })?;
@@ -534,6 +528,21 @@ fn tap(a: &TapArgs) -> Result<(), ProcessError> {
     Ok(())
 }
 
+/// What every stream-checking probe starts with: the scenario, its timeout and its node.
+fn start_probe(
+    common: &CommonArgs,
+    timeout_s: f64,
+    node_name: &str,
+) -> Result<(smsnav_config::Scenario, Duration, Context), ProcessError> {
+    let scenario = smsnav_runtime::load_scenario(common)?;
+    let timeout = check_timeout(&Traffic {
+        count: 1,
+        salt: 0,
+        timeout_s,
+    })?;
+    Ok((scenario, timeout, Context::start(node_name, common)?))
+}
+
 enum SensorIn {
     Joints(smsnav_msgs::JointReadings),
     Frame(smsnav_msgs::FeatureFrameHeader, Vec<smsnav_msgs::Feature>),
@@ -542,14 +551,8 @@ enum SensorIn {
 fn sensors(a: &SensorsArgs) -> Result<(), ProcessError> {
     use smsnav_msgs::topics::JointsTopic;
     use smsnav_runtime::inputs::{Fixed, Slice};
-    let scenario = smsnav_runtime::load_scenario(&a.common)?;
-    let timeout = check_timeout(&Traffic {
-        count: 1,
-        salt: 0,
-        timeout_s: a.timeout_s,
-    })?;
+    let (scenario, timeout, ctx) = start_probe(&a.common, a.timeout_s, "probe-sensors")?;
     let (enc_period, cam_period) = (scenario.encoder_period_ns, scenario.camera_period_ns);
-    let ctx = Context::start("probe-sensors", &a.common)?;
     let joints_in =
         Fixed::<JointsTopic, SensorIn>::create(&ctx.node, "joints", |j| SensorIn::Joints(*j))?;
     let frames_in = Slice::<FeaturesTopic, SensorIn>::create(&ctx.node, "features", |h, f| {
@@ -619,13 +622,7 @@ fn sensors(a: &SensorsArgs) -> Result<(), ProcessError> {
 fn estimates(a: &SensorsArgs) -> Result<(), ProcessError> {
     use smsnav_msgs::topics::EstimateTopic;
     use smsnav_runtime::inputs::Fixed;
-    let scenario = smsnav_runtime::load_scenario(&a.common)?;
-    let timeout = check_timeout(&Traffic {
-        count: 1,
-        salt: 0,
-        timeout_s: a.timeout_s,
-    })?;
-    let ctx = Context::start("probe-estimates", &a.common)?;
+    let (scenario, timeout, ctx) = start_probe(&a.common, a.timeout_s, "probe-estimates")?;
     let input =
         Fixed::<EstimateTopic, smsnav_msgs::Estimate>::create(&ctx.node, "estimates", |e| *e)?;
     let mut reporter = HealthReporter::create(&ctx.node, Source::Probe)?;

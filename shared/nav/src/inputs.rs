@@ -75,27 +75,28 @@ impl Inputs {
         }
     }
 
-    /// Adds a validated joint reading.
-    pub fn push_joints(&mut self, j: &JointReadings) -> Result<(), InputRejection> {
-        let n = j.n_joints as usize;
+    /// The checks every input sample passes: this arm's joint count, a time after the last.
+    fn check(&self, n: usize, t_ns: u64, last_ns: Option<u64>) -> Result<(), InputRejection> {
         if n != self.n_joints {
             return Err(InputRejection::JointCount {
                 got: n,
                 expected: self.n_joints,
             });
         }
+        match last_ns {
+            Some(last_ns) if t_ns <= last_ns => Err(InputRejection::NotAfterLast { t_ns, last_ns }),
+            _ => Ok(()),
+        }
+    }
+
+    /// Adds a validated joint reading.
+    pub fn push_joints(&mut self, j: &JointReadings) -> Result<(), InputRejection> {
+        let n = j.n_joints as usize;
+        let t = j.header.t_sim_ns;
+        self.check(n, t, self.joints.back().map(|s| s.t_ns))?;
         let all = ((1u64 << n) - 1) as u32;
         if j.valid_mask & all != all {
             return Err(InputRejection::InvalidJoints { mask: j.valid_mask });
-        }
-        let t = j.header.t_sim_ns;
-        if let Some(last) = self.joints.back()
-            && t <= last.t_ns
-        {
-            return Err(InputRejection::NotAfterLast {
-                t_ns: t,
-                last_ns: last.t_ns,
-            });
         }
         self.joints.push_back(JointSample {
             t_ns: t,
@@ -107,22 +108,8 @@ impl Inputs {
 
     /// Adds a validated command.
     pub fn push_commands(&mut self, c: &Commands) -> Result<(), InputRejection> {
-        let n = c.n_joints as usize;
-        if n != self.n_joints {
-            return Err(InputRejection::JointCount {
-                got: n,
-                expected: self.n_joints,
-            });
-        }
         let t = c.header.t_sim_ns;
-        if let Some(last) = self.commands.back()
-            && t <= last.t_ns
-        {
-            return Err(InputRejection::NotAfterLast {
-                t_ns: t,
-                last_ns: last.t_ns,
-            });
-        }
+        self.check(c.n_joints as usize, t, self.commands.back().map(|s| s.t_ns))?;
         self.commands.push_back(CommandSample {
             t_ns: t,
             torque_body: c.torque_base_body_nm,

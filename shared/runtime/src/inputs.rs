@@ -65,6 +65,32 @@ impl Order {
     }
 }
 
+/// Receives until the buffer is empty: valid, in-order samples become `(t_ns, E)` through
+/// `convert` (header and mapped value), the others are counted (both stream kinds).
+fn drain_into<S, E>(
+    order: &mut Order,
+    name: &str,
+    mut next: impl FnMut() -> Result<Option<Received<S>>, smsnav_msgs::MsgsError>,
+    convert: impl Fn(&S) -> (smsnav_msgs::Header, E),
+    out: &mut Vec<(u64, E)>,
+) -> Result<(), ProcessError> {
+    while let Some(r) = next()? {
+        match r {
+            Received::Valid(s) => {
+                let (h, e) = convert(&s);
+                if order.accept(name, &h) {
+                    out.push((h.t_sim_ns, e));
+                }
+            }
+            Received::Invalid(e) => {
+                order.counts.rejected += 1;
+                tracing::warn!(stream = name, "rejected sample: {e}");
+            }
+        }
+    }
+    Ok(())
+}
+
 /// The per-stream bookkeeping both stream kinds share.
 macro_rules! order_accessors {
     () => {
@@ -115,23 +141,14 @@ where
         self.consumer.listener()
     }
     fn drain(&self, out: &mut Vec<(u64, E)>) -> Result<(), ProcessError> {
-        let mut order = self.order.borrow_mut();
         self.consumer.drain_wakeups()?;
-        while let Some(r) = self.consumer.try_recv()? {
-            match r {
-                Received::Valid(s) => {
-                    let p = s.payload();
-                    if order.accept(self.name, p.header()) {
-                        out.push((p.header().t_sim_ns, (self.map)(p)));
-                    }
-                }
-                Received::Invalid(e) => {
-                    order.counts.rejected += 1;
-                    tracing::warn!(stream = self.name, "rejected sample: {e}");
-                }
-            }
-        }
-        Ok(())
+        drain_into(
+            &mut self.order.borrow_mut(),
+            self.name,
+            || self.consumer.try_recv(),
+            |s| (*s.payload().header(), (self.map)(s.payload())),
+            out,
+        )
     }
     order_accessors!();
     fn received(&self) -> u64 {
@@ -174,23 +191,19 @@ where
         self.consumer.listener()
     }
     fn drain(&self, out: &mut Vec<(u64, E)>) -> Result<(), ProcessError> {
-        let mut order = self.order.borrow_mut();
         self.consumer.drain_wakeups()?;
-        while let Some(r) = self.consumer.try_recv()? {
-            match r {
-                Received::Valid(s) => {
-                    let h = s.user_header();
-                    if order.accept(self.name, h.header()) {
-                        out.push((h.header().t_sim_ns, (self.map)(h, s.payload())));
-                    }
-                }
-                Received::Invalid(e) => {
-                    order.counts.rejected += 1;
-                    tracing::warn!(stream = self.name, "rejected sample: {e}");
-                }
-            }
-        }
-        Ok(())
+        drain_into(
+            &mut self.order.borrow_mut(),
+            self.name,
+            || self.consumer.try_recv(),
+            |s| {
+                (
+                    *s.user_header().header(),
+                    (self.map)(s.user_header(), s.payload()),
+                )
+            },
+            out,
+        )
     }
     order_accessors!();
     fn received(&self) -> u64 {
