@@ -59,6 +59,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
             }
             Ok(())
         },
+        || Ok(out.connect_late_subscribers()?),
     )?;
     println!(
         "{{\"role\":\"camera\",\"truth\":{},\"frames\":{},\"features\":{total}}}",

@@ -46,6 +46,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
             }
             Ok(())
         },
+        || Ok(out.connect_late_subscribers()?),
     )?;
     println!(
         "{{\"role\":\"encoders\",\"truth\":{},\"readings\":{},\"rejected\":{}}}",

@@ -156,6 +156,9 @@ fn run(args: &Args) -> Result<(), ProcessError> {
             Ok(())
         },
         || {
+            // a restarted consumer gets the history now, not at the next update
+            est_out.connect_late_subscribers()?;
+            innov_out.connect_late_subscribers()?;
             outputs.clear();
             let mut e = est.borrow_mut();
             e.poll(&mut outputs);
@@ -172,7 +175,10 @@ fn run(args: &Args) -> Result<(), ProcessError> {
                         est_out.send(&m)?;
                         published += 1;
                     }
-                    Output::Innovations(h, items) => {
+                    Output::Innovations(mut h, items) => {
+                        if end_t.get() == Some(h.header.t_sim_ns) {
+                            h.header.flags |= FLAG_END_OF_RUN;
+                        }
                         innov_out.send(&h, &items)?;
                     }
                     Output::Checkpoint(cp) => {
@@ -181,7 +187,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
                     }
                 }
             }
-            Ok(())
+            Ok(None)
         },
     )?;
     let c = estimator.counters;

@@ -98,69 +98,10 @@ pub fn run_tool(a: &EstimateArgs) -> Result<(), ProcessError> {
     let summary = summarize(&out, &grp);
     let json = serde_json::to_string_pretty(&summary).context("summary")?;
     std::fs::write(a.out.join("summary.json"), &json).context("writing summary.json")?;
-    let s = &summary;
-    println!(
-        "last {:.0} s RMS: base {:.2} mm {:.4}°, EE {:.2} mm {:.4}° (kinematic EE {:.2} mm {:.4}°, ratio {:.2})",
-        s.window_s[1] - s.window_s[0],
-        s.base.rms_position_mm,
-        s.base.rms_attitude_deg,
-        s.ee.rms_position_mm,
-        s.ee.rms_attitude_deg,
-        s.kinematic_ee.rms_position_mm,
-        s.kinematic_ee.rms_attitude_deg,
-        s.kinematic_over_filter_position
-    );
-    println!(
-        "inside ±3σ after 60 s: min {:.3} over the 24 components; mean NIS {:.2} (dof {:.1}, band [{:.2}, {:.2}]); {} updates",
-        s.inside_3sigma_min,
-        s.mean_nis,
-        s.mean_nis_dof,
-        s.mean_nis_band[0],
-        s.mean_nis_band[1],
-        s.updates
-    );
-    println!(
-        "normalized innovations: mean {:.3}, std {:.3}, autocorrelation lags 1–10 within ±{:.3}",
-        s.innovation_mean_normalized,
-        s.innovation_std_normalized,
-        s.innovation_autocorrelation
-            .iter()
-            .fold(0.0f64, |a, r| a.max(r.abs()))
-    );
-    if let Some(b) = &s.bound {
-        println!(
-            "posterior bound (RMS, same window): base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°; efficiency (RMS / bound) base {:.2} {:.2}, EE {:.2} {:.2}",
-            b.pcrb_base[0],
-            b.pcrb_base[1],
-            b.pcrb_ee[0],
-            b.pcrb_ee[1],
-            b.efficiency[0],
-            b.efficiency[1],
-            b.efficiency[2],
-            b.efficiency[3]
-        );
-        println!(
-            "constant offset from the window's frames: base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°; from all frames: base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°; one frame (median): base {:.0} mm, EE {:.0} mm",
-            b.offset_window_base[0],
-            b.offset_window_base[1],
-            b.offset_window_ee[0],
-            b.offset_window_ee[1],
-            b.offset_run_base[0],
-            b.offset_run_base[1],
-            b.offset_run_ee[0],
-            b.offset_run_ee[1],
-            b.single_frame_base[0],
-            b.single_frame_ee[0]
-        );
-    }
-    println!(
-        "wall {:.1} s ({:.0}× real time), filter cycle mean {:.3} ms, max {:.3} ms; outputs in {}",
-        s.wall_s,
-        s.real_time_factor,
-        s.mean_cycle_ms,
-        s.max_cycle_ms,
-        a.out.display()
-    );
+    let table = smsnav_runner::summary::text_table(&summary);
+    std::fs::write(a.out.join("summary.txt"), &table).context("writing summary.txt")?;
+    print!("{table}");
+    println!("outputs in {}", a.out.display());
     Ok(())
 }
 

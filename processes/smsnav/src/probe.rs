@@ -502,7 +502,7 @@ fn tap(a: &TapArgs) -> Result<(), ProcessError> {
             }
             Ok(())
         },
-        || Ok(()),
+        || Ok(None),
     );
     let first_seq = first.unwrap_or(0);
     let (received_truth, received_commands) = (
@@ -600,7 +600,7 @@ fn sensors(a: &SensorsArgs) -> Result<(), ProcessError> {
             }
             Ok(())
         },
-        || Ok(()),
+        || Ok(None),
     );
     let digest = digest.value();
     println!(
@@ -640,7 +640,7 @@ fn estimates(a: &SensorsArgs) -> Result<(), ProcessError> {
             last_t = e.header.t_sim_ns;
             Ok(())
         },
-        || Ok(()),
+        || Ok(None),
     );
     println!(
         "{{\"role\":\"estimates\",\"estimates\":{n},\"updates\":{updates},\"last_t_ns\":{last_t},\"digest\":\"{:016x}\"}}",

@@ -117,6 +117,16 @@ impl<T: FixedTopic> Producer<T> {
         Ok(())
     }
 
+    /// Like [`Producer::update_connections`], without waking anyone (a consumer that waits
+    /// finds the history at its next timeout): for producers that call it after every batch of
+    /// their own inputs, where a notification would wake the others for nothing.
+    pub fn connect_late_subscribers(&self) -> Result<(), MsgsError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.publisher
+            .update_connections()
+            .map_err(transport(format!("update connections on {}", T::SPEC.name)))
+    }
+
     /// Writes `value` into a loaned shared-memory sample, sends it and notifies.
     /// Returns the number of subscribers it reached.
     pub fn send(&self, value: &T::Payload) -> Result<usize, MsgsError> {
@@ -246,6 +256,15 @@ impl<T: SliceTopic> SliceProducer<T> {
             publisher,
             notifier: notifier(node, &T::SPEC)?,
         })
+    }
+
+    /// Connects subscribers that joined since the last send (history delivered, nobody
+    /// woken), as [`Producer::connect_late_subscribers`].
+    pub fn connect_late_subscribers(&self) -> Result<(), MsgsError> {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.publisher
+            .update_connections()
+            .map_err(transport(format!("update connections on {}", T::SPEC.name)))
     }
 
     /// Loans `items.len()` slots, writes header and items in place, sends and notifies.

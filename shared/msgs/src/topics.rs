@@ -38,9 +38,13 @@ impl ServiceSpec {
 }
 
 /// Most 100 Hz samples a producer may run ahead of its slowest live consumer.
-pub const FLOW_WINDOW_SAMPLES: u64 = 256;
-const HIGH_RATE_BUFFER: usize = 512;
+pub const FLOW_WINDOW_SAMPLES: u64 = 1024;
+const HIGH_RATE_BUFFER: usize = 2048;
 const _: () = assert!(FLOW_WINDOW_SAMPLES as usize * 2 <= HIGH_RATE_BUFFER);
+/// Frames and innovations: the transport probe sends a frame every 10 truth samples, so a full
+/// flow window is 103 of them; at the pipeline's 1 Hz it is 11 frames.
+const LOW_RATE_BUFFER: usize = 256;
+const _: () = assert!(FLOW_WINDOW_SAMPLES as usize / 10 * 2 <= LOW_RATE_BUFFER);
 
 const fn high_rate(name: &'static str) -> ServiceSpec {
     ServiceSpec {
@@ -56,8 +60,8 @@ const fn high_rate(name: &'static str) -> ServiceSpec {
 const fn low_rate(name: &'static str) -> ServiceSpec {
     ServiceSpec {
         name,
-        history: 64,
-        subscriber_buffer: 64,
+        history: LOW_RATE_BUFFER,
+        subscriber_buffer: LOW_RATE_BUFFER,
         max_publishers: 2,
         max_subscribers: 8,
         max_nodes: 16,

@@ -186,7 +186,7 @@ impl Estimator {
             out.push(Output::Estimate(Box::new(est), Box::new(p.clone())));
         }
         self.published = published;
-        out.push(self.innovations_msg(t1, &report));
+        out.push(self.innovations_msg(h.header.seq, t1, &report));
         out.push(Output::Checkpoint(Box::new(self.checkpoint(h))));
         self.inputs.prune_before(t1);
     }
@@ -207,7 +207,9 @@ impl Estimator {
         e
     }
 
-    fn innovations_msg(&self, t_ns: u64, r: &StepReport) -> Output {
+    /// Innovations of the update of frame `frame_seq` (their sequence number: one message per
+    /// processed frame; a failed step leaves a gap).
+    fn innovations_msg(&self, frame_seq: u64, t_ns: u64, r: &StepReport) -> Output {
         let items: Vec<Innovation> = r
             .innovations
             .iter()
@@ -226,7 +228,7 @@ impl Estimator {
             })
             .collect();
         let h = InnovationHeader {
-            header: Header::new(Source::Estimator, self.seq.saturating_sub(1), t_ns),
+            header: Header::new(Source::Estimator, frame_seq, t_ns),
             n_innovations: items.len() as u32,
             _pad: 0,
             nis: r.nis,

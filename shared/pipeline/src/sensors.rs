@@ -39,10 +39,11 @@ fn pose(field: &'static str, r: &[f64; 3], q: &[f64; 4]) -> Result<Isometry3<f64
 }
 
 /// The camera process's step: one feature frame per frame time of either camera (and one,
-/// possibly empty, with the end of the run), numbered from 0.
+/// possibly empty, with the end of the run), numbered by the frame times before it (a
+/// function of simulation time, so a restarted process numbers as its predecessor did).
 pub struct CameraStep {
     rig: CameraRig,
-    seq: u64,
+    frames: u64,
     features: Vec<Feature>,
 }
 
@@ -54,14 +55,14 @@ impl CameraStep {
     ) -> Result<CameraStep, smsnav_multibody::ModelError> {
         Ok(CameraStep {
             rig: CameraRig::new(scenario, link_radius_m)?,
-            seq: 0,
+            frames: 0,
             features: Vec::with_capacity(64),
         })
     }
 
-    /// Frames published so far.
+    /// Frames produced by this step so far.
     pub fn frames(&self) -> u64 {
-        self.seq
+        self.frames
     }
 
     /// The frame of truth sample `t` (`last`: the run's final sample), if one is due: the header
@@ -111,24 +112,25 @@ impl CameraStep {
             }
         }
         let mut header = FeatureFrameHeader {
-            header: Header::new(Source::Camera, self.seq, t_ns),
+            header: Header::new(Source::Camera, self.rig.frames_before(t_ns), t_ns),
             n_features: self.features.len() as u32,
             camera_mask: mask,
         };
         if last {
             header.header.flags |= FLAG_END_OF_RUN;
         }
-        self.seq += 1;
+        self.frames += 1;
         Ok(Some((header, &self.features)))
     }
 }
 
 /// The encoder process's step: one reading per encoder period (and one with the end of the
-/// run), numbered from 0.
+/// run), numbered `⌈t / period⌉` (a function of simulation time, so a restarted process
+/// numbers as its predecessor did).
 pub struct EncoderStep {
     encoders: Encoders,
     period_ns: u64,
-    seq: u64,
+    readings: u64,
 }
 
 impl EncoderStep {
@@ -137,13 +139,13 @@ impl EncoderStep {
         EncoderStep {
             encoders: Encoders::new(scenario),
             period_ns: scenario.encoder_period_ns,
-            seq: 0,
+            readings: 0,
         }
     }
 
-    /// Readings published so far.
+    /// Readings produced by this step so far.
     pub fn readings(&self) -> u64 {
-        self.seq
+        self.readings
     }
 
     /// The reading of truth sample `t`, if one is due.
@@ -161,7 +163,7 @@ impl EncoderStep {
             .encoders
             .read(t_ns / self.period_ns, t_ns, &t.q_motor_rad[..n])?;
         let mut j = JointReadings {
-            header: Header::new(Source::Encoders, self.seq, t_ns),
+            header: Header::new(Source::Encoders, t_ns.div_ceil(self.period_ns), t_ns),
             n_joints: n as u32,
             valid_mask: ((1u64 << n) - 1) as u32,
             counts: [0; MAX_JOINTS],
@@ -174,7 +176,7 @@ impl EncoderStep {
         j.counts[..n].copy_from_slice(&r.counts);
         j.q_link_rad[..n].copy_from_slice(&r.q_link_rad);
         j.qd_link_rad_s[..n].copy_from_slice(&r.qd_link_rad_s);
-        self.seq += 1;
+        self.readings += 1;
         Ok(Some(j))
     }
 }

@@ -2,18 +2,16 @@
 //! simulation time.
 
 use crate::RunError;
+use crate::evaluate::Evaluator;
 use crate::initial::initial_filter;
-use nalgebra::{Isometry3, Vector6};
+use nalgebra::Isometry3;
 use smsnav_config::{FilterVariant, ProcessModel, Scenario};
-use smsnav_msgs::{FLAG_END_OF_RUN, Innovation, MAX_JOINTS};
-use smsnav_multibody::{BaseKind, Model, State, Workspace};
+use smsnav_msgs::{FLAG_END_OF_RUN, Innovation};
 use smsnav_nav::estimator::{InputCounters, Output};
-use smsnav_nav::usque::Mat24;
 use smsnav_nav::{BodyEst, Estimator, NavState};
 use smsnav_pipeline::truth::TruthRun;
 use smsnav_pipeline::{CameraStep, EncoderStep};
 use smsnav_plant::Options;
-use std::collections::VecDeque;
 use std::io::Write;
 use std::time::Instant;
 
@@ -40,12 +38,14 @@ pub struct RunOptions {
 pub struct Row {
     /// Time, ns.
     pub t_ns: u64,
+    /// Sequence number of the estimate.
+    pub seq: u64,
     /// The truth (base frame, tool frame).
     pub truth: NavState,
     /// The estimate.
     pub est: NavState,
-    /// Error-state covariance.
-    pub p: Mat24,
+    /// 3σ of each error state (the `msgs::error_state` order; the filter's units).
+    pub sigma3: [f64; 24],
     /// NIS (0 for propagated estimates).
     pub nis: f64,
     /// Scalar measurements used.
@@ -67,8 +67,8 @@ pub struct RunOutput {
     pub innovations: Vec<(u64, Vec<Innovation>)>,
     /// Features per frame and camera.
     pub visible: Vec<(u64, [u32; 2])>,
-    /// Refused inputs.
-    pub counters: InputCounters,
+    /// Refused inputs (`None` where not known: a recording has only what was published).
+    pub counters: Option<InputCounters>,
     /// Wall time of the whole run, s.
     pub wall_s: f64,
     /// Wall time inside the estimator, s.
@@ -142,20 +142,12 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunOutput, RunError
     // the whole run's inputs and the truth at frame times, for the bound
     let mut all_inputs = smsnav_nav::inputs::Inputs::new(truth.plant().nominal_model().n_joints());
     let mut truth_frames = Vec::new();
-    // nominal forward kinematics for the kinematic reconstruction
-    let robot = Model::from_urdf_file(&s.urdf_path, BaseKind::Floating)
-        .map_err(|e| RunError::Nav(e.to_string()))?;
-    let tool = robot
-        .frame_index(&s.file.chaser.ee_link)
-        .ok_or_else(|| RunError::Nav("no EE frame".into()))?;
-    let mut ws = Workspace::new(&robot);
-    let n = robot.n_joints();
-    let mut recent: VecDeque<(u64, NavState, [f64; MAX_JOINTS])> = VecDeque::new();
+    let mut evaluator = Evaluator::new(&s)?;
     let mut out = RunOutput {
         rows: Vec::new(),
         innovations: Vec::new(),
         visible: Vec::new(),
-        counters: InputCounters::default(),
+        counters: None,
         wall_s: 0.0,
         filter_wall_s: 0.0,
         cycles: 0,
@@ -164,7 +156,6 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunOutput, RunError
         bound: Vec::new(),
     };
     let mut outputs = Vec::new();
-    let mut q_enc = [0.0; MAX_JOINTS];
     while let Some(sample) = truth.next_sample() {
         let (o, ts, cmd) = sample.map_err(|e| RunError::Truth(e.to_string()))?;
         let last = ts.header.flags & FLAG_END_OF_RUN != 0;
@@ -176,13 +167,13 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunOutput, RunError
             .on_truth(&ts, last)
             .map_err(|e| RunError::Sensors(e.to_string()))?
         {
-            q_enc = j.q_link_rad;
+            evaluator.on_joints(&j);
             let _ = estimator.on_joints(&j);
             if opts.bound {
                 let _ = all_inputs.push_joints(&j);
             }
         }
-        recent.push_back((o.t_ns, truth_state(&o), q_enc));
+        evaluator.on_truth(&ts);
         if let Some((h, f)) = camera
             .on_truth(&ts, last)
             .map_err(|e| RunError::Sensors(e.to_string()))?
@@ -217,46 +208,15 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunOutput, RunError
         }
         for item in outputs.drain(..) {
             match item {
-                Output::Estimate(e, p) => {
-                    let Some((_, tr, q)) = recent.iter().find(|(t, _, _)| *t == e.header.t_sim_ns)
-                    else {
-                        continue;
-                    };
-                    let base = Isometry3::from_parts(p.state.base.r.into(), p.state.base.q);
-                    let twist = Vector6::zeros();
-                    let st = State {
-                        base_pose: &base,
-                        base_twist: &twist,
-                        q: &q[..n],
-                        qd: &[0.0; MAX_JOINTS][..n],
-                    };
-                    ws.kinematics(&robot, &st)
-                        .map_err(|e| RunError::Nav(e.to_string()))?;
-                    out.rows.push(Row {
-                        t_ns: p.t_ns,
-                        truth: *tr,
-                        est: p.state,
-                        p: p.p,
-                        nis: p.nis,
-                        n_measurements: p.n_measurements,
-                        n_rejected: p.n_rejected,
-                        flags: p.flags,
-                        kin_ee: ws.frame_pose(&robot, tool),
-                    });
-                }
+                Output::Estimate(e, _) => evaluator.on_estimate(&e),
                 Output::Innovations(h, items) => out.innovations.push((h.header.t_sim_ns, items)),
                 Output::Checkpoint(_) => {}
             }
         }
-        // keep the truth of the last two seconds (estimates come at most one frame late)
-        while recent
-            .front()
-            .is_some_and(|(t, _, _)| *t + 2_000_000_000 < o.t_ns)
-        {
-            recent.pop_front();
-        }
+        evaluator.ready(false, &mut out.rows)?;
     }
-    out.counters = estimator.counters;
+    evaluator.ready(true, &mut out.rows)?;
+    out.counters = Some(estimator.counters);
     if opts.bound {
         let mut f = initial_filter(&s, opts.run_index)?;
         out.bound = smsnav_nav::bound::posterior_bound(&mut f, &truth_frames, &all_inputs, &p0)
@@ -367,8 +327,7 @@ pub fn write_csv(path: &std::path::Path, rows: &[Row]) -> Result<(), RunError> {
                 }
             }
         }
-        let s3: [f64; 24] = std::array::from_fn(|i| 3.0 * r.p[(i, i)].max(0.0).sqrt());
-        for x in s3 {
+        for x in r.sigma3 {
             let _ = write!(line, ",{x:e}");
         }
         let _ = write!(

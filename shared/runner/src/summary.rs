@@ -3,8 +3,9 @@
 
 use crate::run::{Row, RunOutput};
 use serde::Serialize;
-use smsnav_msgs::EST_FLAG_UPDATED;
+use smsnav_msgs::{EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_INCONSISTENT, EST_FLAG_UPDATED};
 use smsnav_nav::usque::{Z_975, chi2_quantile};
+use std::fmt::Write as _;
 
 /// Errors of one body over a window.
 #[derive(Debug, Clone, Serialize, PartialEq)]
@@ -50,10 +51,17 @@ pub struct Summary {
     pub mean_features: [f64; 2],
     /// Frames without any feature.
     pub frames_without_features: u64,
-    /// Refused inputs and features.
+    /// Features refused by the filter (non-finite, unknown, gated), summed over the updates.
     pub rejected_features: u64,
-    /// Failed filter steps.
-    pub failed_steps: u64,
+    /// Failed filter steps (`None` where they are not known: the logger sees only what was
+    /// published).
+    pub failed_steps: Option<u64>,
+    /// Estimates whose flags report a covariance repair.
+    pub covariance_repairs: u64,
+    /// Estimates flagged inconsistent (NIS above its bound for too long).
+    pub inconsistent_estimates: u64,
+    /// What happened during the run (faults, restarts, flags), one line each; empty in-process.
+    pub events: Vec<String>,
     /// Wall time of the run, s.
     pub wall_s: f64,
     /// Simulated seconds per wall-clock second.
@@ -268,12 +276,17 @@ pub fn summarize(run: &RunOutput, grp: &smsnav_geometry::Grp) -> Summary {
     for r in &after {
         let e = error_state(r, grp);
         for (k, x) in e.iter().enumerate() {
-            if x.abs() <= 3.0 * r.p[(k, k)].max(0.0).sqrt() {
+            if x.abs() <= r.sigma3[k] {
                 inside[k] += 1.0;
             }
         }
     }
-    let na = after.len().max(1) as f64;
+    // no estimate after 60 s (a short run): the shares are undefined (NaN, null in JSON)
+    let na = if after.is_empty() {
+        f64::NAN
+    } else {
+        after.len() as f64
+    };
     inside.iter_mut().for_each(|x| *x /= na);
     let updates: Vec<&Row> = run
         .rows
@@ -292,6 +305,7 @@ pub fn summarize(run: &RunOutput, grp: &smsnav_geometry::Grp) -> Summary {
         [0.0, 0.0]
     };
     let frames = run.visible.len().max(1) as f64;
+    let count_flag = |f: u32| run.rows.iter().filter(|r| r.flags & f != 0).count() as u64;
     let (fb, fe) = (figures(&base), figures(&ee));
     let fk = figures(&kin);
     let bound = bound_figures(run, window, &fb, &fe);
@@ -307,7 +321,11 @@ pub fn summarize(run: &RunOutput, grp: &smsnav_geometry::Grp) -> Summary {
         base: fb,
         ee: fe,
         kinematic_ee: fk,
-        inside_3sigma_min: inside.iter().copied().fold(1.0, f64::min),
+        inside_3sigma_min: if after.is_empty() {
+            f64::NAN
+        } else {
+            inside.iter().copied().fold(1.0, f64::min)
+        },
         inside_3sigma: inside,
         mean_nis,
         mean_nis_dof: dof / nu.max(1.0),
@@ -317,11 +335,123 @@ pub fn summarize(run: &RunOutput, grp: &smsnav_geometry::Grp) -> Summary {
         mean_features: [0, 1]
             .map(|c| run.visible.iter().map(|v| v.1[c] as f64).sum::<f64>() / frames),
         frames_without_features: run.visible.iter().filter(|v| v.1 == [0, 0]).count() as u64,
-        rejected_features: run.counters.features_rejected,
-        failed_steps: run.counters.steps_failed,
+        rejected_features: run.rows.iter().map(|r| u64::from(r.n_rejected)).sum(),
+        failed_steps: run.counters.map(|c| c.steps_failed),
+        covariance_repairs: count_flag(EST_FLAG_COVARIANCE_REPAIRED),
+        inconsistent_estimates: count_flag(EST_FLAG_INCONSISTENT),
+        events: Vec::new(),
         wall_s: run.wall_s,
         real_time_factor: run.duration_s / run.wall_s.max(1e-9),
         mean_cycle_ms: run.filter_wall_s / (run.cycles.max(1) as f64) * 1e3,
         max_cycle_ms: run.max_cycle_s * 1e3,
     }
+}
+
+/// The short text table written beside `summary.json` (and printed by `smsnav estimate`).
+pub fn text_table(s: &Summary) -> String {
+    let mut t = String::new();
+    let w = s.window_s[1] - s.window_s[0];
+    let _ = writeln!(
+        t,
+        "RMS over the last {w:.0} s      position (mm)   attitude (deg)"
+    );
+    for (name, b) in [
+        ("base (filter)", &s.base),
+        ("EE (filter)", &s.ee),
+        ("EE (kinematic)", &s.kinematic_ee),
+    ] {
+        let _ = writeln!(
+            t,
+            "  {name:<26} {:>12.2}   {:>12.4}",
+            b.rms_position_mm, b.rms_attitude_deg
+        );
+    }
+    let _ = writeln!(
+        t,
+        "kinematic / filter EE position: {:.2}",
+        s.kinematic_over_filter_position
+    );
+    let _ = writeln!(
+        t,
+        "inside ±3σ after 60 s: min {:.3} over the 24 components",
+        s.inside_3sigma_min
+    );
+    let _ = writeln!(
+        t,
+        "mean NIS {:.2} (dof {:.1}, 95 % band [{:.2}, {:.2}]) over {} updates; {} estimates",
+        s.mean_nis, s.mean_nis_dof, s.mean_nis_band[0], s.mean_nis_band[1], s.updates, s.estimates
+    );
+    let _ = writeln!(
+        t,
+        "normalized innovations: mean {:.3}, std {:.3}, autocorrelation lags 1–10 within ±{:.3}",
+        s.innovation_mean_normalized,
+        s.innovation_std_normalized,
+        s.innovation_autocorrelation
+            .iter()
+            .fold(0.0f64, |a, r| a.max(r.abs()))
+    );
+    let _ = writeln!(
+        t,
+        "markers per frame: base camera {:.1}, EE camera {:.1}; {} frames without any; {} features rejected",
+        s.mean_features[0], s.mean_features[1], s.frames_without_features, s.rejected_features
+    );
+    let failed = s
+        .failed_steps
+        .map_or("not known".to_string(), |n| n.to_string());
+    let _ = writeln!(
+        t,
+        "failed steps {failed}; covariance repairs {}; inconsistent estimates {}",
+        s.covariance_repairs, s.inconsistent_estimates
+    );
+    if let Some(b) = &s.bound {
+        let _ = writeln!(
+            t,
+            "posterior bound (RMS, same window): base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°; efficiency (RMS / bound) base {:.2} {:.2}, EE {:.2} {:.2}",
+            b.pcrb_base[0],
+            b.pcrb_base[1],
+            b.pcrb_ee[0],
+            b.pcrb_ee[1],
+            b.efficiency[0],
+            b.efficiency[1],
+            b.efficiency[2],
+            b.efficiency[3]
+        );
+        let _ = writeln!(
+            t,
+            "constant offset from the window's frames: base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°; from all frames: base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°; one frame (median): base {:.0} mm, EE {:.0} mm",
+            b.offset_window_base[0],
+            b.offset_window_base[1],
+            b.offset_window_ee[0],
+            b.offset_window_ee[1],
+            b.offset_run_base[0],
+            b.offset_run_base[1],
+            b.offset_run_ee[0],
+            b.offset_run_ee[1],
+            b.single_frame_base[0],
+            b.single_frame_ee[0]
+        );
+    }
+    if !s.events.is_empty() {
+        let _ = writeln!(t, "events ({}):", s.events.len());
+        for e in s.events.iter().take(40) {
+            let _ = writeln!(t, "  {e}");
+        }
+        if s.events.len() > 40 {
+            let _ = writeln!(t, "  … {} more in summary.json", s.events.len() - 40);
+        }
+    }
+    let _ = write!(
+        t,
+        "wall {:.1} s ({:.0}× real time)",
+        s.wall_s, s.real_time_factor
+    );
+    if s.max_cycle_ms > 0.0 {
+        let _ = write!(
+            t,
+            ", filter cycle mean {:.3} ms, max {:.3} ms",
+            s.mean_cycle_ms, s.max_cycle_ms
+        );
+    }
+    let _ = writeln!(t);
+    t
 }

@@ -46,7 +46,7 @@ fn usque_meets_the_acceptance_figures_on_the_default_scenario() {
         m.mean_nis,
         m.mean_nis_band
     );
-    assert_eq!(m.failed_steps, 0);
+    assert_eq!(m.failed_steps, Some(0));
     // innovations: zero-mean, unit spread, white (the paper's Fig. 7)
     assert!(
         m.innovation_mean_normalized.abs() < 0.1,
@@ -103,7 +103,7 @@ fn the_ukf_variant_runs_and_converges() {
         m.base.rms_position_mm <= 20.0 && m.ee.rms_position_mm <= 20.0,
         "{m:?}"
     );
-    assert_eq!(m.failed_steps, 0);
+    assert_eq!(m.failed_steps, Some(0));
 }
 
 /// Setup: the constant-velocity baseline (no manipulator dynamics), its process noise sized so

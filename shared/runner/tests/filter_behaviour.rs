@@ -158,7 +158,7 @@ fn a_30_degree_initial_attitude_error_still_converges() {
         assert!((r.est.base.r - r.truth.base.r).norm() < 0.05);
         assert!((r.est.ee.r - r.truth.ee.r).norm() < 0.05);
     }
-    assert_eq!(out.counters.steps_failed, 0);
+    assert_eq!(out.counters.map(|c| c.steps_failed), Some(0));
 }
 
 /// Setup: the first 60 s; a second estimator resumes from the first one's checkpoint at 30 s

@@ -61,9 +61,16 @@ impl FlowGate {
     }
 
     /// Records a health report received at `now`. Reports of finished or failed processes remove
-    /// them from the gate.
+    /// them from the gate. A report of a new process of a role (source) supersedes its
+    /// predecessor's entry: a run has one process per role, so the predecessor is dead (a
+    /// restart), and waiting out its grace period would only stall the run. Probes, which may
+    /// run side by side, keep one entry each.
     pub fn observe(&mut self, report: &Health, now: Instant) {
         let key = (report.header.source, report.pid);
+        if report.header.source != smsnav_msgs::Source::Probe as u32 {
+            self.consumers
+                .retain(|&(source, pid), _| source != key.0 || pid == key.1);
+        }
         let finished = matches!(
             HealthState::try_from(report.state),
             Ok(HealthState::Finished | HealthState::Failed) | Err(_)
@@ -111,6 +118,16 @@ impl FlowGate {
 
     fn is_live(&self, c: &ConsumerState, now: Instant) -> bool {
         !c.finished && now.saturating_duration_since(c.last_report) <= self.grace
+    }
+
+    /// The first sample some live consumer still needs (`None` without live consumers): where
+    /// a restarted producer resumes publishing.
+    pub fn first_needed(&self, now: Instant) -> Option<u64> {
+        self.consumers
+            .values()
+            .filter(|c| self.is_live(c, now))
+            .map(|c| c.needs_seq)
+            .min()
     }
 
     /// Whether sample `seq` may be sent at `now`.
@@ -204,6 +221,29 @@ mod tests {
         g.observe(&report(Source::Estimator, 8, 90, HealthState::Running), t2);
         assert_eq!(g.verdict(95, t2), Verdict::Go);
         assert!(matches!(g.verdict(96, t2), Verdict::Wait { pid: 8, .. }));
+    }
+
+    #[test]
+    fn a_restarted_consumer_supersedes_its_dead_predecessor() {
+        let t0 = Instant::now();
+        let mut g = FlowGate::new(5, Duration::from_secs(30));
+        g.observe(&report(Source::Logger, 7, 10, HealthState::Running), t0);
+        g.observe(&report(Source::Camera, 3, 100, HealthState::Running), t0);
+        // the logger is killed; its successor reports a lower (committed) progress
+        g.observe(&report(Source::Logger, 8, 4, HealthState::Running), t0);
+        assert_eq!(g.live(t0), 2, "the dead logger still counted");
+        assert_eq!(g.verdict(9, t0), Verdict::Go);
+        assert_eq!(
+            g.verdict(10, t0),
+            Verdict::Wait {
+                source: Source::Logger as u32,
+                pid: 8
+            }
+        );
+        // probes side by side keep their own entries
+        g.observe(&report(Source::Probe, 20, 50, HealthState::Running), t0);
+        g.observe(&report(Source::Probe, 21, 60, HealthState::Running), t0);
+        assert_eq!(g.live(t0), 4);
     }
 
     #[test]

@@ -24,13 +24,15 @@ pub struct Followed {
 /// termination signal. A restarted process resumes from the first sample the history gives it.
 /// Samples whose joint count is not the scenario's `n_joints` are rejected and counted (they
 /// are valid payloads, but not of this run's arm). The loop is [`follow_inputs`] with one
-/// stream.
+/// stream; `after_batch` runs after every wake (the producer connects late subscribers there:
+/// a restarted consumer downstream gets its history even while truth waits for it).
 pub fn follow_truth(
     node: &Node<ipc::Service>,
     reporter: &mut HealthReporter,
     truth_period_ns: u64,
     n_joints: usize,
     mut handle: impl FnMut(&TruthState, bool) -> Result<(), ProcessError>,
+    mut after_batch: impl FnMut() -> Result<(), ProcessError>,
 ) -> Result<Followed, ProcessError> {
     let truth = Fixed::<TruthTopic, TruthState>::create(node, "truth", |t| *t)?;
     let mut wrong_arm = 0u64;
@@ -52,7 +54,7 @@ pub fn follow_truth(
             }
             handle(&t, t.header.flags & FLAG_END_OF_RUN != 0)
         },
-        || Ok(()),
+        || after_batch().map(|()| None),
     )?;
     let c = followed.streams[0];
     Ok(Followed {

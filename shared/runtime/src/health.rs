@@ -3,6 +3,18 @@
 use smsnav_msgs::topics::HealthTopic;
 use smsnav_msgs::{Header, Health, HealthState, MsgsError, Producer, Source};
 
+/// Environment variable through which the supervisor tells a process how often it was
+/// restarted in this run (absent or unparsable: 0).
+pub const RESTARTS_ENV: &str = "SMSNAV_RESTARTS";
+
+/// The restart count of this process ([`RESTARTS_ENV`]).
+pub fn restarts_from_env() -> u32 {
+    std::env::var(RESTARTS_ENV)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0)
+}
+
 /// Publishes this process's [`Health`] reports with increasing sequence numbers.
 pub struct HealthReporter {
     producer: Producer<HealthTopic>,
@@ -36,7 +48,8 @@ impl Progress {
 }
 
 impl HealthReporter {
-    /// Opens the health service for `source`.
+    /// Opens the health service for `source`; the restart count comes from
+    /// [`RESTARTS_ENV`] (set by the supervisor when it restarts a process).
     pub fn create(
         node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
         source: Source,
@@ -46,14 +59,8 @@ impl HealthReporter {
             source,
             pid: std::process::id(),
             seq: 0,
-            restarts: 0,
+            restarts: restarts_from_env(),
         })
-    }
-
-    /// Sets the restart count reported (from the supervisor's environment).
-    pub fn with_restarts(mut self, restarts: u32) -> HealthReporter {
-        self.restarts = restarts;
-        self
     }
 
     /// Publishes one report.

@@ -20,8 +20,12 @@ pub struct StreamCounts {
     pub samples: u64,
     /// Samples rejected by validation.
     pub rejected: u64,
-    /// Samples out of order (not the next sequence number), skipped.
+    /// Samples out of order (a sequence number already passed: duplicates, time going
+    /// backwards), skipped.
     pub out_of_order: u64,
+    /// Samples never received (gaps in the sequence numbers: lost to a full buffer or never
+    /// published, e.g. a failed filter step); the stream goes on after a gap.
+    pub missed: u64,
 }
 
 /// One input stream whose samples become `E`.
@@ -38,6 +42,11 @@ pub trait InputStream<E> {
     fn counts(&self) -> StreamCounts;
     /// Samples received (valid or not).
     fn received(&self) -> u64;
+    /// Whether the stream takes part in progress and the end of the run (an auxiliary
+    /// stream, e.g. health, without an end does not).
+    fn paces(&self) -> bool {
+        true
+    }
 }
 
 #[derive(Debug, Default)]
@@ -49,13 +58,24 @@ struct Order {
 }
 
 impl Order {
-    /// Whether a sample with `header` is the next one (the first one received starts the
-    /// stream: a restarted consumer resumes from the history's oldest sample).
+    /// Whether a sample with `header` comes after the last one (the first one received
+    /// starts the stream: a restarted consumer resumes from the history's oldest sample).
     fn accept(&mut self, name: &str, h: &smsnav_msgs::Header) -> bool {
-        if self.next.is_some_and(|n| h.seq != n) {
-            self.counts.out_of_order += 1;
-            tracing::warn!(stream = name, seq = h.seq, expected = ?self.next, "sample out of order, skipped");
-            return false;
+        if let Some(n) = self.next {
+            if h.seq < n {
+                self.counts.out_of_order += 1;
+                tracing::warn!(
+                    stream = name,
+                    seq = h.seq,
+                    expected = n,
+                    "sample out of order, skipped"
+                );
+                return false;
+            }
+            if h.seq > n {
+                self.counts.missed += h.seq - n;
+                tracing::warn!(stream = name, seq = h.seq, expected = n, "samples missed");
+            }
         }
         self.next = Some(h.seq.saturating_add(1));
         self.last_t = Some(h.t_sim_ns);
@@ -211,6 +231,70 @@ where
     }
 }
 
+/// An auxiliary fixed-size stream with many publishers (health): every valid sample is handed
+/// over as it comes, without sequence checks, and it does not pace progress or the end.
+pub struct Auxiliary<T: FixedTopic, E> {
+    consumer: Consumer<T>,
+    map: fn(&T::Payload) -> E,
+    counts: std::cell::Cell<StreamCounts>,
+}
+
+impl<T: FixedTopic, E> Auxiliary<T, E>
+where
+    T::Payload: HasHeader,
+{
+    /// Subscribes to `T` on `node`.
+    pub fn create(
+        node: &Node<ipc::Service>,
+        map: fn(&T::Payload) -> E,
+    ) -> Result<Self, ProcessError> {
+        Ok(Auxiliary {
+            consumer: Consumer::<T>::create(node)?,
+            map,
+            counts: Default::default(),
+        })
+    }
+}
+
+impl<T: FixedTopic, E> InputStream<E> for Auxiliary<T, E>
+where
+    T::Payload: HasHeader,
+{
+    fn listener(&self) -> &iceoryx2::port::listener::Listener<ipc::Service> {
+        self.consumer.listener()
+    }
+    fn drain(&self, out: &mut Vec<(u64, E)>) -> Result<(), ProcessError> {
+        self.consumer.drain_wakeups()?;
+        let mut c = self.counts.get();
+        while let Some(r) = self.consumer.try_recv()? {
+            match r {
+                Received::Valid(s) => {
+                    c.samples += 1;
+                    out.push((s.payload().header().t_sim_ns, (self.map)(s.payload())));
+                }
+                Received::Invalid(_) => c.rejected += 1,
+            }
+        }
+        self.counts.set(c);
+        Ok(())
+    }
+    fn last_t_ns(&self) -> Option<u64> {
+        None
+    }
+    fn ended(&self) -> bool {
+        false
+    }
+    fn counts(&self) -> StreamCounts {
+        self.counts.get()
+    }
+    fn received(&self) -> u64 {
+        self.consumer.received()
+    }
+    fn paces(&self) -> bool {
+        false
+    }
+}
+
 /// What [`follow_inputs`] did.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
 pub struct FollowedInputs {
@@ -221,16 +305,18 @@ pub struct FollowedInputs {
 /// Follows `streams` until every one has seen the end of the run (or a termination signal, or
 /// `deadline`):
 /// each batch's samples go to `handle` in simulation-time order (ties in stream order), then
-/// `after_batch` runs; progress is reported after every batch as the minimum over the streams
-/// of their last sample's time, in truth samples of `truth_period_ns` (for truth's flow
-/// control; a stream that has seen nothing yet holds progress at "none").
+/// `after_batch` runs; progress is reported after every batch as the minimum over the pacing
+/// streams of their last sample's time, in truth samples of `truth_period_ns` (for truth's flow
+/// control; a stream that has seen nothing yet holds progress at "none"), capped at the time
+/// `after_batch` returns, if any (a consumer that has not yet made its input durable, the
+/// logger, reports only what it committed, so that a restart finds the rest in history).
 pub fn follow_inputs<E>(
     reporter: &mut HealthReporter,
     truth_period_ns: u64,
     deadline: Option<std::time::Instant>,
     streams: &[&dyn InputStream<E>],
     mut handle: impl FnMut(E) -> Result<(), ProcessError>,
-    mut after_batch: impl FnMut() -> Result<(), ProcessError>,
+    mut after_batch: impl FnMut() -> Result<Option<u64>, ProcessError>,
 ) -> Result<FollowedInputs, ProcessError> {
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()
@@ -263,12 +349,13 @@ pub fn follow_inputs<E>(
         for (_, _, e) in batch.drain(..) {
             handle(e)?;
         }
-        after_batch()?;
-        let min_t = streams
-            .iter()
+        let cap = after_batch()?;
+        let pacing = || streams.iter().filter(|s| s.paces());
+        let min_t = pacing()
             .map(|s| s.last_t_ns())
             .collect::<Option<Vec<u64>>>()
-            .and_then(|v| v.into_iter().min());
+            .and_then(|v| v.into_iter().min())
+            .map(|t| cap.map_or(t, |c| t.min(c)));
         let progress = Progress {
             t_ns: min_t.unwrap_or(0),
             seq: min_t.map(|t| t / truth_period_ns.max(1)),
@@ -278,7 +365,7 @@ pub fn follow_inputs<E>(
         let done = FollowedInputs {
             streams: streams.iter().map(|s| s.counts()).collect(),
         };
-        if streams.iter().all(|s| s.ended()) {
+        if pacing().all(|s| s.ended()) {
             reporter.report(HealthState::Finished, progress)?;
             return Ok(done);
         }

@@ -94,6 +94,16 @@ impl CameraRig {
         t_ns.is_multiple_of(self.periods_ns[c])
     }
 
+    /// How many frame times (of either camera) lie in `[0, t_ns)`: the index of a frame at
+    /// `t_ns`, a function of time alone (so a restarted camera process numbers its frames as
+    /// the one it replaces did).
+    pub fn frames_before(&self, t_ns: u64) -> u64 {
+        let [a, b] = self.periods_ns;
+        let n = |p: u64| t_ns.div_ceil(p);
+        let lcm = a / gcd(a, b) * b;
+        n(a) + n(b) - n(lcm)
+    }
+
     /// The frames both cameras take at `t_ns`: `Some` for a camera whose frame time it is, its
     /// noise keyed by its own frame index `t_ns / period` (so cameras at different rates never
     /// share draws).
@@ -139,4 +149,11 @@ impl CameraRig {
             Some(self.noise[c].frame(t_ns / self.periods_ns[c], t_ns, &ideal, &self.ids))
         }))
     }
+}
+
+fn gcd(mut a: u64, mut b: u64) -> u64 {
+    while b != 0 {
+        (a, b) = (b, a % b);
+    }
+    a.max(1)
 }
