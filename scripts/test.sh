@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # smsnav test entry point (the README's test command; .ci/run calls it).
 # Installs what it needs, then: format check, clippy (-D warnings), release build of every
-# binary, the Pinocchio and OpenCV oracles (Python, own virtual environment), and every Rust test (unit,
-# property, multi-process) with cargo-nextest, release profile.
+# target (binaries and tests in one feature set, so nextest and scripts/launch.sh reuse it),
+# the Pinocchio and OpenCV oracles (Python, own virtual environment, which also holds the
+# rerun-sdk that reads the recordings back), and every Rust test (unit, property, fuzz,
+# multi-process) with cargo-nextest, release profile.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -28,7 +30,7 @@ cargo fmt --all -- --check
 step "clippy"
 cargo clippy --release --workspace --all-targets --locked -- -D warnings
 step "build"
-cargo build --release --workspace --bins --locked
+cargo build --release --workspace --all-targets --locked
 step "oracles: multibody vs Pinocchio 4.1, camera vs OpenCV (their own virtual environment)"
 python3 tests/oracle/pinocchio_oracle.py --smsnav "$CARGO_TARGET_DIR/release/smsnav"
 python3 tests/oracle/opencv_oracle.py --smsnav "$CARGO_TARGET_DIR/release/smsnav"

@@ -76,12 +76,13 @@ fn a_slow_consumer_loses_no_sample() {
     run.assert_clean();
 }
 
-/// Setup: truth with a 1 s grace period and one tap three times slower than truth.
+/// Setup: truth with a 2 s grace period and one tap three times slower than truth.
 /// Fault: the tap is frozen (SIGSTOP) once it has reported progress.
 /// Expected recovery: truth reports that it stopped waiting for the silent consumer (exactly
-/// one drop event; its longest flow-control wait at least the grace period, so it did wait, and
-/// far below the 60 s bound of this test: by construction grace + one 50 ms poll), and finishes
-/// the run by itself (exit 0).
+/// one drop event; its longest flow-control wait more than half the grace period, so it did
+/// wait — the grace runs from the tap's last report, and truth may first use what is left of
+/// its 1024-sample window — and far below the 60 s bound of this test: by construction at most
+/// grace + one 50 ms poll), and finishes the run by itself (exit 0).
 /// Invariant: a hung consumer never blocks truth forever; the domain is clean afterwards.
 #[test]
 fn a_hung_consumer_does_not_block_truth_forever() {
@@ -96,7 +97,7 @@ fn a_hung_consumer_does_not_block_truth_forever() {
     let mut truth = run.spawn(
         "truth",
         &bin("smsnav-truth"),
-        &["--config", cfg, "--consumers", "1", "--grace-s", "1"],
+        &["--config", cfg, "--consumers", "1", "--grace-s", "2"],
     );
     // freeze the consumer once the run is under way (an observable event, not a fixed sleep)
     let deadline = Instant::now() + Duration::from_secs(60);
@@ -123,8 +124,8 @@ fn a_hung_consumer_does_not_block_truth_forever() {
     assert_eq!(json_u64(line, "dropped_consumers"), Some(1), "{line}");
     let waited = json_f64(line, "max_flow_wait_s").unwrap();
     assert!(
-        waited > 0.9 && waited < 10.0,
-        "truth waited {waited} s for the frozen consumer (grace 1 s): {line}"
+        waited > 1.0 && waited < 10.0,
+        "truth waited {waited} s for the frozen consumer (grace 2 s): {line}"
     );
     run.assert_clean();
 }

@@ -47,6 +47,11 @@ struct Args {
     /// loses nothing).
     #[arg(long, default_value_t = 5.0)]
     grace_s: f64,
+    /// Continue a run whose truth process died: simulate silently up to the first sample a
+    /// live consumer still needs (from their health reports), publish from there (the plant is
+    /// deterministic, so the samples are those the dead process would have published).
+    #[arg(long)]
+    resume: bool,
 }
 
 fn main() -> ExitCode {
@@ -148,8 +153,13 @@ fn run(args: &Args) -> Result<(), ProcessError> {
 
     reporter.report(HealthState::Ready, Progress::NONE)?;
     let deadline = Instant::now() + startup;
+    let mut ready_at = Instant::now();
     while gate.live(Instant::now()) < args.consumers {
         pump(&mut gate, Duration::from_millis(100))?;
+        if ready_at.elapsed() >= Duration::from_secs(1) {
+            ready_at = Instant::now();
+            reporter.report(HealthState::Ready, Progress::NONE)?;
+        }
         if Instant::now() > deadline {
             return Err(anyhow!(
                 "only {} of {} consumers ready after {:.1} s",
@@ -160,16 +170,47 @@ fn run(args: &Args) -> Result<(), ProcessError> {
             .into());
         }
     }
+    let start = if args.resume {
+        // the consumers' latest reports (health history) tell what they still need
+        pump(&mut gate, Duration::from_millis(200))?;
+        gate.first_needed(Instant::now()).unwrap_or(0).min(last)
+    } else {
+        0
+    };
+    for seq in 0..start {
+        truth
+            .next_sample()
+            .ok_or_else(|| anyhow!("the plant ended before sample {seq}"))?
+            .map_err(|e| anyhow!("plant at sample {seq}: {e}"))?;
+    }
+    if start > 0 {
+        tracing::warn!(
+            first = start,
+            "resuming the run: samples before {start} re-simulated, not published"
+        );
+    }
     let wall0 = Instant::now();
     let (mut max_flow_wait, mut dropped_consumers) = (Duration::ZERO, 0u32);
-    for seq in 0..=last {
+    for seq in start..=last {
         // flow control: never more than the window ahead of the slowest live consumer
         let wait_start = Instant::now();
+        let mut last_report = Instant::now();
         while let smsnav_runtime::flow::Verdict::Wait { .. } = gate.verdict(seq, Instant::now()) {
             // a consumer that (re)joined while truth waits needs the history delivered now
             truth_out.update_connections()?;
             commands_out.update_connections()?;
             pump(&mut gate, Duration::from_millis(50))?;
+            // waiting is not hanging: keep telling the supervisor truth is alive
+            if last_report.elapsed() >= Duration::from_secs(1) {
+                last_report = Instant::now();
+                let p = Progress {
+                    t_ns: seq.saturating_sub(1) * period,
+                    seq: seq.checked_sub(1),
+                    received: 0,
+                    rejected: 0,
+                };
+                reporter.report(HealthState::Running, p)?;
+            }
         }
         max_flow_wait = max_flow_wait.max(wait_start.elapsed());
         for (source, pid, silent) in gate.take_dropped(Instant::now()) {
@@ -184,8 +225,9 @@ fn run(args: &Args) -> Result<(), ProcessError> {
         }
         if rtf > 0.0 {
             // bounded: seq · period ≤ the run's duration and rtf ≥ 1e-3 (checked above)
-            let wait = Duration::try_from_secs_f64(seq as f64 * period as f64 * 1e-9 / rtf)
-                .unwrap_or(Duration::MAX);
+            let wait =
+                Duration::try_from_secs_f64((seq - start) as f64 * period as f64 * 1e-9 / rtf)
+                    .unwrap_or(Duration::MAX);
             let due = wall0
                 .checked_add(wait)
                 .ok_or_else(|| anyhow::anyhow!("paced time of sample {seq} overflows"))?;
@@ -197,10 +239,14 @@ fn run(args: &Args) -> Result<(), ProcessError> {
                 )?;
             }
         }
-        let (out, state, commands) = truth
+        let (out, mut state, mut commands) = truth
             .next_sample()
             .ok_or_else(|| anyhow!("the plant ended before sample {seq}"))?
             .map_err(|e| anyhow!("plant at sample {seq}: {e}"))?;
+        if args.resume && seq == start {
+            state.header.flags |= smsnav_msgs::FLAG_RESTARTED;
+            commands.header.flags |= smsnav_msgs::FLAG_RESTARTED;
+        }
         truth_out.send(&state)?;
         commands_out.send(&commands)?;
         if seq % 100 == 0 {

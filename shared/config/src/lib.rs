@@ -115,6 +115,7 @@ impl Scenario {
         let filter_timing = check_filter_timing(&mut c, &file.filter, [cam_b, cam_e]);
         let n_joints = urdf.as_ref().map(|u| u.actuated_joints);
         check_faults(&mut c, &file.faults, file.run.duration_s, n_joints);
+        check_supervisor(&mut c, &file.supervisor);
         match (
             c.issues.is_empty(),
             truth_period,

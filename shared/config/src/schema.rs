@@ -30,6 +30,49 @@ pub struct ScenarioFile {
     /// Data and process faults at simulation times.
     #[serde(default)]
     pub faults: Vec<Fault>,
+    /// How the supervisor restarts processes (defaults when absent).
+    #[serde(default)]
+    pub supervisor: Supervisor,
+}
+
+/// When the supervisor restarts a process.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RestartPolicy {
+    /// Restart a process that exits abnormally, is killed, or misses its health deadline.
+    OnFailure,
+    /// Never restart: the first failure ends the run.
+    Never,
+}
+
+/// Process supervision.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Supervisor {
+    /// Restart policy.
+    pub restart: RestartPolicy,
+    /// Restarts allowed per process over the run, [0, 100].
+    pub max_restarts: u32,
+    /// Wait before the first restart of a process, s, [0, 60]; doubled at each further one.
+    pub backoff_s: f64,
+    /// A running process silent on the health service for longer than this is declared hung,
+    /// killed and restarted, s, [0.5, 600].
+    pub health_deadline_s: f64,
+    /// Give up on a run whose processes do not all finish within this much wall time after
+    /// truth finished, s, [1, 3600].
+    pub drain_timeout_s: f64,
+}
+
+impl Default for Supervisor {
+    fn default() -> Self {
+        Supervisor {
+            restart: RestartPolicy::OnFailure,
+            max_restarts: 3,
+            backoff_s: 0.5,
+            health_deadline_s: 10.0,
+            drain_timeout_s: 120.0,
+        }
+    }
 }
 
 /// Run settings.
@@ -482,4 +525,33 @@ pub enum Fault {
         /// Time, s.
         at_s: f64,
     },
+}
+
+impl Fault {
+    /// When the fault acts, s: `[start, end)` (a crash: `[at, at]`).
+    pub fn window_s(&self) -> (f64, f64) {
+        match *self {
+            Fault::CameraOutage { start_s, end_s, .. }
+            | Fault::PixelOutliers { start_s, end_s, .. }
+            | Fault::NanPixels { start_s, end_s, .. }
+            | Fault::WrongMarkerIds { start_s, end_s, .. }
+            | Fault::EncoderStuck { start_s, end_s, .. }
+            | Fault::EncoderBias { start_s, end_s, .. } => (start_s, end_s),
+            Fault::ProcessCrash { at_s, .. } => (at_s, at_s),
+        }
+    }
+
+    /// One line for people: the kind and its parameters (TOML names).
+    pub fn describe(&self) -> String {
+        let v = serde_json::to_value(self).unwrap_or_default();
+        let kind = v.get("kind").and_then(|k| k.as_str()).unwrap_or("fault");
+        let params: Vec<String> = v
+            .as_object()
+            .into_iter()
+            .flatten()
+            .filter(|(k, _)| *k != "kind")
+            .map(|(k, x)| format!("{k} = {x}"))
+            .collect();
+        format!("{kind} ({})", params.join(", "))
+    }
 }

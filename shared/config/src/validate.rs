@@ -158,6 +158,29 @@ pub(crate) fn check_run(c: &mut Checker, r: &Run) -> Option<u64> {
     truth
 }
 
+pub(crate) fn check_supervisor(c: &mut Checker, s: &crate::schema::Supervisor) {
+    if s.max_restarts > 100 {
+        c.issue("supervisor.max_restarts", s.max_restarts, "[0, 100]");
+    }
+    c.range("supervisor.backoff_s", s.backoff_s, 0.0, 60.0, true, true);
+    c.range(
+        "supervisor.health_deadline_s",
+        s.health_deadline_s,
+        0.5,
+        600.0,
+        true,
+        true,
+    );
+    c.range(
+        "supervisor.drain_timeout_s",
+        s.drain_timeout_s,
+        1.0,
+        3600.0,
+        true,
+        true,
+    );
+}
+
 pub(crate) fn check_orbit(c: &mut Checker, o: &Orbit) {
     c.range("orbit.eccentricity", o.eccentricity, 0.0, 0.9, true, false);
     c.range(

@@ -1,0 +1,580 @@
+//! `smsnav-supervisor`: one command runs a whole mission. It validates the scenario (exit 2,
+//! nothing started), gives the run a fresh id and its own iceoryx2 domain, starts the logger,
+//! estimator, encoders, camera and truth, watches them (child exits, health deadlines),
+//! restarts them by the scenario's `[supervisor]` policy (truth with `--resume`, the others
+//! from their checkpoints and the publishers' history), carries out `process_crash` faults,
+//! ends the run when truth and every consumer have finished, and leaves nothing of the run in
+//! shared memory. Thin shell: no physics; the restart state lives in the processes.
+
+use clap::{Parser, ValueEnum};
+use smsnav_config::schema::{ProcessId, RestartPolicy};
+use smsnav_config::{Fault, Scenario};
+use smsnav_msgs::endpoints::Received;
+use smsnav_msgs::topics::{EstimateTopic, FeaturesTopic, HealthTopic, TruthTopic};
+use smsnav_msgs::{Consumer, HealthState, IpcDomain, RunId, SliceConsumer, Source};
+use smsnav_runtime::health::RESTARTS_ENV;
+use smsnav_runtime::{ProcessError, exit_code, init_logging, install_signal_handlers};
+use std::collections::VecDeque;
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitCode, Stdio};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum ProgressMode {
+    /// A live line on a terminal, plain lines every few seconds otherwise.
+    Auto,
+    /// Plain lines every few seconds.
+    Plain,
+    /// None.
+    Off,
+}
+
+#[derive(Parser)]
+#[command(
+    name = "smsnav-supervisor",
+    version,
+    about = "Runs a scenario through the whole pipeline (truth, camera, encoders, estimator, logger), restarting crashed or hung processes",
+    long_about = "Runs a scenario through the whole pipeline: validates it (exit 2 on a bad scenario, \
+nothing started), creates a fresh run id with its own shared-memory domain, starts truth, camera, \
+encoders, estimator and logger, restarts crashed or hung ones by the scenario's [supervisor] policy, \
+carries out its process_crash faults, and ends when every process has finished. The recording and \
+summary go to <output dir>/<run id>/. Exit 0: the run completed; 1: it could not (the failing process \
+and why are printed); 2: bad input."
+)]
+struct Args {
+    /// Scenario file (TOML).
+    #[arg(default_value = "configs/default.toml")]
+    config: PathBuf,
+    /// Run id (1–24 of a-z, 0-9, '-'); default: a fresh one from the date and time.
+    #[arg(long)]
+    run_id: Option<String>,
+    /// Seed of every random stream (overrides run.seed).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Simulated seconds per wall-clock second (overrides run.real_time_factor; 0 = as fast as
+    /// possible).
+    #[arg(long)]
+    real_time_factor: Option<f64>,
+    /// Directory of run directories (overrides run.output_dir).
+    #[arg(long)]
+    output_dir: Option<PathBuf>,
+    /// Directory of the process binaries (default: this binary's).
+    #[arg(long)]
+    bin_dir: Option<PathBuf>,
+    /// Progress display.
+    #[arg(long, value_enum, default_value_t = ProgressMode::Auto)]
+    progress: ProgressMode,
+    /// Log level of the supervisor and its processes.
+    #[arg(long, default_value = "info", env = "SMSNAV_LOG")]
+    log_level: String,
+}
+
+/// One supervised process.
+struct Proc {
+    name: &'static str,
+    source: Source,
+    child: Option<Child>,
+    restarts: u32,
+    finished: bool,
+    restart_at: Option<Instant>,
+    started: Instant,
+    last_health: Instant,
+    log: PathBuf,
+}
+
+fn main() -> ExitCode {
+    exit_code(run(&Args::parse()))
+}
+
+fn fresh_run_id() -> String {
+    let secs = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let (days, rem) = (secs / 86_400, secs % 86_400);
+    // civil date from days since 1970-01-01 (Howard Hinnant's algorithm)
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "r{y:04}{m:02}{d:02}-{:02}{:02}{:02}-{:04x}",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60,
+        std::process::id() & 0xffff
+    )
+}
+
+fn process_name(p: ProcessId) -> &'static str {
+    match p {
+        ProcessId::Truth => "truth",
+        ProcessId::Camera => "camera",
+        ProcessId::Encoders => "encoders",
+        ProcessId::Estimator => "estimator",
+        ProcessId::Logger => "logger",
+    }
+}
+
+/// The scenario as this run uses it: overrides applied, the robot path absolute, written into
+/// the run directory (every process reads this copy).
+fn run_scenario(args: &Args, dir: &Path) -> Result<(Scenario, PathBuf), ProcessError> {
+    let base = Scenario::load(&args.config)?;
+    let mut file = base.file.clone();
+    if let Some(seed) = args.seed {
+        file.run.seed = seed;
+    }
+    if let Some(rtf) = args.real_time_factor {
+        file.run.real_time_factor = rtf;
+    }
+    file.chaser.urdf = std::fs::canonicalize(&base.urdf_path)
+        .map_err(|e| ProcessError::BadInput(format!("{}: {e}", base.urdf_path.display())))?
+        .display()
+        .to_string();
+    std::fs::create_dir_all(dir)
+        .map_err(|e| ProcessError::Runtime(anyhow::anyhow!("creating {}: {e}", dir.display())))?;
+    let path = dir.join("scenario.toml");
+    let text = toml::to_string(&file)
+        .map_err(|e| ProcessError::Runtime(anyhow::anyhow!("writing the scenario: {e}")))?;
+    std::fs::write(&path, text)
+        .map_err(|e| ProcessError::Runtime(anyhow::anyhow!("{}: {e}", path.display())))?;
+    // validated again as the processes will read it (overrides included)
+    let s = Scenario::load(&path)?;
+    Ok((s, path))
+}
+
+struct Live {
+    truth_t_ns: u64,
+    truth_ee: VecDeque<(u64, [f64; 3])>,
+    markers: [u32; 2],
+    ee_error_mm: Option<(f64, f64)>,
+}
+
+fn run(args: &Args) -> Result<(), ProcessError> {
+    init_logging(&args.log_level)?;
+    install_signal_handlers();
+    // 1. the scenario, before anything else
+    let base = Scenario::load(&args.config)?;
+    let run_id = args.run_id.clone().unwrap_or_else(fresh_run_id);
+    let id = RunId::new(&run_id)?;
+    let out_root = args
+        .output_dir
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(&base.file.run.output_dir));
+    let dir = out_root.join(&run_id);
+    if dir.join("logger.commit").exists() {
+        return Err(ProcessError::BadInput(format!(
+            "{} already holds a run; choose a new --run-id",
+            dir.display()
+        )));
+    }
+    let (scenario, scn_path) = run_scenario(args, &dir)?;
+    let sup = scenario.file.supervisor.clone();
+    let bin_dir = match &args.bin_dir {
+        Some(d) => d.clone(),
+        None => std::env::current_exe()
+            .ok()
+            .and_then(|e| e.parent().map(Path::to_path_buf))
+            .unwrap_or_else(|| PathBuf::from(".")),
+    };
+    for b in [
+        "smsnav-truth",
+        "smsnav-camera",
+        "smsnav-encoders",
+        "smsnav-estimator",
+        "smsnav-logger",
+    ] {
+        if !bin_dir.join(b).exists() {
+            return Err(ProcessError::BadInput(format!(
+                "{} not found in {} (build with cargo build --release, or pass --bin-dir)",
+                b,
+                bin_dir.display()
+            )));
+        }
+    }
+    // 2. the run's isolated domain
+    let domain = IpcDomain::new(&id)?;
+    let _ = domain.remove();
+    let logs = dir.join("logs");
+    std::fs::create_dir_all(&logs)
+        .map_err(|e| ProcessError::Runtime(anyhow::anyhow!("{}: {e}", logs.display())))?;
+    let result = supervise(
+        args, &scenario, &scn_path, &sup, &domain, &bin_dir, &logs, &out_root,
+    );
+    // 3. nothing of the run left behind, whatever happened
+    match domain.remove() {
+        Ok(_) => {}
+        Err(e) => tracing::warn!("removing the run's shared memory: {e}"),
+    }
+    let left = domain.leftovers();
+    if !left.is_empty() {
+        tracing::warn!("left in shared memory: {left:?}");
+    }
+    let summary = dir.join("summary.txt");
+    match &result {
+        Ok(()) => {
+            if let Ok(t) = std::fs::read_to_string(&summary) {
+                println!("{t}");
+            }
+            println!("run {run_id} complete");
+            println!("  recording: {}/run.rrd", dir.display());
+            println!(
+                "  summary:   {}/summary.txt (and summary.json)",
+                dir.display()
+            );
+            println!("  logs:      {}/", logs.display());
+            println!(
+                "open it with:  rerun {}/*.rrd   (the viewer: pip install rerun-sdk==0.36.3)",
+                dir.display()
+            );
+        }
+        Err(e) => eprintln!("run {run_id} failed: {e}; logs in {}/", logs.display()),
+    }
+    result
+}
+
+#[allow(clippy::too_many_arguments)]
+fn supervise(
+    args: &Args,
+    scenario: &Scenario,
+    scn_path: &Path,
+    sup: &smsnav_config::schema::Supervisor,
+    domain: &IpcDomain,
+    bin_dir: &Path,
+    logs: &Path,
+    out_root: &Path,
+) -> Result<(), ProcessError> {
+    let node = domain.create_node("supervisor")?;
+    let health = Consumer::<HealthTopic>::create(&node)?;
+    let truth_in = Consumer::<TruthTopic>::create(&node)?;
+    let est_in = Consumer::<EstimateTopic>::create(&node)?;
+    let frames_in = SliceConsumer::<FeaturesTopic>::create(&node)?;
+    let now = Instant::now();
+    let mk = |name: &'static str, source: Source| Proc {
+        name,
+        source,
+        child: None,
+        restarts: 0,
+        finished: false,
+        restart_at: Some(now),
+        started: now,
+        last_health: now,
+        log: logs.join(format!("{name}.log")),
+    };
+    // consumers first, truth last (it waits for the four to report ready)
+    let mut procs = vec![
+        mk("logger", Source::Logger),
+        mk("estimator", Source::Estimator),
+        mk("encoders", Source::Encoders),
+        mk("camera", Source::Camera),
+        mk("truth", Source::Truth),
+    ];
+    let deadline = Duration::from_secs_f64(sup.health_deadline_s);
+    // truth waits for a silent consumer until the supervisor has restarted it
+    let grace = (sup.health_deadline_s + 15.0 + sup.backoff_s * 8.0).min(3600.0);
+    let config = scn_path.display().to_string();
+    let spawn = |p: &mut Proc| -> Result<(), ProcessError> {
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&p.log)
+            .map_err(|e| ProcessError::Runtime(anyhow::anyhow!("{}: {e}", p.log.display())))?;
+        let err = log
+            .try_clone()
+            .map_err(|e| ProcessError::Runtime(e.into()))?;
+        let mut cmd = Command::new(bin_dir.join(format!("smsnav-{}", p.name)));
+        cmd.args(["--config", &config, "--run-id", domain.run_id().as_str()])
+            .args(["--log-level", &args.log_level])
+            .env(RESTARTS_ENV, p.restarts.to_string())
+            .stdin(Stdio::null())
+            .stdout(log)
+            .stderr(err);
+        match p.name {
+            "truth" => {
+                cmd.args(["--consumers", "4", "--grace-s", &format!("{grace}")]);
+                if p.restarts > 0 {
+                    cmd.arg("--resume");
+                }
+            }
+            "logger" => {
+                cmd.arg("--output-dir").arg(out_root);
+            }
+            _ => {}
+        }
+        let child = cmd
+            .spawn()
+            .map_err(|e| ProcessError::Runtime(anyhow::anyhow!("starting {}: {e}", p.name)))?;
+        tracing::info!(
+            pid = child.id(),
+            restarts = p.restarts,
+            "started {}",
+            p.name
+        );
+        p.child = Some(child);
+        p.started = Instant::now();
+        p.last_health = p.started;
+        p.restart_at = None;
+        Ok(())
+    };
+    let mut crashes: Vec<(u64, &'static str, bool)> = scenario
+        .file
+        .faults
+        .iter()
+        .filter_map(|f| match f {
+            Fault::ProcessCrash { process, at_s } => {
+                Some(((at_s * 1e9).round() as u64, process_name(*process), false))
+            }
+            _ => None,
+        })
+        .collect();
+    let mut live = Live {
+        truth_t_ns: 0,
+        truth_ee: VecDeque::new(),
+        markers: [0, 0],
+        ee_error_mm: None,
+    };
+    let tty = args.progress == ProgressMode::Auto && std::io::stderr().is_terminal();
+    let wall0 = Instant::now();
+    let mut last_line = Instant::now();
+    let mut truth_done: Option<Instant> = None;
+    let duration_s = scenario.duration_ns as f64 * 1e-9;
+    loop {
+        // health: liveness per process (reports of the current pid only)
+        health.drain_wakeups()?;
+        while let Some(r) = health.try_recv()? {
+            if let Received::Valid(h) = r {
+                let h = *h.payload();
+                for p in procs.iter_mut() {
+                    if p.source as u32 == h.header.source
+                        && p.child.as_ref().is_some_and(|c| c.id() == h.pid)
+                    {
+                        p.last_health = Instant::now();
+                        if h.state == HealthState::Failed as u32 {
+                            tracing::warn!("{} reports failure", p.name);
+                        }
+                    }
+                }
+            }
+        }
+        observe(&truth_in, &est_in, &frames_in, &mut live)?;
+        // process_crash faults, at the pipeline's clock (truth's time)
+        for (at, name, done) in crashes.iter_mut() {
+            if !*done && live.truth_t_ns >= *at {
+                *done = true;
+                if let Some(p) = procs.iter_mut().find(|p| p.name == *name)
+                    && let Some(c) = p.child.as_mut()
+                {
+                    tracing::warn!(
+                        t_s = *at as f64 * 1e-9,
+                        "fault: process_crash of {name} (SIGKILL)"
+                    );
+                    let _ = c.kill();
+                }
+            }
+        }
+        let mut fatal: Option<ProcessError> = None;
+        for p in procs.iter_mut() {
+            if let Some(c) = p.child.as_mut() {
+                match c.try_wait() {
+                    Ok(Some(status)) => {
+                        p.child = None;
+                        if status.success() {
+                            p.finished = true;
+                            tracing::info!("{} finished", p.name);
+                            if p.name == "truth" {
+                                truth_done = Some(Instant::now());
+                            }
+                            continue;
+                        }
+                        let why = match status.code() {
+                            Some(2) => {
+                                fatal = Some(ProcessError::BadInput(format!(
+                                    "{} refused its input (exit 2); see {}",
+                                    p.name,
+                                    p.log.display()
+                                )));
+                                break;
+                            }
+                            Some(code) => format!("exit code {code}"),
+                            None => "killed by a signal".to_string(),
+                        };
+                        if sup.restart == RestartPolicy::Never || p.restarts >= sup.max_restarts {
+                            fatal = Some(
+                                anyhow::anyhow!(
+                                    "{} failed ({why}) and has no restarts left ({} of {}); see {}",
+                                    p.name,
+                                    p.restarts,
+                                    sup.max_restarts,
+                                    p.log.display()
+                                )
+                                .into(),
+                            );
+                            break;
+                        }
+                        let backoff = sup.backoff_s * f64::from(1u32 << p.restarts.min(10));
+                        p.restarts += 1;
+                        tracing::warn!(
+                            restart = p.restarts,
+                            backoff_s = backoff,
+                            "{} failed ({why}): restarting",
+                            p.name
+                        );
+                        // a dead node's stale resources go before its successor starts
+                        let _ = domain.clean_dead_nodes();
+                        p.restart_at = Some(Instant::now() + Duration::from_secs_f64(backoff));
+                    }
+                    Ok(None) => {
+                        if p.last_health.elapsed() > deadline {
+                            tracing::warn!(
+                                silent_s = p.last_health.elapsed().as_secs_f64(),
+                                "{} missed its health deadline: killing it",
+                                p.name
+                            );
+                            let _ = c.kill();
+                        }
+                    }
+                    Err(e) => {
+                        fatal = Some(anyhow::anyhow!("waiting for {}: {e}", p.name).into());
+                        break;
+                    }
+                }
+            } else if !p.finished
+                && p.restart_at.is_some_and(|t| Instant::now() >= t)
+                && let Err(e) = spawn(p)
+            {
+                fatal = Some(e);
+                break;
+            }
+        }
+        if let Some(e) = fatal {
+            stop(&mut procs);
+            return Err(e);
+        }
+        if procs.iter().all(|p| p.finished) {
+            break;
+        }
+        if let Some(t) = truth_done
+            && t.elapsed().as_secs_f64() > sup.drain_timeout_s
+        {
+            let waiting: Vec<&str> = procs
+                .iter()
+                .filter(|p| !p.finished)
+                .map(|p| p.name)
+                .collect();
+            stop(&mut procs);
+            return Err(anyhow::anyhow!(
+                "truth finished but {waiting:?} did not within {} s",
+                sup.drain_timeout_s
+            )
+            .into());
+        }
+        if smsnav_runtime::shutdown_requested() {
+            stop(&mut procs);
+            return Err(anyhow::anyhow!("interrupted").into());
+        }
+        let every = if tty { 0.25 } else { 5.0 };
+        if args.progress != ProgressMode::Off && last_line.elapsed().as_secs_f64() >= every {
+            last_line = Instant::now();
+            let t = live.truth_t_ns as f64 * 1e-9;
+            let rtf = t / wall0.elapsed().as_secs_f64().max(1e-9);
+            let ee = live.ee_error_mm.map_or("—".to_string(), |(e, s)| {
+                format!("{e:.1} mm (3σ {s:.1} mm)")
+            });
+            let restarts: u32 = procs.iter().map(|p| p.restarts).sum();
+            let line = format!(
+                "t {t:6.1} / {duration_s:.0} s  {rtf:5.1}× real time  markers base {} EE {}  EE error {ee}  restarts {restarts}",
+                live.markers[0], live.markers[1]
+            );
+            let mut e = std::io::stderr();
+            if tty {
+                let _ = write!(e, "\r\x1b[2K{line}");
+            } else {
+                let _ = writeln!(e, "{line}");
+            }
+            let _ = e.flush();
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    if tty {
+        eprintln!();
+    }
+    let restarts: Vec<String> = procs
+        .iter()
+        .filter(|p| p.restarts > 0)
+        .map(|p| format!("{} ×{}", p.name, p.restarts))
+        .collect();
+    tracing::info!(
+        wall_s = wall0.elapsed().as_secs_f64(),
+        "run complete; restarts: {restarts:?}"
+    );
+    Ok(())
+}
+
+/// Ends every running process: SIGTERM, then SIGKILL after 5 s; reaps them all.
+fn stop(procs: &mut [Proc]) {
+    for p in procs.iter_mut() {
+        if let Some(c) = p.child.as_mut() {
+            let _ = Command::new("kill")
+                .args(["-TERM", &c.id().to_string()])
+                .status();
+        }
+    }
+    let until = Instant::now() + Duration::from_secs(5);
+    for p in procs.iter_mut() {
+        if let Some(mut c) = p.child.take() {
+            while Instant::now() < until && matches!(c.try_wait(), Ok(None)) {
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// Drains the supervisor's look at the pipeline: truth time, markers per camera in the last
+/// frame, the EE position error of the latest estimate against the truth of its time.
+fn observe(
+    truth_in: &Consumer<TruthTopic>,
+    est_in: &Consumer<EstimateTopic>,
+    frames_in: &SliceConsumer<FeaturesTopic>,
+    live: &mut Live,
+) -> Result<(), ProcessError> {
+    truth_in.drain_wakeups()?;
+    while let Some(r) = truth_in.try_recv()? {
+        if let Received::Valid(s) = r {
+            let s = s.payload();
+            live.truth_t_ns = live.truth_t_ns.max(s.header.t_sim_ns);
+            live.truth_ee.push_back((s.header.t_sim_ns, s.ee.r_lvlh_m));
+            while live.truth_ee.len() > 4096 {
+                live.truth_ee.pop_front();
+            }
+        }
+    }
+    frames_in.drain_wakeups()?;
+    while let Some(r) = frames_in.try_recv()? {
+        if let Received::Valid(s) = r {
+            let f = s.payload();
+            live.markers = [0, 1].map(|c| f.iter().filter(|x| x.camera == c).count() as u32);
+        }
+    }
+    est_in.drain_wakeups()?;
+    while let Some(r) = est_in.try_recv()? {
+        if let Received::Valid(s) = r {
+            let e = s.payload();
+            if let Some((_, tr)) = live.truth_ee.iter().find(|(t, _)| *t == e.header.t_sim_ns) {
+                let d: f64 = (0..3)
+                    .map(|k| (tr[k] - e.ee.r_lvlh_m[k]).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                let s3: f64 = (15..18).map(|k| e.sigma3[k].powi(2)).sum::<f64>().sqrt();
+                live.ee_error_mm = Some((d * 1e3, s3 * 1e3));
+            }
+        }
+    }
+    Ok(())
+}

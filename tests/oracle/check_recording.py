@@ -1,0 +1,174 @@
+"""Reads a run's Rerun recording back with the Python SDK (rerun-sdk 0.36.3, independent of
+the Rust writer) and checks it against the estimates the estimator published.
+
+    check_recording.py --rrd run.rrd [run.1.rrd ...] [--no-footer K ...]
+                       [--estimates estimates.csv] [--grp-rad-per-unit 1.0] [--json out.json]
+
+- every segment passes `rerun rrd verify` (`--check-footers=false` only for the segments
+  named by --no-footer: a deliberately killed logger's);
+- the error and 3σ series hold exactly one row per published estimate over all segments
+  together (no estimate lost, none duplicated) and their values are the published ones:
+  3σ = `sigma3_k` of estimates.csv, position errors = truth − estimate, in mm;
+- every segment carries the default blueprint with the views the logger promises.
+Exit 1 with the reasons on failure.
+"""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from oracle_env import ensure_venv  # noqa: E402
+
+ensure_venv(__file__)
+
+import argparse  # noqa: E402
+import csv  # noqa: E402
+import json  # noqa: E402
+import os  # noqa: E402
+import shutil  # noqa: E402
+import subprocess  # noqa: E402
+from collections import defaultdict  # noqa: E402
+
+import pyarrow as pa  # noqa: E402
+import rerun as rr  # noqa: E402
+
+VIEWS = [
+    "3D scene (LVLH)",
+    "base camera",
+    "EE camera",
+    "base position error (mm)",
+    "base attitude error (deg)",
+    "EE position error (mm)",
+    "EE attitude error (deg)",
+    "NIS",
+    "visible markers",
+    "events",
+]
+
+
+def rerun_cli() -> str:
+    exe = Path(sys.prefix) / "bin" / "rerun"
+    return str(exe) if exe.exists() else (shutil.which("rerun") or "rerun")
+
+
+def verify(path: str, footer: bool) -> str | None:
+    cmd = [rerun_cli(), "rrd", "verify", path]
+    if not footer:
+        cmd.insert(3, "--check-footers=false")
+    env = dict(os.environ, RERUN_ANALYTICS="false")
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    if r.returncode != 0:
+        return f"rerun rrd verify {path}: exit {r.returncode}: {r.stderr.strip()[-800:]}"
+    return None
+
+
+def ns_column(batch: pa.RecordBatch, name: str) -> list[int]:
+    col = batch.column(batch.schema.get_field_index(name))
+    return col.cast(pa.int64()).to_pylist()
+
+
+def series(paths: list[str], prefix: str) -> dict[str, list[tuple[int, list[float]]]]:
+    """entity -> [(sim_time ns, values)] over every segment, for entities under prefix."""
+    out: dict[str, list[tuple[int, list[float]]]] = defaultdict(list)
+    for p in paths:
+        for ch in rr.experimental.RrdReader(p).stream():
+            if not ch.entity_path.startswith(prefix) or ch.is_static:
+                continue
+            b = ch.to_record_batch()
+            if "Scalars:scalars" not in b.schema.names or "sim_time" not in b.schema.names:
+                continue
+            ts = ns_column(b, "sim_time")
+            vals = b.column(b.schema.get_field_index("Scalars:scalars")).to_pylist()
+            out[ch.entity_path].extend(zip(ts, vals))
+    return out
+
+
+def blueprint_names(path: str) -> set[str]:
+    """Display names of the views (and containers) of the file's blueprints."""
+    reader = rr.experimental.RrdReader(path)
+    names: set[str] = set()
+    for store in reader.blueprints():
+        for ch in reader.stream(store=store):
+            b = ch.to_record_batch()
+            for name in b.schema.names:
+                if name.endswith(":display_name"):
+                    for v in b.column(b.schema.get_field_index(name)).to_pylist():
+                        names.update(x for x in (v if isinstance(v, list) else [v]) if isinstance(x, str))
+    return names
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--rrd", nargs="+", required=True)
+    ap.add_argument("--no-footer", nargs="*", type=int, default=[], help="segment indices written by a killed logger")
+    ap.add_argument("--estimates", help="estimates.csv of the same run (smsnav estimate)")
+    ap.add_argument("--json", help="write what was found here")
+    args = ap.parse_args()
+    problems: list[str] = []
+
+    for k, p in enumerate(args.rrd):
+        msg = verify(p, footer=k not in args.no_footer)
+        if msg:
+            problems.append(msg)
+        missing = [v for v in VIEWS if v not in blueprint_names(p)]
+        if missing:
+            problems.append(f"{p}: blueprint lacks the views {missing}")
+
+    found = series(args.rrd, "/errors/")
+    nis = series(args.rrd, "/nis")
+    rows = found.get("/errors/base/position", [])
+    times = [t for t, _ in rows]
+    dup = sorted({t for t in times if times.count(t) > 1}) if len(times) < 5000 else []
+    if len(times) != len(set(times)):
+        problems.append(f"duplicated estimate rows: {len(times) - len(set(times))} (e.g. at {dup[:5]} ns)")
+    report = {
+        "segments": len(args.rrd),
+        "rows": len(rows),
+        "distinct_times": len(set(times)),
+        "entities": len(found),
+        "nis_rows": sum(len(v) for v in nis.values()),
+    }
+    widths = {e: len(v[0][1]) for e, v in found.items() if v}
+    for e, w in widths.items():
+        if w != 9:
+            problems.append(f"{e}: {w} values per row, expected [x, y, z, +3σ x, y, z, −3σ x, y, z]")
+    if args.estimates:
+        with open(args.estimates) as f:
+            ref = list(csv.DictReader(f))
+        ref_t = [round(float(r["t_s"]) * 1e9) for r in ref]
+        report["published"] = len(ref)
+        got = {t: v for t, v in rows}
+        missing = [t for t in ref_t if t not in got]
+        extra = sorted(set(got) - set(ref_t))
+        if missing:
+            problems.append(f"{len(missing)} published estimates missing from the recording (first at {missing[:3]} ns)")
+        if extra:
+            problems.append(f"{len(extra)} rows that no estimate was published for (first at {extra[:3]} ns)")
+        worst = 0.0
+        comps = [("base", 0, 3, "rx"), ("base", 1, 4, "ry"), ("base", 2, 5, "rz"),
+                 ("ee", 0, 15, "rx"), ("ee", 1, 16, "ry"), ("ee", 2, 17, "rz")]
+        for body, axis, k, col in comps:
+            got_b = {t: v for t, v in found.get(f"/errors/{body}/position", [])}
+            for r, t in zip(ref, ref_t):
+                if t not in got_b:
+                    continue
+                v = got_b[t]
+                err, plus, minus = v[axis], v[3 + axis], v[6 + axis]
+                want_err = (float(r[f"{body}_true_{col}"]) - float(r[f"{body}_est_{col}"])) * 1e3
+                want_s3 = float(r[f"sigma3_{k}"]) * 1e3
+                d = max(abs(err - want_err), abs(plus - want_s3), abs(minus + want_s3))
+                scale = max(1.0, abs(want_err), abs(want_s3))
+                worst = max(worst, d / scale)
+        report["worst_relative_difference"] = worst
+        if worst > 1e-9:
+            problems.append(f"recorded errors/3σ differ from the published estimates by {worst:.3e} (relative)")
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=2))
+    print(json.dumps(report))
+    for p in problems:
+        print(f"FAIL: {p}", file=sys.stderr)
+    return 1 if problems else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,218 @@
+//! The supervisor: one command runs the pipeline; crashes are survived with nothing lost; bad
+//! input starts nothing and leaves nothing.
+
+mod common;
+
+use common::{TestRun, bin, scenario_with};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+const LIMIT: Duration = Duration::from_secs(300);
+
+/// Runs the supervisor on `cfg` for `run` (its run id, output under the artefacts), bounded.
+fn supervise(run: &TestRun, cfg: &Path, extra: &[&str]) -> (Output, PathBuf) {
+    let out_root = run.artefacts.join("runs");
+    let mut child = Command::new(bin("smsnav-supervisor"))
+        .arg(cfg)
+        .args([
+            "--run-id",
+            &run.run_id,
+            "--progress",
+            "plain",
+            "--output-dir",
+        ])
+        .arg(&out_root)
+        .args(extra)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("supervisor");
+    let deadline = Instant::now() + LIMIT;
+    while child.try_wait().expect("try_wait").is_none() {
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let out = child.wait_with_output().unwrap();
+            panic!(
+                "supervisor did not finish within {LIMIT:?}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let out = child.wait_with_output().unwrap();
+    std::fs::write(run.artefacts.join("supervisor.out"), &out.stdout).unwrap();
+    std::fs::write(run.artefacts.join("supervisor.err"), &out.stderr).unwrap();
+    (out, out_root.join(&run.run_id))
+}
+
+fn in_process(cfg: &Path, out: &Path) -> serde_json::Value {
+    let status = Command::new(bin("smsnav"))
+        .arg("estimate")
+        .arg(cfg)
+        .args(["--no-bound", "--out"])
+        .arg(out)
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success(), "smsnav estimate failed");
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+fn check_recording(dir: &Path, estimates: &Path) -> serde_json::Value {
+    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let mut segments: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "rrd"))
+        .collect();
+    segments.sort_by_key(|p| {
+        let name = p.file_name().unwrap().to_string_lossy().to_string();
+        name.split('.')
+            .nth(1)
+            .and_then(|k| k.parse::<u32>().ok())
+            .unwrap_or(0)
+    });
+    // every segment but the last was written by a killed logger (no footer)
+    let killed: Vec<String> = (0..segments.len().saturating_sub(1))
+        .map(|k| k.to_string())
+        .collect();
+    let mut cmd = Command::new("python3");
+    cmd.arg(repo.join("tests/oracle/check_recording.py"))
+        .arg("--rrd")
+        .args(&segments)
+        .arg("--estimates")
+        .arg(estimates);
+    if !killed.is_empty() {
+        cmd.arg("--no-footer").args(&killed);
+    }
+    let out = cmd.output().expect("python3");
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "check_recording failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_str(stdout.lines().last().unwrap_or_default()).expect("report JSON")
+}
+
+fn figures(v: &serde_json::Value) -> Vec<(String, Option<f64>)> {
+    let mut out = Vec::new();
+    for body in ["base", "ee", "kinematic_ee"] {
+        for k in ["rms_position_mm", "rms_attitude_deg"] {
+            out.push((format!("{body}.{k}"), v[body][k].as_f64()));
+        }
+    }
+    for k in ["mean_nis", "inside_3sigma_min", "estimates", "updates"] {
+        out.push((k.to_string(), v[k].as_f64()));
+    }
+    out
+}
+
+/// Setup: a scenario with a value out of range, and one whose URDF is missing. Expected: the
+/// supervisor exits 2 naming the field (the file), starts no process, and leaves nothing in
+/// shared memory. Invariant: bad input never starts a run.
+#[test]
+fn a_bad_scenario_exits_2_starts_nothing_and_leaves_nothing() {
+    let run = TestRun::new("sup-bad");
+    let scn = scenario_with("sup-bad", 10.0, "");
+    let text = std::fs::read_to_string(&scn)
+        .unwrap()
+        .replace("pixel_sigma_px = 1.0", "pixel_sigma_px = -1.0");
+    std::fs::write(&scn, text).unwrap();
+    let (out, dir) = supervise(&run, &scn, &[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("pixel_sigma_px = -1.0"), "{err}");
+    assert!(!dir.join("logs").exists(), "processes were started");
+    let scn2 = scenario_with("sup-bad-urdf", 10.0, "");
+    std::fs::remove_file(scn2.parent().unwrap().join("robots/chaser.urdf")).unwrap();
+    let (out, _) = supervise(&run, &scn2, &[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("chaser.urdf"), "{err}");
+    run.assert_clean();
+}
+
+/// Setup: a 30 s scenario through the supervisor, as fast as possible. Expected: the run
+/// completes (exit 0) and says where the recording is; the recording holds exactly one row per
+/// estimate of the in-process run with identical values, and its summary equals the
+/// in-process summary. Invariant: multi-process = in-process (DESIGN invariant 3); nothing of
+/// the run is left in shared memory.
+#[test]
+fn a_supervised_run_completes_and_equals_the_in_process_run() {
+    let run = TestRun::new("sup-nominal");
+    let scn = scenario_with("sup-nominal", 30.0, "");
+    let (out, dir) = supervise(&run, &scn, &[]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("run.rrd") && stdout.contains("rerun "),
+        "{stdout}"
+    );
+    let reference = run.artefacts.join("in-process");
+    let inproc = in_process(&scn, &reference);
+    let report = check_recording(&dir, &reference.join("estimates.csv"));
+    assert_eq!(
+        report["rows"].as_u64(),
+        inproc["estimates"].as_u64(),
+        "{report}"
+    );
+    let logged: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(figures(&logged), figures(&inproc));
+    run.assert_clean();
+}
+
+/// Setup: a 45 s scenario whose faults SIGKILL, in turn, the estimator (8 s), the logger
+/// (15 s), the camera (21 s), the encoders (27 s) and truth (33 s). Expected recovery: the
+/// supervisor restarts each (truth with `--resume`, the estimator from its checkpoint, the
+/// logger into a new segment) and the run completes. Invariant: nothing is lost or
+/// duplicated: the segments hold every estimate of the uninterrupted in-process run exactly
+/// once with identical values, and the summary's figures are the in-process ones.
+#[test]
+fn every_process_killed_mid_run_is_restarted_and_nothing_is_lost() {
+    let run = TestRun::new("sup-kill");
+    let faults = [
+        ("estimator", 8.0),
+        ("logger", 15.0),
+        ("camera", 21.0),
+        ("encoders", 27.0),
+        ("truth", 33.0),
+    ]
+    .iter()
+    .map(|(p, t)| {
+        format!("\n[[faults]]\nkind = \"process_crash\"\nprocess = \"{p}\"\nat_s = {t:.1}\n")
+    })
+    .collect::<String>();
+    let scn = scenario_with("sup-kill", 45.0, &faults);
+    // paced, so the crashes land mid-run on any machine, each after the previous restart
+    // (two crashes within one commit interval of the logger can lose what only the dead
+    // logger had seen of a dead producer: ARCHITECTURE.md, "The supervisor")
+    let (out, dir) = supervise(&run, &scn, &["--real-time-factor", "4"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    for p in ["estimator", "logger", "camera", "encoders", "truth"] {
+        assert!(
+            err.contains(&format!("process_crash of {p}")),
+            "no crash of {p}: {err}"
+        );
+    }
+    assert!(dir.join("run.1.rrd").exists(), "the logger did not restart");
+    let reference = run.artefacts.join("in-process");
+    let inproc = in_process(&scn, &reference);
+    let report = check_recording(&dir, &reference.join("estimates.csv"));
+    assert_eq!(
+        report["rows"].as_u64(),
+        inproc["estimates"].as_u64(),
+        "{report}"
+    );
+    let logged: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(figures(&logged), figures(&inproc));
+    run.assert_clean();
+}
