@@ -216,3 +216,64 @@ fn every_process_killed_mid_run_is_restarted_and_nothing_is_lost() {
     assert_eq!(figures(&logged), figures(&inproc));
     run.assert_clean();
 }
+
+/// Setup: a 30 s scenario at 5× real time with a 2 s health deadline. Fault: the estimator is
+/// frozen (SIGSTOP) a second into the run and never continued. Expected recovery: nothing
+/// deadlocks: truth waits (the estimator is within its grace), the supervisor declares the
+/// silent estimator hung after its deadline, kills and restarts it, it resumes from its
+/// checkpoint, and the run completes. Invariant: every estimate of the uninterrupted
+/// in-process run is in the recording once, with identical values.
+#[test]
+fn a_frozen_process_is_killed_after_its_deadline_and_restarted() {
+    let run = TestRun::new("sup-stop");
+    let scn = scenario_with("sup-stop", 30.0, "");
+    let text = std::fs::read_to_string(&scn).unwrap();
+    assert!(
+        text.contains("health_deadline_s = 10.0"),
+        "default.toml changed"
+    );
+    std::fs::write(
+        &scn,
+        text.replace("health_deadline_s = 10.0", "health_deadline_s = 2.0"),
+    )
+    .unwrap();
+    let handle = {
+        let id = run.run_id.clone();
+        std::thread::spawn(move || {
+            // freeze the estimator of this run once it runs (bounded wait)
+            let deadline = Instant::now() + Duration::from_secs(60);
+            while Instant::now() < deadline {
+                let out = Command::new("pgrep")
+                    .args(["-f", &format!("smsnav-estimator --config .*--run-id {id}")])
+                    .output()
+                    .unwrap();
+                let pids = String::from_utf8_lossy(&out.stdout).to_string();
+                if let Some(pid) = pids.split_whitespace().next() {
+                    std::thread::sleep(Duration::from_secs(1));
+                    let _ = Command::new("kill").args(["-STOP", pid]).status();
+                    return Some(pid.to_string());
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            None
+        })
+    };
+    let (out, dir) = supervise(&run, &scn, &["--real-time-factor", "5"]);
+    let stopped = handle.join().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(stopped.is_some(), "the estimator never ran");
+    assert!(out.status.success(), "{err}");
+    assert!(
+        err.contains("estimator missed its health deadline"),
+        "{err}"
+    );
+    let reference = run.artefacts.join("in-process");
+    let inproc = in_process(&scn, &reference);
+    let report = check_recording(&dir, &reference.join("estimates.csv"));
+    assert_eq!(
+        report["rows"].as_u64(),
+        inproc["estimates"].as_u64(),
+        "{report}"
+    );
+    run.assert_clean();
+}
