@@ -4,9 +4,10 @@
 
 mod common;
 
-use common::{Proc, TestRun, bin, json_u64, scenario_with};
-use std::path::{Path, PathBuf};
-use std::process::Command;
+use common::{
+    Proc, TestRun, bin, check_recording, in_process_estimate as in_process, json_u64,
+    scenario_with, summary_figures as figures,
+};
 use std::time::{Duration, Instant};
 
 const LIMIT: Duration = Duration::from_secs(240);
@@ -32,58 +33,6 @@ fn pipeline(run: &TestRun, cfg: &str, consumers: usize, rtf: &str) -> Vec<Proc> 
             ],
         ),
     ]
-}
-
-/// `smsnav estimate` on the same scenario: the estimates the estimator publishes (the
-/// pipeline equals the in-process run bit for bit) and the in-process summary.
-fn in_process(cfg: &str, out: &Path) -> serde_json::Value {
-    let status = Command::new(bin("smsnav"))
-        .args(["estimate", cfg, "--no-bound", "--out"])
-        .arg(out)
-        .stdout(std::process::Stdio::null())
-        .status()
-        .unwrap();
-    assert!(status.success(), "smsnav estimate failed");
-    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
-}
-
-fn check_recording(
-    segments: &[PathBuf],
-    no_footer: &[usize],
-    estimates: &Path,
-) -> serde_json::Value {
-    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let mut cmd = Command::new("python3");
-    cmd.arg(repo.join("tests/oracle/check_recording.py"))
-        .arg("--rrd")
-        .args(segments)
-        .arg("--estimates")
-        .arg(estimates);
-    if !no_footer.is_empty() {
-        cmd.arg("--no-footer")
-            .args(no_footer.iter().map(|k| k.to_string()));
-    }
-    let out = cmd.output().expect("python3");
-    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
-    assert!(
-        out.status.success(),
-        "check_recording failed:\n{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_str(stdout.lines().last().unwrap_or_default()).expect("report JSON")
-}
-
-fn figures(v: &serde_json::Value) -> Vec<(String, Option<f64>)> {
-    let mut out = Vec::new();
-    for body in ["base", "ee", "kinematic_ee"] {
-        for k in ["rms_position_mm", "rms_attitude_deg"] {
-            out.push((format!("{body}.{k}"), v[body][k].as_f64()));
-        }
-    }
-    for k in ["mean_nis", "inside_3sigma_min", "estimates", "updates"] {
-        out.push((k.to_string(), v[k].as_f64()));
-    }
-    out
 }
 
 /// Setup: a 40 s run of the whole pipeline with the logger. Expected: the logger finishes
@@ -113,7 +62,7 @@ fn the_logger_records_every_estimate_once_with_the_published_values() {
     let dir = runs.join(&run.run_id);
     assert_eq!(json_u64(&line, "segments"), Some(1), "{line}");
     let reference = run.artefacts.join("in-process");
-    let inproc = in_process(cfg, &reference);
+    let inproc = in_process(&scn, &reference);
     let report = check_recording(
         &[dir.join("run.rrd")],
         &[],
@@ -180,7 +129,7 @@ fn a_killed_logger_continues_the_recording_without_loss_or_duplicates() {
     eprintln!("restarted logger: {line}");
     assert_eq!(json_u64(&line, "segments"), Some(2), "{line}");
     let reference = run.artefacts.join("in-process");
-    let inproc = in_process(cfg, &reference);
+    let inproc = in_process(&scn, &reference);
     let report = check_recording(
         &[dir.join("run.rrd"), dir.join("run.1.rrd")],
         &[0],

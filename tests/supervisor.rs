@@ -3,7 +3,10 @@
 
 mod common;
 
-use common::{TestRun, bin, scenario_with};
+use common::{
+    TestRun, bin, check_recording, in_process_estimate as in_process, scenario_with, segments_of,
+    summary_figures as figures,
+};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
@@ -46,67 +49,12 @@ fn supervise(run: &TestRun, cfg: &Path, extra: &[&str]) -> (Output, PathBuf) {
     (out, out_root.join(&run.run_id))
 }
 
-fn in_process(cfg: &Path, out: &Path) -> serde_json::Value {
-    let status = Command::new(bin("smsnav"))
-        .arg("estimate")
-        .arg(cfg)
-        .args(["--no-bound", "--out"])
-        .arg(out)
-        .stdout(std::process::Stdio::null())
-        .status()
-        .unwrap();
-    assert!(status.success(), "smsnav estimate failed");
-    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
-}
-
-fn check_recording(dir: &Path, estimates: &Path) -> serde_json::Value {
-    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let mut segments: Vec<PathBuf> = std::fs::read_dir(dir)
-        .unwrap()
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "rrd"))
-        .collect();
-    segments.sort_by_key(|p| {
-        let name = p.file_name().unwrap().to_string_lossy().to_string();
-        name.split('.')
-            .nth(1)
-            .and_then(|k| k.parse::<u32>().ok())
-            .unwrap_or(0)
-    });
-    // every segment but the last was written by a killed logger (no footer)
-    let killed: Vec<String> = (0..segments.len().saturating_sub(1))
-        .map(|k| k.to_string())
-        .collect();
-    let mut cmd = Command::new("python3");
-    cmd.arg(repo.join("tests/oracle/check_recording.py"))
-        .arg("--rrd")
-        .args(&segments)
-        .arg("--estimates")
-        .arg(estimates);
-    if !killed.is_empty() {
-        cmd.arg("--no-footer").args(&killed);
-    }
-    let out = cmd.output().expect("python3");
-    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
-    assert!(
-        out.status.success(),
-        "check_recording failed:\n{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_str(stdout.lines().last().unwrap_or_default()).expect("report JSON")
-}
-
-fn figures(v: &serde_json::Value) -> Vec<(String, Option<f64>)> {
-    let mut out = Vec::new();
-    for body in ["base", "ee", "kinematic_ee"] {
-        for k in ["rms_position_mm", "rms_attitude_deg"] {
-            out.push((format!("{body}.{k}"), v[body][k].as_f64()));
-        }
-    }
-    for k in ["mean_nis", "inside_3sigma_min", "estimates", "updates"] {
-        out.push((k.to_string(), v[k].as_f64()));
-    }
-    out
+/// The run's recording checked against the published estimates (every segment but the last
+/// was written by a killed logger, without a footer).
+fn recorded(dir: &Path, estimates: &Path) -> serde_json::Value {
+    let segments = segments_of(dir);
+    let killed: Vec<usize> = (0..segments.len().saturating_sub(1)).collect();
+    check_recording(&segments, &killed, estimates)
 }
 
 /// Setup: a scenario with a value out of range, and one whose URDF is missing. Expected: the
@@ -156,7 +104,7 @@ fn a_supervised_run_completes_and_equals_the_in_process_run() {
     );
     let reference = run.artefacts.join("in-process");
     let inproc = in_process(&scn, &reference);
-    let report = check_recording(&dir, &reference.join("estimates.csv"));
+    let report = recorded(&dir, &reference.join("estimates.csv"));
     assert_eq!(
         report["rows"].as_u64(),
         inproc["estimates"].as_u64(),
@@ -205,7 +153,7 @@ fn every_process_killed_mid_run_is_restarted_and_nothing_is_lost() {
     assert!(dir.join("run.1.rrd").exists(), "the logger did not restart");
     let reference = run.artefacts.join("in-process");
     let inproc = in_process(&scn, &reference);
-    let report = check_recording(&dir, &reference.join("estimates.csv"));
+    let report = recorded(&dir, &reference.join("estimates.csv"));
     assert_eq!(
         report["rows"].as_u64(),
         inproc["estimates"].as_u64(),
@@ -269,7 +217,7 @@ fn a_frozen_process_is_killed_after_its_deadline_and_restarted() {
     );
     let reference = run.artefacts.join("in-process");
     let inproc = in_process(&scn, &reference);
-    let report = check_recording(&dir, &reference.join("estimates.csv"));
+    let report = recorded(&dir, &reference.join("estimates.csv"));
     assert_eq!(
         report["rows"].as_u64(),
         inproc["estimates"].as_u64(),

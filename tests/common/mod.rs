@@ -227,3 +227,77 @@ pub fn scenario_with(tag: &str, duration_s: f64, extra: &str) -> PathBuf {
     .unwrap();
     path
 }
+
+/// `smsnav estimate` on `cfg` into `out` (no bound): the estimates the pipeline must publish
+/// (it equals the in-process run bit for bit) and the in-process `summary.json`.
+pub fn in_process_estimate(cfg: &Path, out: &Path) -> serde_json::Value {
+    let status = Command::new(bin("smsnav"))
+        .arg("estimate")
+        .arg(cfg)
+        .args(["--no-bound", "--out"])
+        .arg(out)
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success(), "smsnav estimate failed");
+    serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+}
+
+/// A run directory's recording segments in order (`run.rrd`, `run.1.rrd`, …).
+pub fn segments_of(dir: &Path) -> Vec<PathBuf> {
+    let mut segments: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "rrd"))
+        .collect();
+    segments.sort_by_key(|p| {
+        let name = p.file_name().unwrap().to_string_lossy().to_string();
+        name.split('.')
+            .nth(1)
+            .and_then(|k| k.parse::<u32>().ok())
+            .unwrap_or(0)
+    });
+    segments
+}
+
+/// `tests/oracle/check_recording.py` (the Python rerun-sdk) on `segments` against the
+/// published `estimates` (`no_footer`: segments of killed loggers); its JSON report.
+pub fn check_recording(
+    segments: &[PathBuf],
+    no_footer: &[usize],
+    estimates: &Path,
+) -> serde_json::Value {
+    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let mut cmd = Command::new("python3");
+    cmd.arg(repo.join("tests/oracle/check_recording.py"))
+        .arg("--rrd")
+        .args(segments)
+        .arg("--estimates")
+        .arg(estimates);
+    if !no_footer.is_empty() {
+        cmd.arg("--no-footer")
+            .args(no_footer.iter().map(|k| k.to_string()));
+    }
+    let out = cmd.output().expect("python3");
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "check_recording failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_str(stdout.lines().last().unwrap_or_default()).expect("report JSON")
+}
+
+/// The figures of a `summary.json` that a recorded run and the in-process run must share.
+pub fn summary_figures(v: &serde_json::Value) -> Vec<(String, Option<f64>)> {
+    let mut out = Vec::new();
+    for body in ["base", "ee", "kinematic_ee"] {
+        for k in ["rms_position_mm", "rms_attitude_deg"] {
+            out.push((format!("{body}.{k}"), v[body][k].as_f64()));
+        }
+    }
+    for k in ["mean_nis", "inside_3sigma_min", "estimates", "updates"] {
+        out.push((k.to_string(), v[k].as_f64()));
+    }
+    out
+}
