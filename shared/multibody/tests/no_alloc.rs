@@ -1,5 +1,6 @@
 //! The hot paths allocate nothing: forward and inverse dynamics, kinematics, Jacobians.
-//! A counting global allocator sees every allocation of this test binary.
+//! A counting global allocator sees every allocation of the test's own thread (the harness's
+//! other threads may allocate meanwhile, e.g. on a loaded machine: they are not counted).
 
 use nalgebra::{DMatrix, Isometry3, Matrix6xX, Vector3, Vector6};
 use smsnav_multibody::{BaseKind, Force, Model, State, Workspace};
@@ -9,9 +10,16 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 struct Counting;
 static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Whether this thread's allocations are counted (const-initialized: no allocation).
+    static COUNTED: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        if COUNTED.try_with(|c| c.get()).unwrap_or(false) {
+            ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
+        }
         unsafe { System.alloc(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
@@ -43,6 +51,7 @@ fn dynamics_calls_do_not_allocate() {
     let mut h = DMatrix::zeros(13, 13);
     let mut j = Matrix6xX::zeros(13);
     let p = Vector3::new(0.0, 0.0, 0.1);
+    COUNTED.with(|c| c.set(true));
     let before = ALLOCATIONS.load(Ordering::SeqCst);
     for _ in 0..10 {
         ws.aba(&m, &st, &tau, &fext, &mut a0, &mut qdd).unwrap();
