@@ -4,10 +4,7 @@
 
 mod common;
 
-use common::{
-    Proc, TestRun, bin, check_recording, in_process_estimate as in_process, json_u64,
-    scenario_with, summary_figures as figures,
-};
+use common::{Proc, TestRun, assert_recording_matches_in_process, bin, json_u64, scenario_with};
 use std::time::{Duration, Instant};
 
 const LIMIT: Duration = Duration::from_secs(240);
@@ -61,24 +58,13 @@ fn the_logger_records_every_estimate_once_with_the_published_values() {
     eprintln!("logger: {line}");
     let dir = runs.join(&run.run_id);
     assert_eq!(json_u64(&line, "segments"), Some(1), "{line}");
-    let reference = run.artefacts.join("in-process");
-    let inproc = in_process(&scn, &reference);
-    let report = check_recording(
+    assert_recording_matches_in_process(
+        &run,
+        &scn,
+        &dir,
         &[dir.join("run.rrd")],
         &[],
-        &reference.join("estimates.csv"),
-    );
-    assert_eq!(
-        report["rows"].as_u64(),
-        inproc["estimates"].as_u64(),
-        "{report}"
-    );
-    let logged: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(
-        figures(&logged),
-        figures(&inproc),
-        "logger vs in-process summary"
+        "logger vs in-process summary",
     );
     let table = std::fs::read_to_string(dir.join("summary.txt")).unwrap();
     assert!(
@@ -128,24 +114,13 @@ fn a_killed_logger_continues_the_recording_without_loss_or_duplicates() {
     let line = restarted.stdout();
     eprintln!("restarted logger: {line}");
     assert_eq!(json_u64(&line, "segments"), Some(2), "{line}");
-    let reference = run.artefacts.join("in-process");
-    let inproc = in_process(&scn, &reference);
-    let report = check_recording(
+    let logged = assert_recording_matches_in_process(
+        &run,
+        &scn,
+        &dir,
         &[dir.join("run.rrd"), dir.join("run.1.rrd")],
         &[0],
-        &reference.join("estimates.csv"),
-    );
-    assert_eq!(
-        report["rows"].as_u64(),
-        inproc["estimates"].as_u64(),
-        "{report}"
-    );
-    let logged: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(
-        figures(&logged),
-        figures(&inproc),
-        "summary across the restart"
+        "summary across the restart",
     );
     let events = logged["events"].as_array().unwrap();
     assert!(

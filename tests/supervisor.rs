@@ -4,8 +4,8 @@
 mod common;
 
 use common::{
-    TestRun, bin, check_recording, in_process_estimate as in_process, scenario_with, segments_of,
-    summary_figures as figures,
+    TestRun, assert_recording_matches_in_process, bin, check_recording,
+    in_process_estimate as in_process, scenario_with, segments_of,
 };
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -49,12 +49,12 @@ fn supervise(run: &TestRun, cfg: &Path, extra: &[&str]) -> (Output, PathBuf) {
     (out, out_root.join(&run.run_id))
 }
 
-/// The run's recording checked against the published estimates (every segment but the last
-/// was written by a killed logger, without a footer).
-fn recorded(dir: &Path, estimates: &Path) -> serde_json::Value {
+/// The run's segments, and which of them were written by a killed logger (every one but
+/// the last: no footer).
+fn segments_and_killed(dir: &Path) -> (Vec<PathBuf>, Vec<usize>) {
     let segments = segments_of(dir);
-    let killed: Vec<usize> = (0..segments.len().saturating_sub(1)).collect();
-    check_recording(&segments, &killed, estimates)
+    let killed = (0..segments.len().saturating_sub(1)).collect();
+    (segments, killed)
 }
 
 /// Setup: a scenario with a value out of range, and one whose URDF is missing. Expected: the
@@ -102,17 +102,8 @@ fn a_supervised_run_completes_and_equals_the_in_process_run() {
         stdout.contains("run.rrd") && stdout.contains("rerun "),
         "{stdout}"
     );
-    let reference = run.artefacts.join("in-process");
-    let inproc = in_process(&scn, &reference);
-    let report = recorded(&dir, &reference.join("estimates.csv"));
-    assert_eq!(
-        report["rows"].as_u64(),
-        inproc["estimates"].as_u64(),
-        "{report}"
-    );
-    let logged: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(figures(&logged), figures(&inproc));
+    let (segments, killed) = segments_and_killed(&dir);
+    assert_recording_matches_in_process(&run, &scn, &dir, &segments, &killed, "in-process summary");
     run.assert_clean();
 }
 
@@ -151,17 +142,8 @@ fn every_process_killed_mid_run_is_restarted_and_nothing_is_lost() {
         );
     }
     assert!(dir.join("run.1.rrd").exists(), "the logger did not restart");
-    let reference = run.artefacts.join("in-process");
-    let inproc = in_process(&scn, &reference);
-    let report = recorded(&dir, &reference.join("estimates.csv"));
-    assert_eq!(
-        report["rows"].as_u64(),
-        inproc["estimates"].as_u64(),
-        "{report}"
-    );
-    let logged: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
-    assert_eq!(figures(&logged), figures(&inproc));
+    let (segments, killed) = segments_and_killed(&dir);
+    assert_recording_matches_in_process(&run, &scn, &dir, &segments, &killed, "in-process summary");
     run.assert_clean();
 }
 
@@ -217,7 +199,8 @@ fn a_frozen_process_is_killed_after_its_deadline_and_restarted() {
     );
     let reference = run.artefacts.join("in-process");
     let inproc = in_process(&scn, &reference);
-    let report = recorded(&dir, &reference.join("estimates.csv"));
+    let (segments, killed) = segments_and_killed(&dir);
+    let report = check_recording(&segments, &killed, &reference.join("estimates.csv"));
     assert_eq!(
         report["rows"].as_u64(),
         inproc["estimates"].as_u64(),

@@ -301,3 +301,29 @@ pub fn summary_figures(v: &serde_json::Value) -> Vec<(String, Option<f64>)> {
     }
     out
 }
+
+/// The checks every recorded run shares: `smsnav estimate` of `scn` into the run's artefacts,
+/// the recording `segments` (`no_footer`: killed loggers') against its estimates (one row per
+/// estimate, same values), and the logger's summary against the in-process one
+/// (`what`: the assertion's label). Returns the logger's summary.
+pub fn assert_recording_matches_in_process(
+    run: &TestRun,
+    scn: &Path,
+    dir: &Path,
+    segments: &[PathBuf],
+    no_footer: &[usize],
+    what: &str,
+) -> serde_json::Value {
+    let reference = run.artefacts.join("in-process");
+    let inproc = in_process_estimate(scn, &reference);
+    let report = check_recording(segments, no_footer, &reference.join("estimates.csv"));
+    assert_eq!(
+        report["rows"].as_u64(),
+        inproc["estimates"].as_u64(),
+        "{report}"
+    );
+    let logged: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary_figures(&logged), summary_figures(&inproc), "{what}");
+    logged
+}
