@@ -208,3 +208,261 @@ fn a_frozen_process_is_killed_after_its_deadline_and_restarted() {
     );
     run.assert_clean();
 }
+
+/// Freezes (SIGSTOP) the first process of `role` in run `id` once it runs plus `after`, and
+/// continues it (SIGCONT) `for_` later when given; returns its pid (bounded wait: 60 s).
+fn freeze(id: &str, role: &str, after: Duration, for_: Option<Duration>) -> Option<String> {
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while Instant::now() < deadline {
+        let out = Command::new("pgrep")
+            .args(["-f", &format!("smsnav-{role} --config .*--run-id {id}")])
+            .output()
+            .unwrap();
+        let pids = String::from_utf8_lossy(&out.stdout).to_string();
+        if let Some(pid) = pids.split_whitespace().next() {
+            std::thread::sleep(after);
+            let _ = Command::new("kill").args(["-STOP", pid]).status();
+            if let Some(d) = for_ {
+                std::thread::sleep(d);
+                let _ = Command::new("kill").args(["-CONT", pid]).status();
+            }
+            return Some(pid.to_string());
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    None
+}
+
+/// Setup: a 30 s scenario at 5× real time (health deadline 10 s). Fault: the estimator is
+/// frozen (SIGSTOP) a second into the run and continued (SIGCONT) 3 s later, within its
+/// deadline. Expected recovery: nothing deadlocks: truth waits for it inside its flow window
+/// and grace, the estimator catches up from the history, and the supervisor does not
+/// declare it hung or restart it. Invariant: one logger segment, every estimate of the
+/// in-process run in it once with identical values, the summary equal to in-process.
+#[test]
+fn a_process_stopped_and_continued_within_its_deadline_is_caught_up_not_restarted() {
+    let run = TestRun::new("sup-cont");
+    let scn = scenario_with("sup-cont", 30.0, "");
+    let handle = {
+        let id = run.run_id.clone();
+        std::thread::spawn(move || {
+            freeze(
+                &id,
+                "estimator",
+                Duration::from_secs(1),
+                Some(Duration::from_secs(3)),
+            )
+        })
+    };
+    let (out, dir) = supervise(&run, &scn, &["--real-time-factor", "5"]);
+    let stopped = handle.join().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(stopped.is_some(), "the estimator never ran");
+    assert!(out.status.success(), "{err}");
+    assert!(!err.contains("missed its health deadline"), "{err}");
+    assert!(!err.contains("estimator failed"), "{err}");
+    let segments = segments_of(&dir);
+    assert_eq!(segments.len(), 1, "the logger restarted: {segments:?}");
+    assert_recording_matches_in_process(&run, &scn, &dir, &segments, &[], "in-process summary");
+    run.assert_clean();
+}
+
+/// The in-process estimates.csv of a test as rows of named columns.
+fn estimates_csv(path: &Path) -> Vec<std::collections::HashMap<String, f64>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let names: Vec<String> = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    lines
+        .map(|l| {
+            names
+                .iter()
+                .cloned()
+                .zip(l.split(',').map(|v| v.parse::<f64>().unwrap()))
+                .collect()
+        })
+        .collect()
+}
+
+/// Position error of `body` in row `r` per axis, and its 3σ (error-state block at `at`), m.
+fn position_error(
+    r: &std::collections::HashMap<String, f64>,
+    body: &str,
+    at: usize,
+) -> [(f64, f64); 3] {
+    ["x", "y", "z"].map(|c| {
+        let e = r[&format!("{body}_est_r{c}")] - r[&format!("{body}_true_r{c}")];
+        let k = at + "xyz".find(c).unwrap();
+        (e, r[&format!("sigma3_{k}")])
+    })
+}
+
+fn sigma3_norm(r: &std::collections::HashMap<String, f64>, at: usize) -> f64 {
+    (0..3)
+        .map(|i| r[&format!("sigma3_{}", at + i)].powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+const BASE_POSITION: usize = 3;
+const EE_POSITION: usize = 15;
+const DEGRADED: u32 = 1 << 4;
+const INCONSISTENT: u32 = 1 << 3;
+
+/// Setup: a 180 s scenario through the supervisor, as fast as possible. Fault: the base
+/// camera sees nothing from 40 s to 100 s (a 60 s outage from the scenario's faults).
+/// Expected recovery: the estimator propagates the base on its model, its base position 3σ
+/// grows, every estimate from the third frame without base features to the end of the
+/// outage is flagged degraded (and the recording says so), the flag clears once the camera
+/// is back, and the base reconverges: after 120 s its position errors are inside 3σ.
+/// Invariant: the pipeline's estimates equal the in-process run's; no inconsistency alarm.
+#[test]
+fn a_60_s_camera_outage_is_flagged_propagated_and_recovered_from() {
+    let run = TestRun::new("sup-outage");
+    let scn = scenario_with(
+        "sup-outage",
+        180.0,
+        "\n[[faults]]\nkind = \"camera_outage\"\ncamera = \"base\"\nstart_s = 40.0\nend_s = 100.0\n",
+    );
+    let (out, dir) = supervise(&run, &scn, &[]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let logged = assert_recording_matches_in_process(
+        &run,
+        &scn,
+        &dir,
+        &segments_of(&dir),
+        &[],
+        "in-process summary",
+    );
+    let rows = estimates_csv(&run.artefacts.join("in-process/estimates.csv"));
+    let at = |t: f64| {
+        rows.iter()
+            .find(|r| (r["t_s"] - t).abs() < 1e-6)
+            .unwrap_or_else(|| panic!("no estimate at {t} s"))
+    };
+    let flags = |r: &std::collections::HashMap<String, f64>| r["flags"] as u32;
+    for r in rows.iter().filter(|r| (43.0..100.0).contains(&r["t_s"])) {
+        assert!(flags(r) & DEGRADED != 0, "not degraded at {} s", r["t_s"]);
+    }
+    assert_eq!(
+        flags(at(100.0)) & DEGRADED,
+        0,
+        "still degraded after the outage"
+    );
+    let (s40, s99) = (
+        sigma3_norm(at(40.0), BASE_POSITION),
+        sigma3_norm(at(99.0), BASE_POSITION),
+    );
+    assert!(s99 > 1.8 * s40, "base 3σ did not grow: {s40} m → {s99} m");
+    let after: Vec<_> = rows.iter().filter(|r| r["t_s"] >= 120.0).collect();
+    let inside = after
+        .iter()
+        .filter(|r| {
+            position_error(r, "base", BASE_POSITION)
+                .iter()
+                .all(|(e, s)| e.abs() <= *s)
+        })
+        .count();
+    assert!(
+        inside as f64 >= 0.95 * after.len() as f64,
+        "base inside 3σ after the outage: {inside} of {}",
+        after.len()
+    );
+    assert!(rows.iter().all(|r| flags(r) & INCONSISTENT == 0));
+    let events = logged["events"].to_string();
+    assert!(events.contains("degraded"), "{events}");
+    run.assert_clean();
+}
+
+/// Setup: a 60 s scenario through the supervisor, as fast as possible. Faults: 50 px outliers
+/// on 30 % of the EE camera's features (10–20 s), NaN pixels on 30 % of the base camera's
+/// (20–30 s), wrong marker ids on 30 % of the EE camera's (30–40 s), and joint 3's encoder
+/// stuck (40–45 s). Expected: the bad features are rejected (non-finite, unknown id, or gated)
+/// and counted in every window; the stuck readings are recognised, extrapolated and counted
+/// (one per reading of the 5 s); no inconsistency alarm, the base and EE positions stay inside
+/// 3σ, and the final errors stay close to the fault-free run's. Invariant: the pipeline's
+/// estimates equal the in-process run's.
+#[test]
+fn bad_markers_and_a_stuck_encoder_are_rejected_and_counted_without_divergence() {
+    let run = TestRun::new("sup-badin");
+    let faults = "\n[[faults]]\nkind = \"pixel_outliers\"\ncamera = \"ee\"\nstart_s = 10.0\nend_s = 20.0\nprobability = 0.3\nsize_px = 50.0\n\
+        \n[[faults]]\nkind = \"nan_pixels\"\ncamera = \"base\"\nstart_s = 20.0\nend_s = 30.0\nprobability = 0.3\n\
+        \n[[faults]]\nkind = \"wrong_marker_ids\"\ncamera = \"ee\"\nstart_s = 30.0\nend_s = 40.0\nprobability = 0.3\n\
+        \n[[faults]]\nkind = \"encoder_stuck\"\njoint = 3\nstart_s = 40.0\nend_s = 45.0\n";
+    let scn = scenario_with("sup-badin", 60.0, faults);
+    let (out, dir) = supervise(&run, &scn, &[]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_recording_matches_in_process(
+        &run,
+        &scn,
+        &dir,
+        &segments_of(&dir),
+        &[],
+        "in-process summary",
+    );
+    let est_log = std::fs::read_to_string(dir.join("logs/estimator.log")).unwrap();
+    let line = est_log
+        .lines()
+        .find(|l| l.contains("\"role\":\"estimator\""))
+        .expect("estimator summary line");
+    assert_eq!(common::json_u64(line, "joints_stuck"), Some(500), "{line}");
+    let rows = estimates_csv(&run.artefacts.join("in-process/estimates.csv"));
+    for (a, b) in [(10.0, 20.0), (20.0, 30.0), (30.0, 40.0)] {
+        let rejected: f64 = rows
+            .iter()
+            .filter(|r| (a..b).contains(&r["t_s"]))
+            .map(|r| r["n_rejected"])
+            .sum();
+        assert!(rejected > 0.0, "nothing rejected in [{a}, {b}) s");
+    }
+    assert!(rows.iter().all(|r| r["flags"] as u32 & INCONSISTENT == 0));
+    for (body, at) in [("base", BASE_POSITION), ("ee", EE_POSITION)] {
+        let outside = rows
+            .iter()
+            .filter(|r| {
+                !position_error(r, body, at)
+                    .iter()
+                    .all(|(e, s)| e.abs() <= *s)
+            })
+            .count();
+        assert!(
+            outside * 20 <= rows.len(),
+            "{body}: {outside} of {} outside 3σ",
+            rows.len()
+        );
+    }
+    // the fault-free run of the same scenario, for the final errors
+    let clean = scenario_with("sup-badin-clean", 60.0, "");
+    in_process(&clean, &run.artefacts.join("clean"));
+    let clean_rows = estimates_csv(&run.artefacts.join("clean/estimates.csv"));
+    let norm = |r: &std::collections::HashMap<String, f64>, body: &str, at: usize| {
+        position_error(r, body, at)
+            .iter()
+            .map(|(e, _)| e * e)
+            .sum::<f64>()
+            .sqrt()
+    };
+    for (body, at) in [("base", BASE_POSITION), ("ee", EE_POSITION)] {
+        let (f, c) = (
+            norm(rows.last().unwrap(), body, at),
+            norm(clean_rows.last().unwrap(), body, at),
+        );
+        assert!(
+            f <= 2.0 * c + 0.005,
+            "{body}: final error {f} m vs {c} m fault-free"
+        );
+    }
+    run.assert_clean();
+}

@@ -42,11 +42,14 @@ fn run(args: &Args) -> Result<(), ProcessError> {
         scenario.n_joints,
         |t, last| {
             if let Some(j) = step.on_truth(t, last).map_err(|e| anyhow!("{e}"))? {
-                out.send(&j)?;
+                out.send_coalesced(&j)?;
             }
             Ok(())
         },
-        || Ok(out.connect_late_subscribers()?),
+        || {
+            out.flush()?;
+            Ok(out.connect_late_subscribers()?)
+        },
     )?;
     println!(
         "{{\"role\":\"encoders\",\"truth\":{},\"readings\":{},\"rejected\":{}}}",

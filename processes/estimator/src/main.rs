@@ -192,11 +192,12 @@ fn run(args: &Args) -> Result<(), ProcessError> {
     )?;
     let c = estimator.counters;
     println!(
-        "{{\"role\":\"estimator\",\"estimates\":{published},\"commands\":{},\"joints\":{},\"frames\":{},\"features_rejected\":{},\"steps_failed\":{}}}",
+        "{{\"role\":\"estimator\",\"estimates\":{published},\"commands\":{},\"joints\":{},\"frames\":{},\"features_rejected\":{},\"joints_stuck\":{},\"steps_failed\":{}}}",
         followed.streams[0].samples,
         followed.streams[1].samples,
         followed.streams[2].samples,
         c.features_rejected,
+        c.joints_stuck,
         c.steps_failed
     );
     Ok(())

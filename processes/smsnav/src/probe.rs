@@ -362,7 +362,7 @@ fn subscribe(a: &SubscribeArgs) -> Result<(), ProcessError> {
         while let Some(r) = frames_in.try_recv()? {
             match r {
                 Received::Valid(s) => {
-                    let (h, items) = (s.user_header(), s.payload());
+                    let (h, items) = (&s.user_header().header, s.payload());
                     let seq = h.header.t_sim_ns / TRUTH_PERIOD_NS;
                     let last = seq + 1 == count;
                     let (eh, ef) = frame_sample(c.frames, seq, salt, last);

@@ -247,8 +247,14 @@ fn run(args: &Args) -> Result<(), ProcessError> {
             state.header.flags |= smsnav_msgs::FLAG_RESTARTED;
             commands.header.flags |= smsnav_msgs::FLAG_RESTARTED;
         }
-        truth_out.send(&state)?;
-        commands_out.send(&commands)?;
+        if rtf > 0.0 {
+            // paced: every sample wakes its consumers at once
+            truth_out.send(&state)?;
+            commands_out.send(&commands)?;
+        } else {
+            truth_out.send_coalesced(&state)?;
+            commands_out.send_coalesced(&commands)?;
+        }
         if seq % 100 == 0 {
             // non-blocking look at the health service keeps the gate fresh between waits
             pump(&mut gate, Duration::ZERO)?;
@@ -261,6 +267,8 @@ fn run(args: &Args) -> Result<(), ProcessError> {
             reporter.report(HealthState::Running, p)?;
         }
     }
+    truth_out.flush()?;
+    commands_out.flush()?;
     let wall = wall0.elapsed().as_secs_f64();
     tracing::info!(
         samples = last + 1,

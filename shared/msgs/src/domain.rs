@@ -99,10 +99,10 @@ impl IpcDomain {
         let mut config = Config::default();
         let prefix = format!("sms_{}_", run_id.as_str());
         config.global.prefix =
-            FileName::new(prefix.as_bytes()).map_err(transport(format!("prefix {prefix:?}")))?;
+            FileName::new(prefix.as_bytes()).map_err(transport(|| format!("prefix {prefix:?}")))?;
         config.global.set_root_path(
             &Path::new(root_text.as_bytes())
-                .map_err(transport(format!("root path {root_text:?}")))?,
+                .map_err(transport(|| format!("root path {root_text:?}")))?,
         );
         Ok(IpcDomain {
             run_id: run_id.clone(),
@@ -133,12 +133,12 @@ impl IpcDomain {
 
     /// Creates a node of this run named `name`.
     pub fn create_node(&self, name: &str) -> Result<Node<ipc::Service>, MsgsError> {
-        let node_name = NodeName::new(name).map_err(transport(format!("node name {name:?}")))?;
+        let node_name = NodeName::new(name).map_err(transport(|| format!("node name {name:?}")))?;
         NodeBuilder::new()
             .name(&node_name)
             .config(&self.config)
             .create::<ipc::Service>()
-            .map_err(transport(format!("create node {name}")))
+            .map_err(transport(|| format!("create node {name}")))
     }
 
     /// Counts this run's alive nodes.
@@ -150,7 +150,7 @@ impl IpcDomain {
             }
             CallbackProgression::Continue
         })
-        .map_err(transport("list nodes"))?;
+        .map_err(transport(|| "list nodes"))?;
         Ok(alive)
     }
 
@@ -165,7 +165,7 @@ impl IpcDomain {
             }
             CallbackProgression::Continue
         })
-        .map_err(transport("list nodes"))?;
+        .map_err(transport(|| "list nodes"))?;
         let mut outcome = DeadNodeCleanup::default();
         for view in dead {
             let id = format!("{:?}", view.id());

@@ -19,7 +19,10 @@ pub mod topics;
 pub mod validate;
 
 pub use domain::{DeadNodeCleanup, IpcDomain, Removal, RunId};
-pub use endpoints::{Consumer, Producer, Received, SliceConsumer, SliceProducer};
+pub use endpoints::{
+    Consumer, Latency, LatencySummary, Producer, Received, SliceConsumer, SliceProducer, Stamp,
+    Stamped,
+};
 pub use payloads::*;
 pub use topics::{FixedTopic, ServiceSpec, SliceTopic};
 pub use validate::{FeatureDefect, Validate, ValidationError};
@@ -71,12 +74,13 @@ pub enum MsgsError {
     },
 }
 
-pub(crate) fn transport<E: core::fmt::Debug>(
-    what: impl Into<String>,
+pub(crate) fn transport<E: core::fmt::Debug, S: Into<String>>(
+    what: impl FnOnce() -> S,
 ) -> impl FnOnce(E) -> MsgsError {
-    let what = what.into();
+    // `what` runs only on failure: on the per-sample paths an eager description allocated and
+    // formatted a string for every send and receive
     move |e| MsgsError::Transport {
-        what,
+        what: what().into(),
         detail: format!("{e:?}"),
     }
 }

@@ -259,9 +259,18 @@ pub const EST_FLAG_COVARIANCE_REPAIRED: u32 = 1 << 1;
 pub const EST_FLAG_RESUMED: u32 = 1 << 2;
 /// Estimator flag: a consistency alarm (NIS far outside its χ² bounds).
 pub const EST_FLAG_INCONSISTENT: u32 = 1 << 3;
+/// Estimator flag: degraded: a camera has given no accepted feature for
+/// `DEGRADED_AFTER_FRAMES` frames in a row (outage, occlusion or every feature gated); the
+/// bodies it observes are propagated on the model alone and their covariance grows.
+pub const EST_FLAG_DEGRADED: u32 = 1 << 4;
+/// Frames in a row without an accepted feature of a camera before [`EST_FLAG_DEGRADED`].
+pub const DEGRADED_AFTER_FRAMES: u32 = 3;
 /// All estimate flags a valid sample may carry.
-pub const EST_FLAGS_KNOWN: u32 =
-    EST_FLAG_UPDATED | EST_FLAG_COVARIANCE_REPAIRED | EST_FLAG_RESUMED | EST_FLAG_INCONSISTENT;
+pub const EST_FLAGS_KNOWN: u32 = EST_FLAG_UPDATED
+    | EST_FLAG_COVARIANCE_REPAIRED
+    | EST_FLAG_RESUMED
+    | EST_FLAG_INCONSISTENT
+    | EST_FLAG_DEGRADED;
 
 /// The estimate published by `estimator` after every propagation/update.
 #[repr(C)]
@@ -327,7 +336,7 @@ pub struct Innovation {
 /// Everything a restarted estimator needs to resume (published after every update, history 1).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("smsnav::EstimatorCheckpoint/v1")]
+#[type_name("smsnav::EstimatorCheckpoint/v2")]
 pub struct EstimatorCheckpoint {
     /// Common header; `t_sim_ns` is the time of the state.
     pub header: Header,
@@ -345,6 +354,12 @@ pub struct EstimatorCheckpoint {
     pub last_feature_seq: u64,
     /// Time of the last feature frame consumed, ns.
     pub last_feature_t_ns: u64,
+    /// Updates in a row with NIS above its bound (the divergence flag's streak).
+    pub nis_streak: u32,
+    /// Per camera (base, EE), frames in a row without an accepted feature.
+    pub starved_frames: [u32; 2],
+    /// Padding (zero).
+    pub _pad: u32,
 }
 
 impl Default for EstimatorCheckpoint {
@@ -358,6 +373,9 @@ impl Default for EstimatorCheckpoint {
             last_joints: JointReadings::default(),
             last_feature_seq: 0,
             last_feature_t_ns: 0,
+            nis_streak: 0,
+            starved_frames: [0; 2],
+            _pad: 0,
         }
     }
 }
@@ -433,7 +451,7 @@ const _: () = {
     assert!(size_of::<Innovation>() == 8 + 16 + 24 + 8 + 8);
     assert!(
         size_of::<EstimatorCheckpoint>()
-            == 24 + 208 + 8 * ERROR_STATE_DIM * ERROR_STATE_DIM + 144 + 224 + 16
+            == 24 + 208 + 8 * ERROR_STATE_DIM * ERROR_STATE_DIM + 144 + 224 + 16 + 16
     );
     assert!(size_of::<Health>() == 24 + 8 + 32 + 8);
     assert!(offset_of!(Health, progress_t_ns) == 32);

@@ -167,6 +167,8 @@ pub struct NavModel {
     pub orbit: OrbitTable,
     /// Which process model.
     pub process: ProcessModel,
+    /// One encoder count at the link, rad, per joint (nominal gear and encoder resolution).
+    pub encoder_count_rad: Vec<f64>,
 }
 
 impl NavModel {
@@ -222,6 +224,11 @@ impl NavModel {
             markers,
             orbit: OrbitTable::new(scenario, grid_ns, horizon)?,
             process: f.filter.process_model,
+            encoder_count_rad: j
+                .gear_ratio
+                .iter()
+                .map(|n| std::f64::consts::TAU / (f.sensors.encoders.counts_per_rev as f64 * n))
+                .collect(),
             robot,
         })
     }

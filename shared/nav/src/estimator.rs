@@ -30,6 +30,8 @@ pub enum Output {
 pub struct InputCounters {
     /// Joint readings refused (out of order, wrong arm, invalid joints).
     pub joints_rejected: u64,
+    /// Joint readings with a joint held as stuck (extrapolated instead of read).
+    pub joints_stuck: u64,
     /// Commands refused.
     pub commands_rejected: u64,
     /// Frames refused (not after the last processed one).
@@ -59,9 +61,10 @@ impl Estimator {
     /// An estimator starting from `filter` (its state and time).
     pub fn new(filter: Filter) -> Estimator {
         let n = filter.model().n_joints();
+        let inputs = Inputs::new(n).with_stuck_check(&filter.model().encoder_count_rad);
         Estimator {
             filter,
-            inputs: Inputs::new(n),
+            inputs,
             frames: VecDeque::new(),
             last_frame: None,
             seq: 0,
@@ -85,6 +88,7 @@ impl Estimator {
             NavState { base, ee },
             &p,
         );
+        filter.set_streaks(cp.nis_streak, cp.starved_frames);
         let mut e = Estimator::new(filter);
         e.inputs
             .push_commands(&cp.last_command)
@@ -118,6 +122,7 @@ impl Estimator {
         if r.is_err() {
             self.counters.joints_rejected += 1;
         }
+        self.counters.joints_stuck = self.inputs.stuck_readings;
         r
     }
 
@@ -258,6 +263,8 @@ impl Estimator {
             covariance: cov,
             last_feature_seq: frame.header.seq,
             last_feature_t_ns: frame.header.t_sim_ns,
+            nis_streak: self.filter.streaks().0,
+            starved_frames: self.filter.streaks().1,
             ..EstimatorCheckpoint::default()
         };
         if let Some(j) = j {

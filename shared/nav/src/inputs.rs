@@ -57,22 +57,53 @@ pub enum InputRejection {
     },
 }
 
+/// Encoder counts per sample a joint must have moved by for a reading that repeats the last
+/// one exactly to count as a stuck encoder: stopping from that rate within one 10 ms sample
+/// takes a deceleration of ≥ 1.5 counts per sample² (≈ 0.015 rad/s² at the link with the
+/// default encoders), some fifty times the guidance's largest joint acceleration.
+pub const STUCK_COUNTS: f64 = 2.0;
+
 /// Input history.
 #[derive(Debug, Clone)]
 pub struct Inputs {
     n_joints: usize,
     joints: VecDeque<JointSample>,
     commands: VecDeque<CommandSample>,
+    /// One encoder count at the link, rad, per joint (0: no stuck check).
+    count_rad: [f64; MAX_JOINTS],
+    /// The last reading's angles as the encoders gave them.
+    raw_last: Option<[f64; MAX_JOINTS]>,
+    /// Joints whose encoder is held as stuck.
+    stuck: [bool; MAX_JOINTS],
+    /// Joint readings in which at least one joint was held as stuck (and extrapolated).
+    pub stuck_readings: u64,
 }
 
 impl Inputs {
-    /// Empty history for an arm of `n_joints`.
+    /// Empty history for an arm of `n_joints`, without the stuck-encoder check.
     pub fn new(n_joints: usize) -> Inputs {
         Inputs {
             n_joints,
             joints: VecDeque::new(),
             commands: VecDeque::new(),
+            count_rad: [0.0; MAX_JOINTS],
+            raw_last: None,
+            stuck: [false; MAX_JOINTS],
+            stuck_readings: 0,
         }
+    }
+
+    /// With the stuck-encoder check for encoders of `count_rad` (one count at the link, rad,
+    /// per joint): a joint whose reading repeats the last one exactly although it moved by at
+    /// least [`STUCK_COUNTS`] counts in the sample before is held as stuck; its angle is
+    /// extrapolated at its last rate until the reading moves again (then the rate is taken
+    /// against the extrapolation, not the frozen value), and the reading is counted in
+    /// [`Inputs::stuck_readings`].
+    pub fn with_stuck_check(mut self, count_rad: &[f64]) -> Inputs {
+        for (c, v) in self.count_rad.iter_mut().zip(count_rad) {
+            *c = *v;
+        }
+        self
     }
 
     /// The checks every input sample passes: this arm's joint count, a time after the last.
@@ -98,11 +129,28 @@ impl Inputs {
         if j.valid_mask & all != all {
             return Err(InputRejection::InvalidJoints { mask: j.valid_mask });
         }
-        self.joints.push_back(JointSample {
-            t_ns: t,
-            q: j.q_link_rad,
-            qd: j.qd_link_rad_s,
-        });
+        let (mut q, mut qd) = (j.q_link_rad, j.qd_link_rad_s);
+        if let (Some(raw), Some(last)) = (self.raw_last, self.joints.back()) {
+            let dt = (t - last.t_ns) as f64 * 1e-9;
+            let mut held = false;
+            for i in 0..n {
+                let frozen = q[i] == raw[i];
+                let was_moving = (last.qd[i] * dt).abs() >= STUCK_COUNTS * self.count_rad[i];
+                if self.count_rad[i] > 0.0 && frozen && (self.stuck[i] || was_moving) {
+                    self.stuck[i] = true;
+                    held = true;
+                    q[i] = last.q[i] + last.qd[i] * dt;
+                    qd[i] = last.qd[i];
+                } else if self.stuck[i] {
+                    // moving again: the encoder's difference spans the freeze
+                    self.stuck[i] = false;
+                    qd[i] = (q[i] - last.q[i]) / dt;
+                }
+            }
+            self.stuck_readings += held as u64;
+        }
+        self.raw_last = Some(j.q_link_rad);
+        self.joints.push_back(JointSample { t_ns: t, q, qd });
         Ok(())
     }
 
@@ -186,5 +234,77 @@ impl Inputs {
         while self.commands.len() > 1 && self.commands[1].t_ns <= t_ns {
             self.commands.pop_front();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use smsnav_msgs::{Header, Source};
+
+    /// A reading of one joint at `k` × 10 ms: `counts` encoder counts of `count` rad, the
+    /// rate differenced against `prev_counts` as the encoders give it.
+    fn reading(k: u64, counts: i64, prev_counts: i64, count: f64) -> JointReadings {
+        let mut j = JointReadings {
+            header: Header::new(Source::Encoders, k, k * 10_000_000),
+            n_joints: 1,
+            valid_mask: 1,
+            ..JointReadings::default()
+        };
+        j.q_link_rad[0] = counts as f64 * count;
+        j.qd_link_rad_s[0] = (counts - prev_counts) as f64 * count / 0.01;
+        j
+    }
+
+    /// A joint moving 10 counts per sample whose encoder then repeats its reading for 5
+    /// samples is held as stuck: the angle continues at the last rate (exactly where the
+    /// moving joint really is) and every frozen reading is counted; when the reading moves
+    /// again, the rate is taken against the extrapolation, not the frozen value. A joint
+    /// creeping at under a count per sample repeats readings legitimately and is not held.
+    #[test]
+    fn a_stuck_encoder_is_extrapolated_and_counted_and_slow_motion_is_not() {
+        let count = 1e-6;
+        let mut inputs = Inputs::new(1).with_stuck_check(&[count]);
+        let truth = |k: u64| 10 * k as i64; // counts of the moving joint
+        for k in 0..5 {
+            inputs
+                .push_joints(&reading(k, truth(k), truth(k.saturating_sub(1)), count))
+                .unwrap();
+        }
+        // frozen at sample 4's reading for samples 5..10
+        for k in 5..10 {
+            inputs
+                .push_joints(&reading(k, truth(4), truth(4), count))
+                .unwrap();
+        }
+        assert_eq!(inputs.stuck_readings, 5);
+        let (mut q, mut qd) = ([0.0], [0.0]);
+        inputs.joints_at(90_000_000, &mut q, &mut qd).unwrap();
+        assert!((q[0] - truth(9) as f64 * count).abs() < 1e-15, "{q:?}");
+        assert!((qd[0] - 10.0 * count / 0.01).abs() < 1e-12, "{qd:?}");
+        // moving again: the encoders' rate spans the freeze (6 samples' motion in one)
+        inputs
+            .push_joints(&reading(10, truth(10), truth(4), count))
+            .unwrap();
+        inputs.joints_at(100_000_000, &mut q, &mut qd).unwrap();
+        assert!((qd[0] - 10.0 * count / 0.01).abs() < 1e-9, "{qd:?}");
+        assert_eq!(inputs.stuck_readings, 5);
+
+        let mut slow = Inputs::new(1).with_stuck_check(&[count]);
+        let creep = |k: u64| (k / 3) as i64; // one count every third sample
+        for k in 0..30 {
+            slow.push_joints(&reading(k, creep(k), creep(k.saturating_sub(1)), count))
+                .unwrap();
+        }
+        assert_eq!(slow.stuck_readings, 0);
+        // without the check (Inputs::new), a frozen reading is taken as it is
+        let mut plain = Inputs::new(1);
+        for k in 0..10 {
+            let c = truth(k.min(4));
+            plain
+                .push_joints(&reading(k, c, truth(k.saturating_sub(1).min(4)), count))
+                .unwrap();
+        }
+        assert_eq!(plain.stuck_readings, 0);
     }
 }

@@ -36,8 +36,8 @@ use nalgebra::{DMatrix, DVector, Quaternion, SMatrix, UnitQuaternion, Vector3};
 use smsnav_config::{FilterVariant, ProcessModel, Scenario};
 use smsnav_geometry::Grp;
 use smsnav_msgs::{
-    ERROR_STATE_DIM, EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_INCONSISTENT, EST_FLAG_UPDATED,
-    Feature, error_state as es,
+    DEGRADED_AFTER_FRAMES, ERROR_STATE_DIM, EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_DEGRADED,
+    EST_FLAG_INCONSISTENT, EST_FLAG_UPDATED, Feature, error_state as es,
 };
 use std::sync::Arc;
 
@@ -246,6 +246,8 @@ pub struct Filter {
     t_ns: u64,
     dw: DynWorkspace,
     nis_streak: u32,
+    /// Per camera, updates in a row without an accepted feature of it.
+    starved: [u32; 2],
     /// Covariance repairs so far.
     pub repairs: u64,
 }
@@ -275,8 +277,27 @@ impl Filter {
             p,
             t_ns,
             nis_streak: 0,
+            starved: [0; 2],
             repairs: 0,
         }
+    }
+
+    /// The streaks behind the divergence and degraded flags: updates in a row with NIS above
+    /// its bound, and per camera updates in a row without an accepted feature (a checkpoint
+    /// carries them, so a resumed filter flags exactly as the uninterrupted one).
+    pub fn streaks(&self) -> (u32, [u32; 2]) {
+        (self.nis_streak, self.starved)
+    }
+
+    /// Whether a camera has given no accepted feature for [`DEGRADED_AFTER_FRAMES`] updates.
+    pub fn degraded(&self) -> bool {
+        self.starved.iter().any(|s| *s >= DEGRADED_AFTER_FRAMES)
+    }
+
+    /// Restores [`Filter::streaks`].
+    pub fn set_streaks(&mut self, nis_streak: u32, starved: [u32; 2]) {
+        self.nis_streak = nis_streak;
+        self.starved = starved;
     }
 
     /// The settings.
@@ -400,7 +421,12 @@ impl Filter {
                     nis: 0.0,
                     n_measurements: 0,
                     n_rejected: 0,
-                    flags: 0,
+                    // between updates the state is what the last update left
+                    flags: if self.degraded() {
+                        EST_FLAG_DEGRADED
+                    } else {
+                        0
+                    },
                 });
             }
         }
@@ -480,6 +506,16 @@ impl Filter {
         }
         if self.nis_streak >= DIVERGENCE_STREAK {
             flags |= EST_FLAG_INCONSISTENT;
+        }
+        for (c, starved) in self.starved.iter_mut().enumerate() {
+            let seen = report
+                .innovations
+                .iter()
+                .any(|i| i.accepted && i.id.camera as usize == c);
+            *starved = if seen { 0 } else { starved.saturating_add(1) };
+        }
+        if self.degraded() {
+            flags |= EST_FLAG_DEGRADED;
         }
         self.x = state;
         self.p = p_plus;

@@ -6,9 +6,9 @@
 use crate::journal::{self, Commit, Contents, Entry, Journal, segment_path};
 use crate::{CAMERAS, Recorder, RecordingError, SceneInfo};
 use smsnav_msgs::{
-    Commands, EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_INCONSISTENT, EST_FLAG_RESUMED, Estimate,
-    Feature, FeatureFrameHeader, Health, HealthState, Innovation, InnovationHeader, JointReadings,
-    Source, TruthState,
+    Commands, EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_DEGRADED, EST_FLAG_INCONSISTENT,
+    EST_FLAG_RESUMED, Estimate, Feature, FeatureFrameHeader, Health, HealthState, Innovation,
+    InnovationHeader, JointReadings, Source, TruthState,
 };
 use smsnav_runner::evaluate::Evaluator;
 use smsnav_runner::{Row, RunOutput, Summary};
@@ -316,6 +316,22 @@ impl Session {
                 )
             } else {
                 ("INFO", "filter consistent again")
+            };
+            self.event(t, level, text.into())?;
+        }
+        let was = self.last_flags & EST_FLAG_DEGRADED != 0;
+        let is = f & EST_FLAG_DEGRADED != 0;
+        if is != was {
+            let (level, text) = if is {
+                (
+                    "WARN",
+                    "degraded: a camera gives no accepted feature (propagating on the model)",
+                )
+            } else {
+                (
+                    "INFO",
+                    "every camera contributes again: degraded state over",
+                )
             };
             self.event(t, level, text.into())?;
         }

@@ -3,7 +3,9 @@
 
 use crate::run::{Row, RunOutput};
 use serde::Serialize;
-use smsnav_msgs::{EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_INCONSISTENT, EST_FLAG_UPDATED};
+use smsnav_msgs::{
+    EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_DEGRADED, EST_FLAG_INCONSISTENT, EST_FLAG_UPDATED,
+};
 use smsnav_nav::usque::{Z_975, chi2_quantile};
 use std::fmt::Write as _;
 
@@ -56,10 +58,14 @@ pub struct Summary {
     /// Failed filter steps (`None` where they are not known: the logger sees only what was
     /// published).
     pub failed_steps: Option<u64>,
+    /// Joint readings with a joint held as a stuck encoder (`None` in the logger, as above).
+    pub stuck_joint_readings: Option<u64>,
     /// Estimates whose flags report a covariance repair.
     pub covariance_repairs: u64,
     /// Estimates flagged inconsistent (NIS above its bound for too long).
     pub inconsistent_estimates: u64,
+    /// Estimates flagged degraded (a camera without accepted features for several frames).
+    pub degraded_estimates: u64,
     /// What happened during the run (faults, restarts, flags), one line each; empty in-process.
     pub events: Vec<String>,
     /// Wall time of the run, s.
@@ -337,8 +343,10 @@ pub fn summarize(run: &RunOutput, grp: &smsnav_geometry::Grp) -> Summary {
         frames_without_features: run.visible.iter().filter(|v| v.1 == [0, 0]).count() as u64,
         rejected_features: run.rows.iter().map(|r| u64::from(r.n_rejected)).sum(),
         failed_steps: run.counters.map(|c| c.steps_failed),
+        stuck_joint_readings: run.counters.map(|c| c.joints_stuck),
         covariance_repairs: count_flag(EST_FLAG_COVARIANCE_REPAIRED),
         inconsistent_estimates: count_flag(EST_FLAG_INCONSISTENT),
+        degraded_estimates: count_flag(EST_FLAG_DEGRADED),
         events: Vec::new(),
         wall_s: run.wall_s,
         real_time_factor: run.duration_s / run.wall_s.max(1e-9),
@@ -400,8 +408,8 @@ pub fn text_table(s: &Summary) -> String {
         .map_or("not known".to_string(), |n| n.to_string());
     let _ = writeln!(
         t,
-        "failed steps {failed}; covariance repairs {}; inconsistent estimates {}",
-        s.covariance_repairs, s.inconsistent_estimates
+        "failed steps {failed}; covariance repairs {}; inconsistent estimates {}; degraded estimates {}",
+        s.covariance_repairs, s.inconsistent_estimates, s.degraded_estimates
     );
     if let Some(b) = &s.bound {
         let _ = writeln!(

@@ -1,5 +1,7 @@
 //! Heartbeats: each process publishes its state and progress on the health service.
 
+use std::time::{Duration, Instant};
+
 use smsnav_msgs::topics::HealthTopic;
 use smsnav_msgs::{Header, Health, HealthState, MsgsError, Producer, Source};
 
@@ -15,13 +17,27 @@ pub fn restarts_from_env() -> u32 {
         .unwrap_or(0)
 }
 
-/// Publishes this process's [`Health`] reports with increasing sequence numbers.
+/// Longest silence of a process whose state and progress do not change (a heartbeat).
+pub const HEARTBEAT: Duration = Duration::from_millis(250);
+/// Shortest interval between two reports of the same state: progress made faster than this
+/// is reported at most this often. Every report wakes each health listener (truth's flow
+/// gate, the supervisor, the logger), so reporting every sample cost the pipeline more CPU
+/// than the work itself; flow control's window (seconds of simulation) needs far less.
+pub const MIN_REPORT_INTERVAL: Duration = Duration::from_millis(2);
+
+/// Publishes this process's [`Health`] reports with increasing sequence numbers, at most one
+/// per [`MIN_REPORT_INTERVAL`] while the state stays the same, and at least one per
+/// [`HEARTBEAT`].
 pub struct HealthReporter {
     producer: Producer<HealthTopic>,
     source: Source,
     pid: u32,
     seq: u64,
     restarts: u32,
+    /// State, position (time, sequence) and wall time of the last published report.
+    last: Option<(HealthState, u64, Option<u64>, Instant)>,
+    /// A report was held back by the rate limit (see [`HealthReporter::unsent_due_in`]).
+    unsent: bool,
 }
 
 /// The progress a process reports.
@@ -60,11 +76,29 @@ impl HealthReporter {
             pid: std::process::id(),
             seq: 0,
             restarts: restarts_from_env(),
+            last: None,
+            unsent: false,
         })
     }
 
-    /// Publishes one report.
+    /// Publishes a report, unless it only repeats the last one within [`HEARTBEAT`] or comes
+    /// within [`MIN_REPORT_INTERVAL`] of it in the same state (then it is held back: call
+    /// again, with the same or newer progress, once [`HealthReporter::unsent_due_in`] has
+    /// passed). A change of state is always published at once.
     pub fn report(&mut self, state: HealthState, p: Progress) -> Result<(), MsgsError> {
+        let now = Instant::now();
+        if let Some((s, t_ns, seq, at)) = self.last
+            && s == state
+        {
+            let since = now.saturating_duration_since(at);
+            let moved = (t_ns, seq) != (p.t_ns, p.seq);
+            if (!moved && since < HEARTBEAT) || (moved && since < MIN_REPORT_INTERVAL) {
+                self.unsent |= moved;
+                return Ok(());
+            }
+        }
+        self.last = Some((state, p.t_ns, p.seq, now));
+        self.unsent = false;
         let h = Health {
             header: Header::new(self.source, self.seq, p.t_ns),
             pid: self.pid,
@@ -78,5 +112,16 @@ impl HealthReporter {
         };
         self.seq += 1;
         self.producer.send(&h).map(|_| ())
+    }
+
+    /// When a report held back by the rate limit may go out (`None`: nothing held back); a
+    /// process that waits for input should wake by then and report again.
+    pub fn unsent_due_in(&self) -> Option<Duration> {
+        match self.last {
+            Some((_, _, _, at)) if self.unsent => {
+                Some(MIN_REPORT_INTERVAL.saturating_sub(at.elapsed()))
+            }
+            _ => None,
+        }
     }
 }

@@ -10,7 +10,9 @@ use anyhow::anyhow;
 use iceoryx2::prelude::*;
 use smsnav_msgs::endpoints::Received;
 use smsnav_msgs::payloads::HasHeader;
-use smsnav_msgs::{Consumer, FLAG_END_OF_RUN, FixedTopic, HealthState, SliceConsumer, SliceTopic};
+use smsnav_msgs::{
+    Consumer, FLAG_END_OF_RUN, FixedTopic, HealthState, LatencySummary, SliceConsumer, SliceTopic,
+};
 use std::time::Duration;
 
 /// Per-stream counters.
@@ -42,6 +44,10 @@ pub trait InputStream<E> {
     fn counts(&self) -> StreamCounts;
     /// Samples received (valid or not).
     fn received(&self) -> u64;
+    /// The stream's name in logs.
+    fn name(&self) -> &'static str;
+    /// Send-to-receive delays of its samples so far.
+    fn latency(&self) -> Option<LatencySummary>;
     /// Whether the stream takes part in progress and the end of the run (an auxiliary
     /// stream, e.g. health, without an end does not).
     fn paces(&self) -> bool {
@@ -174,6 +180,12 @@ where
     fn received(&self) -> u64 {
         self.consumer.received()
     }
+    fn name(&self) -> &'static str {
+        self.name
+    }
+    fn latency(&self) -> Option<LatencySummary> {
+        self.consumer.latency().summary()
+    }
 }
 
 /// A slice stream mapped by `map`.
@@ -218,8 +230,8 @@ where
             || self.consumer.try_recv(),
             |s| {
                 (
-                    *s.user_header().header(),
-                    (self.map)(s.user_header(), s.payload()),
+                    *s.user_header().header.header(),
+                    (self.map)(&s.user_header().header, s.payload()),
                 )
             },
             out,
@@ -228,6 +240,12 @@ where
     order_accessors!();
     fn received(&self) -> u64 {
         self.consumer.received()
+    }
+    fn name(&self) -> &'static str {
+        self.name
+    }
+    fn latency(&self) -> Option<LatencySummary> {
+        self.consumer.latency().summary()
     }
 }
 
@@ -290,6 +308,12 @@ where
     fn received(&self) -> u64 {
         self.consumer.received()
     }
+    fn name(&self) -> &'static str {
+        "health"
+    }
+    fn latency(&self) -> Option<LatencySummary> {
+        self.consumer.latency().summary()
+    }
     fn paces(&self) -> bool {
         false
     }
@@ -336,7 +360,9 @@ pub fn follow_inputs<E>(
         waitset
             .wait_and_process_once_with_timeout(
                 |_| CallbackProgression::Stop,
-                Duration::from_millis(100),
+                reporter
+                    .unsent_due_in()
+                    .unwrap_or(Duration::from_millis(100)),
             )
             .map_err(|e| anyhow!("wait: {e:?}"))?;
         batch.clear();
@@ -367,6 +393,7 @@ pub fn follow_inputs<E>(
         };
         if pacing().all(|s| s.ended()) {
             reporter.report(HealthState::Finished, progress)?;
+            log_latency(streams);
             return Ok(done);
         }
         reporter.report(HealthState::Running, progress)?;
@@ -381,6 +408,23 @@ pub fn follow_inputs<E>(
                 done.streams.iter().map(|c| c.samples).collect::<Vec<_>>()
             )
             .into());
+        }
+    }
+}
+
+/// One log line per input stream: its send-to-receive delays over the run (the pipeline's
+/// per-hop latency; `scripts/bench-pipeline.sh` collects them from the processes' logs).
+fn log_latency<E>(streams: &[&dyn InputStream<E>]) {
+    for s in streams {
+        if let Some(l) = s.latency() {
+            tracing::info!(
+                stream = s.name(),
+                n = l.n,
+                p50_us = l.p50_us,
+                p99_us = l.p99_us,
+                max_us = l.max_us,
+                "input latency"
+            );
         }
     }
 }
