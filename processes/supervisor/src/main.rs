@@ -16,6 +16,7 @@ use smsnav_runtime::health::RESTARTS_ENV;
 use smsnav_runtime::{ProcessError, exit_code, init_logging, install_signal_handlers};
 use std::collections::VecDeque;
 use std::io::{IsTerminal, Write};
+use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitCode, Stdio};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -110,6 +111,11 @@ fn fresh_run_id() -> String {
         std::process::id() & 0xffff
     )
 }
+
+/// Niceness of every process but truth (raising one's own niceness needs no privilege).
+/// Measured on 2 cores, default scenario: without it the pipeline took 1.10–1.17× the
+/// in-process run, truth being preempted by its consumers.
+const CONSUMER_NICENESS: libc::c_int = 5;
 
 fn process_name(p: ProcessId) -> &'static str {
     match p {
@@ -305,6 +311,19 @@ fn supervise(
                 cmd.arg("--output-dir").arg(out_root);
             }
             _ => {}
+        }
+        if p.name != "truth" {
+            // truth is the pipeline's critical path (the consumers have its 10 s flow window
+            // of slack): on a machine with fewer cores than processes they yield to it
+            // SAFETY: between fork and exec only the async-signal-safe setpriority is called
+            unsafe {
+                cmd.pre_exec(|| {
+                    if libc::setpriority(libc::PRIO_PROCESS, 0, CONSUMER_NICENESS) != 0 {
+                        return Err(std::io::Error::last_os_error());
+                    }
+                    Ok(())
+                });
+            }
         }
         let child = cmd
             .spawn()
