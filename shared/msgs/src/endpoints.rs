@@ -245,15 +245,7 @@ impl<T: FixedTopic> Producer<T> {
     /// Writes `value` into a loaned shared-memory sample, sends it and notifies.
     /// Returns the number of subscribers it reached.
     pub fn send(&self, value: &T::Payload) -> Result<usize, MsgsError> {
-        let mut sample = self
-            .publisher
-            .loan_uninit()
-            .map_err(transport(|| format!("loan on {}", T::SPEC.name)))?;
-        *sample.user_header_mut() = Stamp::now();
-        let reached = sample
-            .write_payload(*value)
-            .send()
-            .map_err(transport(|| format!("send on {}", T::SPEC.name)))?;
+        let reached = self.publish(value)?;
         self.notify()?;
         Ok(reached)
     }
@@ -261,20 +253,25 @@ impl<T: FixedTopic> Producer<T> {
     /// Like [`Producer::send`], but notifies at most once per [`NOTIFY_COALESCE`]; samples in
     /// between wait for the next notification or [`Producer::flush`]. For high-rate streams.
     pub fn send_coalesced(&self, value: &T::Payload) -> Result<usize, MsgsError> {
-        let mut sample = self
-            .publisher
-            .loan_uninit()
-            .map_err(transport(|| format!("loan on {}", T::SPEC.name)))?;
-        *sample.user_header_mut() = Stamp::now();
-        let reached = sample
-            .write_payload(*value)
-            .send()
-            .map_err(transport(|| format!("send on {}", T::SPEC.name)))?;
+        let reached = self.publish(value)?;
         match self.notified_at.get() {
             Some(at) if at.elapsed() < NOTIFY_COALESCE => self.unnotified.set(true),
             _ => self.notify()?,
         }
         Ok(reached)
+    }
+
+    /// Loans, writes `value` and the send [`Stamp`] in place, sends.
+    fn publish(&self, value: &T::Payload) -> Result<usize, MsgsError> {
+        let mut sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(transport(|| format!("loan on {}", T::SPEC.name)))?;
+        *sample.user_header_mut() = Stamp::now();
+        sample
+            .write_payload(*value)
+            .send()
+            .map_err(transport(|| format!("send on {}", T::SPEC.name)))
     }
 }
 

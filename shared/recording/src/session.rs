@@ -306,34 +306,34 @@ impl Session {
         if f & EST_FLAG_RESUMED != 0 {
             self.event(t, "WARN", "estimator resumed from its checkpoint".into())?;
         }
-        let was = self.last_flags & EST_FLAG_INCONSISTENT != 0;
-        let is = f & EST_FLAG_INCONSISTENT != 0;
-        if is != was {
-            let (level, text) = if is {
+        // flags that hold over a stretch of the run: an event where they rise and fall
+        let stretches = [
+            (
+                EST_FLAG_INCONSISTENT,
                 (
                     "ERROR",
                     "filter flagged inconsistent: NIS above its bound (divergence suspected)",
-                )
-            } else {
-                ("INFO", "filter consistent again")
-            };
-            self.event(t, level, text.into())?;
-        }
-        let was = self.last_flags & EST_FLAG_DEGRADED != 0;
-        let is = f & EST_FLAG_DEGRADED != 0;
-        if is != was {
-            let (level, text) = if is {
+                ),
+                ("INFO", "filter consistent again"),
+            ),
+            (
+                EST_FLAG_DEGRADED,
                 (
                     "WARN",
                     "degraded: a camera gives no accepted feature (propagating on the model)",
-                )
-            } else {
+                ),
                 (
                     "INFO",
                     "every camera contributes again: degraded state over",
-                )
-            };
-            self.event(t, level, text.into())?;
+                ),
+            ),
+        ];
+        for (flag, on, off) in stretches {
+            let (was, is) = (self.last_flags & flag != 0, f & flag != 0);
+            if is != was {
+                let (level, text) = if is { on } else { off };
+                self.event(t, level, text.into())?;
+            }
         }
         self.last_flags = f;
         Ok(())
