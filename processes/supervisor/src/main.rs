@@ -1,10 +1,10 @@
 //! `smsnav-supervisor`: one command runs a whole mission. It validates the scenario (exit 2,
 //! nothing started), gives the run a fresh id and its own iceoryx2 domain, starts the logger,
-//! estimator, encoders, camera and truth, watches them (child exits, health deadlines),
-//! restarts them by the scenario's `[supervisor]` policy (truth with `--resume`, the others
-//! from their checkpoints and the publishers' history), carries out `process_crash` faults,
-//! ends the run when truth and every consumer have finished, and leaves nothing of the run in
-//! shared memory. Thin shell: no physics; the restart state lives in the processes.
+//! estimator, encoders, camera and truth, watches them (child exits, iceoryx2 dead nodes,
+//! health deadlines), restarts them by the scenario's `[supervisor]` policy (truth with
+//! `--resume`, the others from their checkpoints and the publishers' history), carries out
+//! `process_crash` faults, ends the run when truth and every consumer have finished, and
+//! leaves nothing of the run in shared memory. Thin shell: no physics; the restart state lives in the processes.
 
 use clap::{Parser, ValueEnum};
 use smsnav_config::schema::{ProcessId, RestartPolicy};
@@ -116,6 +116,9 @@ fn fresh_run_id() -> String {
 /// Measured on 2 cores, default scenario: without it the pipeline took 1.10–1.17× the
 /// in-process run, truth being preempted by its consumers.
 const CONSUMER_NICENESS: libc::c_int = 5;
+
+/// How often the supervisor looks for dead iceoryx2 nodes of its run.
+const DEAD_NODE_SCAN: Duration = Duration::from_secs(1);
 
 fn process_name(p: ProcessId) -> &'static str {
     match p {
@@ -361,6 +364,7 @@ fn supervise(
     let wall0 = Instant::now();
     let mut last_line = Instant::now();
     let mut truth_done: Option<Instant> = None;
+    let mut last_dead_scan = Instant::now();
     let duration_s = scenario.duration_ns as f64 * 1e-9;
     loop {
         // health: liveness per process (reports of the current pid only)
@@ -381,6 +385,23 @@ fn supervise(
             }
         }
         observe(&truth_in, &est_in, &frames_in, &mut live)?;
+        // iceoryx2's dead-node detection: a process that died without cleaning up (killed,
+        // crashed) leaves a dead node; its stale resources go at once, not at the next start
+        if last_dead_scan.elapsed() >= DEAD_NODE_SCAN {
+            last_dead_scan = Instant::now();
+            if let Ok(found) = domain.clean_dead_nodes() {
+                for pid in &found.pids {
+                    let who = procs
+                        .iter()
+                        .find(|p| p.child.as_ref().is_some_and(|c| c.id() == *pid))
+                        .map_or("a former process", |p| p.name);
+                    tracing::warn!(pid, "dead iceoryx2 node of {who}: stale resources removed");
+                }
+                for f in &found.failed {
+                    tracing::warn!("dead iceoryx2 node not cleaned: {f}");
+                }
+            }
+        }
         // process_crash faults, at the pipeline's clock (truth's time)
         for (at, name, done) in crashes.iter_mut() {
             if !*done && live.truth_t_ns >= *at {

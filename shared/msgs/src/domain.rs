@@ -66,6 +66,8 @@ pub struct DeadNodeCleanup {
     /// Dead nodes iceoryx2 could not clean (e.g. a process killed half-way through creating a
     /// service), with the reason. Their files stay until [`IpcDomain::remove`] deletes them.
     pub failed: Vec<String>,
+    /// Process ids of the dead nodes found (where iceoryx2 could tell).
+    pub pids: Vec<u32>,
 }
 
 /// Counts of a domain teardown.
@@ -168,6 +170,9 @@ impl IpcDomain {
         .map_err(transport(|| "list nodes"))?;
         let mut outcome = DeadNodeCleanup::default();
         for view in dead {
+            if let Ok(pid) = view.id().pid::<ipc::Service>() {
+                outcome.pids.push(pid.value() as u32);
+            }
             let id = format!("{:?}", view.id());
             match view.blocking_remove_stale_resources(Duration::from_millis(500)) {
                 Ok(()) => outcome.cleaned += 1,
