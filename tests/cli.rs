@@ -289,3 +289,64 @@ fn default_scenario_visibility_has_the_papers_pattern() {
     assert!(early < 0.7 * middle, "early {early} vs middle {middle}");
     assert!(empty <= 5, "{empty} frames without any marker");
 }
+
+/// Setup: an 8-run, 30 s campaign, once whole and once as two shards (run in the other order)
+/// merged. Expected: the merge writes exactly the whole campaign's files (per-run records,
+/// per-time ensemble statistics, part.bin), byte for byte; every run is ok; the runs differ
+/// (each has its own initial draw and noise); a shard outside [0, N) exits 2 naming it.
+/// Invariant: a run is a pure function of (scenario, campaign seed, index), and the ensemble
+/// sums do not depend on how the runs are split.
+#[test]
+fn campaign_shards_merge_into_exactly_the_whole_campaign() {
+    let scn = common::scenario_with_duration("cli-campaign", 30.0);
+    let dir = scn.parent().unwrap().to_path_buf();
+    let campaign = |extra: &[&str], out: &str| {
+        let o = Command::new(bin("smsnav"))
+            .args(["campaign", "run"])
+            .arg(&scn)
+            .args(["--runs", "8", "--seed", "5", "--out"])
+            .arg(dir.join(out))
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    campaign(&[], "whole");
+    campaign(&["--shard", "1/2"], "s1");
+    campaign(&["--shard", "0/2"], "s0");
+    let o = Command::new(bin("smsnav"))
+        .args(["campaign", "merge"])
+        .args([dir.join("s1"), dir.join("s0")])
+        .arg("--out")
+        .arg(dir.join("merged"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["part.bin", "runs.csv", "stats.csv"] {
+        let a = std::fs::read(dir.join("whole").join(f)).unwrap();
+        let b = std::fs::read(dir.join("merged").join(f)).unwrap();
+        assert!(
+            a == b,
+            "{f} differs between the whole campaign and the merged shards"
+        );
+    }
+    let runs = std::fs::read_to_string(dir.join("whole/runs.csv")).unwrap();
+    let rows: Vec<&str> = runs.lines().skip(1).collect();
+    assert_eq!(rows.len(), 8, "{runs}");
+    assert!(
+        rows.iter().all(|r| r.split(',').nth(2) == Some("ok")),
+        "{runs}"
+    );
+    let rms: std::collections::BTreeSet<&str> =
+        rows.iter().map(|r| r.split(',').nth(3).unwrap()).collect();
+    assert_eq!(rms.len(), 8, "runs with identical errors: {runs}");
+    let o = Command::new(bin("smsnav"))
+        .args(["campaign", "run"])
+        .arg(&scn)
+        .args(["--runs", "8", "--shard", "2/2", "--out"])
+        .arg(dir.join("bad"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--shard = 2/2"));
+}

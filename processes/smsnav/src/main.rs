@@ -9,6 +9,7 @@
 //! Exit codes: 0 ok, 1 runtime failure, 2 bad input or configuration.
 
 mod camera_tool;
+mod campaign_tool;
 mod dynamics_tool;
 mod estimate_tool;
 mod probe;
@@ -62,6 +63,9 @@ enum Command {
     /// The posterior Cramér–Rao bound of the filter's model along the scenario's truth and the
     /// constant-pose-offset bounds (bound.csv), with the filter's efficiency against them.
     Bound(estimate_tool::BoundArgs),
+    /// Monte-Carlo campaigns in-process: run (or one shard of) a campaign, merge shards.
+    #[command(subcommand)]
+    Campaign(campaign_tool::CampaignCommand),
     /// Remove a run's shared-memory files and service directory (refused while it has live processes).
     IpcClean {
         #[command(flatten)]
@@ -89,6 +93,7 @@ fn run(command: Command) -> Result<(), ProcessError> {
         Command::Visibility(args) => visibility_tool::run(&args),
         Command::Estimate(args) => estimate_tool::run_tool(&args),
         Command::Bound(args) => estimate_tool::run_bound(&args),
+        Command::Campaign(cmd) => campaign_tool::run(&cmd),
         Command::IpcClean { common } => {
             init_logging(&common.log_level)?;
             let run_id = smsnav_msgs::RunId::new(&common.run_id)?;

@@ -4,6 +4,7 @@
 //! campaigns build on it. Also the filter's initial estimate, which the estimator process
 //! computes the same way.
 
+pub mod campaign;
 pub mod evaluate;
 pub mod initial;
 pub mod run;

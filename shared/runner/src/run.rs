@@ -6,7 +6,7 @@ use crate::evaluate::Evaluator;
 use crate::initial::initial_filter;
 use nalgebra::Isometry3;
 use smsnav_config::{FilterVariant, ProcessModel, Scenario};
-use smsnav_msgs::{FLAG_END_OF_RUN, Innovation};
+use smsnav_msgs::{Commands, FLAG_END_OF_RUN, Innovation, TruthState};
 use smsnav_nav::estimator::{InputCounters, Output};
 use smsnav_nav::{BodyEst, Estimator, NavState};
 use smsnav_pipeline::truth::TruthRun;
@@ -116,12 +116,36 @@ pub fn with_options(scenario: &Scenario, o: &RunOptions) -> Scenario {
     s
 }
 
+/// One truth sample as a run consumes it: the published state and commands, and the truth as
+/// a navigation state when the bound needs it.
+pub type TruthItem = (TruthState, Commands, Option<NavState>);
+
 /// Runs `scenario` in-process.
 pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunOutput, RunError> {
     let wall0 = Instant::now();
     let s = with_options(scenario, opts);
     let mut truth =
         TruthRun::new(&s, Options::default()).map_err(|e| RunError::Truth(e.to_string()))?;
+    let bound = opts.bound;
+    let samples = std::iter::from_fn(move || {
+        truth.next_sample().map(|r| {
+            r.map(|(o, ts, cmd)| (ts, cmd, bound.then(|| truth_state(&o))))
+                .map_err(|e| RunError::Truth(e.to_string()))
+        })
+    });
+    run_on(&s, opts, samples, wall0)
+}
+
+/// The run of `s` (the overrides of `opts` already applied) on the truth `samples` (in order,
+/// the last with the end-of-run flag): sensors, estimator, evaluation, and the bound if asked
+/// (then every sample must carry its navigation state).
+pub fn run_on(
+    s: &Scenario,
+    opts: &RunOptions,
+    samples: impl Iterator<Item = Result<TruthItem, RunError>>,
+    wall0: Instant,
+) -> Result<RunOutput, RunError> {
+    let s = s.clone();
     let mut camera = CameraStep::new(&s, 0.1).map_err(|e| RunError::Sensors(e.to_string()))?;
     let mut encoders = EncoderStep::new(&s);
     let mut filter = initial_filter(&s, opts.run_index)?;
@@ -140,7 +164,7 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunOutput, RunError
     let p0 = filter.covariance24();
     let mut estimator = Estimator::new(filter);
     // the whole run's inputs and the truth at frame times, for the bound
-    let mut all_inputs = smsnav_nav::inputs::Inputs::new(truth.plant().nominal_model().n_joints());
+    let mut all_inputs = smsnav_nav::inputs::Inputs::new(s.n_joints);
     let mut truth_frames = Vec::new();
     let mut evaluator = Evaluator::new(&s)?;
     let mut out = RunOutput {
@@ -156,8 +180,8 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunOutput, RunError
         bound: Vec::new(),
     };
     let mut outputs = Vec::new();
-    while let Some(sample) = truth.next_sample() {
-        let (o, ts, cmd) = sample.map_err(|e| RunError::Truth(e.to_string()))?;
+    for sample in samples {
+        let (ts, cmd, nav_truth) = sample?;
         let last = ts.header.flags & FLAG_END_OF_RUN != 0;
         let _ = estimator.on_commands(&cmd);
         if opts.bound {
@@ -183,7 +207,9 @@ pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunOutput, RunError
             if opts.bound {
                 truth_frames.push(smsnav_nav::bound::TruthFrame {
                     t_ns: h.header.t_sim_ns,
-                    state: truth_state(&o),
+                    state: nav_truth.ok_or_else(|| {
+                        RunError::Truth("the bound needs the truth's navigation state".into())
+                    })?,
                     features: f
                         .iter()
                         .filter(|x| x.check().is_ok())
