@@ -258,7 +258,7 @@ pub fn run_part(
     use rayon::prelude::*;
     let grp = smsnav_geometry::Grp::new(scenario.file.filter.grp_a, scenario.file.filter.grp_f)
         .map_err(|e| RunError::Nav(e.to_string()))?;
-    let results: Vec<(RunRecord, Ensemble)> = indices
+    let (mut records, ensemble) = indices
         .par_iter()
         .map(|&k| {
             let seed = run_seed(scenario_hash, campaign_seed, k);
@@ -300,19 +300,32 @@ pub fn run_part(
             done();
             (rec, ens)
         })
-        .collect();
-    let mut part = CampaignPart {
+        // folded as they come (never every run's ensemble in memory at once); the integer
+        // sums make the result independent of how rayon splits and orders the work
+        .try_fold(
+            || (Vec::new(), Ensemble::default()),
+            |(mut recs, mut acc), (rec, ens)| {
+                acc.merge(&ens)?;
+                recs.push(rec);
+                Ok::<_, RunError>((recs, acc))
+            },
+        )
+        .try_reduce(
+            || (Vec::new(), Ensemble::default()),
+            |(mut ra, mut ea), (rb, eb)| {
+                ea.merge(&eb)?;
+                ra.extend(rb);
+                Ok((ra, ea))
+            },
+        )?;
+    records.sort_by_key(|r| r.index);
+    Ok(CampaignPart {
         scenario_hash,
         campaign_seed,
         runs_total,
-        records: Vec::with_capacity(results.len()),
-        ensemble: Ensemble::default(),
-    };
-    for (rec, ens) in results {
-        part.ensemble.merge(&ens)?;
-        part.records.push(rec);
-    }
-    Ok(part)
+        records,
+        ensemble,
+    })
 }
 
 /// Combines shards of one campaign into what one run of all their indices gives.
