@@ -169,24 +169,8 @@ fn a_frozen_process_is_killed_after_its_deadline_and_restarted() {
     .unwrap();
     let handle = {
         let id = run.run_id.clone();
-        std::thread::spawn(move || {
-            // freeze the estimator of this run once it runs (bounded wait)
-            let deadline = Instant::now() + Duration::from_secs(60);
-            while Instant::now() < deadline {
-                let out = Command::new("pgrep")
-                    .args(["-f", &format!("smsnav-estimator --config .*--run-id {id}")])
-                    .output()
-                    .unwrap();
-                let pids = String::from_utf8_lossy(&out.stdout).to_string();
-                if let Some(pid) = pids.split_whitespace().next() {
-                    std::thread::sleep(Duration::from_secs(1));
-                    let _ = Command::new("kill").args(["-STOP", pid]).status();
-                    return Some(pid.to_string());
-                }
-                std::thread::sleep(Duration::from_millis(20));
-            }
-            None
-        })
+        // freeze the estimator of this run a second after it runs (bounded wait), for good
+        std::thread::spawn(move || freeze(&id, "estimator", Duration::from_secs(1), None))
     };
     let (out, dir) = supervise(&run, &scn, &["--real-time-factor", "5"]);
     let stopped = handle.join().unwrap();

@@ -145,12 +145,11 @@ pub fn run_on(
     samples: impl Iterator<Item = Result<TruthItem, RunError>>,
     wall0: Instant,
 ) -> Result<RunOutput, RunError> {
-    let s = s.clone();
-    let mut camera = CameraStep::new(&s, 0.1).map_err(|e| RunError::Sensors(e.to_string()))?;
-    let mut encoders = EncoderStep::new(&s);
-    let mut filter = initial_filter(&s, opts.run_index)?;
+    let mut camera = CameraStep::new(s, 0.1).map_err(|e| RunError::Sensors(e.to_string()))?;
+    let mut encoders = EncoderStep::new(s);
+    let mut filter = initial_filter(s, opts.run_index)?;
     if let Some([rb, re]) = opts.initial_rotation {
-        let mut x = crate::initial::planned_initial_state(&s)?;
+        let mut x = crate::initial::planned_initial_state(s)?;
         x.base.q *= nalgebra::UnitQuaternion::from_scaled_axis(rb);
         x.ee.q *= nalgebra::UnitQuaternion::from_scaled_axis(re);
         filter = smsnav_nav::Filter::new(
@@ -166,7 +165,7 @@ pub fn run_on(
     // the whole run's inputs and the truth at frame times, for the bound
     let mut all_inputs = smsnav_nav::inputs::Inputs::new(s.n_joints);
     let mut truth_frames = Vec::new();
-    let mut evaluator = Evaluator::new(&s)?;
+    let mut evaluator = Evaluator::new(s)?;
     let mut out = RunOutput {
         rows: Vec::new(),
         innovations: Vec::new(),
@@ -244,7 +243,7 @@ pub fn run_on(
     evaluator.ready(true, &mut out.rows)?;
     out.counters = Some(estimator.counters);
     if opts.bound {
-        let mut f = initial_filter(&s, opts.run_index)?;
+        let mut f = initial_filter(s, opts.run_index)?;
         out.bound = smsnav_nav::bound::posterior_bound(&mut f, &truth_frames, &all_inputs, &p0)
             .map_err(|e| RunError::Nav(e.to_string()))?;
     }
