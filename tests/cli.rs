@@ -292,7 +292,8 @@ fn default_scenario_visibility_has_the_papers_pattern() {
 
 /// Setup: an 8-run, 30 s campaign, once whole and once as two shards (run in the other order)
 /// merged. Expected: the merge writes exactly the whole campaign's files (per-run records,
-/// per-time ensemble statistics, part.bin), byte for byte; every run is ok; the runs differ
+/// per-time ensemble statistics, part.bin), byte for byte, and so does a campaign stopped
+/// after three runs and resumed; a rerun of one run reproduces its record; every run is ok; the runs differ
 /// (each has its own initial draw and noise); a shard outside [0, N) exits 2 naming it.
 /// Invariant: a run is a pure function of (scenario, campaign seed, index), and the ensemble
 /// sums do not depend on how the runs are split.
@@ -300,6 +301,9 @@ fn default_scenario_visibility_has_the_papers_pattern() {
 fn campaign_shards_merge_into_exactly_the_whole_campaign() {
     let scn = common::scenario_with_duration("cli-campaign", 30.0);
     let dir = scn.parent().unwrap().to_path_buf();
+    for out in ["whole", "s0", "s1", "merged", "resumed", "bad"] {
+        let _ = std::fs::remove_dir_all(dir.join(out));
+    }
     let campaign = |extra: &[&str], out: &str| {
         let o = Command::new(bin("smsnav"))
             .args(["campaign", "run"])
@@ -340,6 +344,57 @@ fn campaign_shards_merge_into_exactly_the_whole_campaign() {
     let rms: std::collections::BTreeSet<&str> =
         rows.iter().map(|r| r.split(',').nth(3).unwrap()).collect();
     assert_eq!(rms.len(), 8, "runs with identical errors: {runs}");
+    let report = std::fs::read_to_string(dir.join("whole/report.md")).unwrap();
+    assert!(
+        report.contains("## Verdict") && report.contains("8 ok"),
+        "{report}"
+    );
+    assert!(
+        std::fs::metadata(dir.join("whole/campaign.rrd"))
+            .unwrap()
+            .len()
+            > 10_000
+    );
+
+    // interrupted after 3 runs (--limit), then resumed: the whole campaign, byte for byte
+    campaign(&["--limit", "3", "--checkpoint-every", "1"], "resumed");
+    let manifest = std::fs::read_to_string(dir.join("resumed/manifest.json")).unwrap();
+    assert!(manifest.contains("\"missing\": 5"), "{manifest}");
+    assert!(!dir.join("resumed/report.md").exists());
+    let o = Command::new(bin("smsnav"))
+        .args(["campaign", "resume"])
+        .arg(dir.join("resumed"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["part.bin", "runs.csv", "stats.csv"] {
+        let a = std::fs::read(dir.join("whole").join(f)).unwrap();
+        let b = std::fs::read(dir.join("resumed").join(f)).unwrap();
+        assert!(
+            a == b,
+            "{f} differs between the whole and the resumed campaign"
+        );
+    }
+    // a run re-executed alone reproduces its record bit for bit
+    let o = Command::new(bin("smsnav"))
+        .args(["campaign", "rerun"])
+        .arg(dir.join("merged"))
+        .args(["--index", "5"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("bit for bit"));
+    assert!(dir.join("merged/run-5/estimates.csv").exists());
+    // a second `run` into a campaign directory is refused (resume is the way on)
+    let o = Command::new(bin("smsnav"))
+        .args(["campaign", "run"])
+        .arg(&scn)
+        .arg("--out")
+        .arg(dir.join("whole"))
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("campaign resume"));
     let o = Command::new(bin("smsnav"))
         .args(["campaign", "run"])
         .arg(&scn)

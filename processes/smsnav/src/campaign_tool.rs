@@ -2,23 +2,38 @@
 
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use smsnav_config::FilterVariant;
+use smsnav_runner::campaign::report::{report_markdown, write_part};
 use smsnav_runner::campaign::{
-    SharedTruth, fnv1a, merge_parts, read_part, run_part, shard_indices, write_part,
+    Campaign, CampaignPart, CampaignSpec, Dispersions, merge_parts, read_part, same_bits,
+    write_part_bin,
 };
 use smsnav_runtime::ProcessError;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Campaign commands.
 #[derive(Subcommand)]
 pub enum CampaignCommand {
-    /// Run a campaign (or one shard of it): the truth simulated once and shared, every run with
-    /// its own initial-error draw and measurement noise (run k is a pure function of the
-    /// scenario text, --seed and k), in parallel on every core. Writes part.bin, runs.csv,
-    /// stats.csv (per estimate time and error state: ensemble mean, ensemble σ, mean filter σ,
-    /// share inside ±3σ) and manifest.json (ok / diverged / failed per run) into --out.
+    /// Run a campaign (or one shard of it): every run with its own initial-error draw and
+    /// measurement noise (run k is a pure function of the scenario text, --seed and k), in
+    /// parallel on every core; the truth simulated once and shared unless --spin-sigma-deg-s or
+    /// --disperse-calibration changes it per run. Writes into --out: part.bin (resumable: saved
+    /// every --checkpoint-every runs), runs.csv (status, reason, dispersions applied and
+    /// figures per run), stats.csv (per estimate time: average NEES and NIS with their χ² 95 %
+    /// bands, runs flagged inconsistent, and per error state the ensemble mean, ensemble σ,
+    /// mean filter σ, share inside ±3σ), manifest.json (ok / diverged / failed per run); for a
+    /// whole campaign also report.md (tables and verdict) and campaign.rrd (ensemble plots).
     Run(RunArgs),
     /// Combine shard outputs (their part.bin) into exactly what one run of all of them gives.
     Merge(MergeArgs),
+    /// Run what a campaign directory is missing (after an interruption), then write its outputs.
+    Resume(ResumeArgs),
+    /// Re-execute one run of a campaign and check it reproduces its record bit for bit; writes
+    /// its estimates.csv, innovations.csv and record.json into DIR/run-K.
+    Rerun(RerunArgs),
+    /// Write report.md and campaign.rrd of a whole campaign, with other campaigns of the same
+    /// scenario (e.g. --variant ukf) in the steady-state table.
+    Report(ReportArgs),
 }
 
 /// `campaign run`.
@@ -36,7 +51,24 @@ pub struct RunArgs {
     /// Only shard K of N (K in [0, N)): runs K, K + N, K + 2N, …
     #[arg(long, value_name = "K/N")]
     pub shard: Option<String>,
-    /// Output directory (created).
+    /// Filter variant (default: the scenario's).
+    #[arg(long, value_parser = parse_variant)]
+    pub variant: Option<FilterVariant>,
+    /// 1σ dispersion of the target spin rate, deg/s, in [0, 10] (0: none). Truth and filter
+    /// use the run's rate.
+    #[arg(long, default_value_t = 0.0)]
+    pub spin_sigma_deg_s: f64,
+    /// Draw the arm's calibration errors per run (the filter keeps the nominal URDF).
+    #[arg(long)]
+    pub disperse_calibration: bool,
+    /// Save part.bin every this many finished runs (0: only at the end).
+    #[arg(long, default_value_t = 10)]
+    pub checkpoint_every: usize,
+    /// Run at most this many runs now (e.g. to fit an allocation's time limit); `resume`
+    /// runs the rest.
+    #[arg(long)]
+    pub limit: Option<usize>,
+    /// Output directory (created; an existing part.bin there is refused: use `resume`).
     #[arg(long, default_value = "runs/campaign")]
     pub out: PathBuf,
 }
@@ -52,6 +84,47 @@ pub struct MergeArgs {
     pub out: PathBuf,
 }
 
+/// `campaign resume`.
+#[derive(Args)]
+pub struct ResumeArgs {
+    /// Campaign (or shard) directory.
+    pub dir: PathBuf,
+    /// Save part.bin every this many finished runs (0: only at the end).
+    #[arg(long, default_value_t = 10)]
+    pub checkpoint_every: usize,
+    /// Run at most this many of the missing runs now.
+    #[arg(long)]
+    pub limit: Option<usize>,
+}
+
+/// `campaign rerun`.
+#[derive(Args)]
+pub struct RerunArgs {
+    /// Campaign (or shard) directory.
+    pub dir: PathBuf,
+    /// Run index.
+    #[arg(long)]
+    pub index: u64,
+}
+
+/// `campaign report`.
+#[derive(Args)]
+pub struct ReportArgs {
+    /// Campaign directory (a whole campaign).
+    pub dir: PathBuf,
+    /// Other campaign directories for the steady-state table.
+    #[arg(long)]
+    pub compare: Vec<PathBuf>,
+}
+
+fn parse_variant(s: &str) -> Result<FilterVariant, String> {
+    match s {
+        "usque" => Ok(FilterVariant::Usque),
+        "ukf" => Ok(FilterVariant::Ukf),
+        _ => Err(format!("{s}: allowed usque, ukf")),
+    }
+}
+
 fn shard(spec: &Option<String>) -> Result<(u64, u64), ProcessError> {
     let Some(s) = spec else { return Ok((0, 1)) };
     let bad = || ProcessError::BadInput(format!("--shard = {s}: expected K/N with 0 ≤ K < N"));
@@ -63,65 +136,213 @@ fn shard(spec: &Option<String>) -> Result<(u64, u64), ProcessError> {
     Ok((k, n))
 }
 
+fn bad(e: impl std::fmt::Display) -> ProcessError {
+    ProcessError::BadInput(e.to_string())
+}
+
+fn failed(e: impl std::fmt::Display) -> ProcessError {
+    ProcessError::Runtime(anyhow::anyhow!("{e}"))
+}
+
+/// Radians per GRP unit of the campaign's scenario (the attitude units of the outputs).
+fn rad_per_grp(spec: &CampaignSpec) -> Result<f64, ProcessError> {
+    let s = smsnav_config::Scenario::from_toml(&spec.scenario_toml, &spec.scenario_path)?;
+    Ok(2.0 * (s.file.filter.grp_a + 1.0) / s.file.filter.grp_f)
+}
+
+/// report.md and campaign.rrd of a whole campaign; whether every check passed.
+fn write_report(
+    part: &CampaignPart,
+    compare: &[CampaignPart],
+    out: &Path,
+) -> Result<bool, ProcessError> {
+    let k = rad_per_grp(&part.spec)?;
+    let (md, ok) = report_markdown(part, compare, k);
+    std::fs::write(out.join("report.md"), md).map_err(failed)?;
+    smsnav_recording::campaign::write(&out.join("campaign.rrd"), &part.ensemble.steps(), k)
+        .map_err(failed)?;
+    println!(
+        "report: {} ({}); ensemble plots: {}",
+        out.join("report.md").display(),
+        if ok {
+            "every check passed"
+        } else {
+            "some checks FAILED"
+        },
+        out.join("campaign.rrd").display()
+    );
+    Ok(ok)
+}
+
+fn read(dir: &Path) -> Result<CampaignPart, ProcessError> {
+    read_part(dir).map_err(bad)
+}
+
+/// Runs `part`'s missing runs with a progress bar, then writes every output.
+fn complete(
+    campaign: &Campaign,
+    part: CampaignPart,
+    out: &Path,
+    limit: Option<usize>,
+    every: usize,
+) -> Result<(), ProcessError> {
+    let missing = part.missing().len().min(limit.unwrap_or(usize::MAX)) as u64;
+    let bar = ProgressBar::new(missing);
+    bar.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} (eta {eta})")
+            .map_err(failed)?,
+    );
+    let t0 = std::time::Instant::now();
+    let part = campaign
+        .complete(
+            part,
+            limit,
+            every,
+            |p| write_part_bin(out, p),
+            || bar.inc(1),
+        )
+        .map_err(failed)?;
+    bar.finish();
+    write_outputs(&part, out)?;
+    let bad = part.records.iter().filter(|r| r.status != "ok").count();
+    println!(
+        "{missing} runs in {:.1} s ({} held, {bad} not ok, {} missing); outputs in {}",
+        t0.elapsed().as_secs_f64(),
+        part.records.len(),
+        part.missing().len(),
+        out.display()
+    );
+    Ok(())
+}
+
+/// The CSVs, the manifest and part.bin; for a whole campaign the report and the recording too.
+fn write_outputs(part: &CampaignPart, out: &Path) -> Result<(), ProcessError> {
+    write_part(out, part).map_err(failed)?;
+    if part.is_whole() {
+        write_report(part, &[], out)?;
+    }
+    Ok(())
+}
+
+fn start(spec: CampaignSpec) -> Result<Campaign, ProcessError> {
+    if spec.dispersions.shares_truth() {
+        eprintln!(
+            "simulating the truth of {} once…",
+            spec.scenario_path.display()
+        );
+    }
+    Campaign::new(spec).map_err(failed)
+}
+
 pub fn run(cmd: &CampaignCommand) -> Result<(), ProcessError> {
     match cmd {
         CampaignCommand::Run(a) => {
             if a.runs == 0 {
-                return Err(ProcessError::BadInput("--runs = 0: allowed ≥ 1".into()));
+                return Err(bad("--runs = 0: allowed ≥ 1"));
             }
-            let (k, n) = shard(&a.shard)?;
-            let text = std::fs::read(&a.config)
-                .map_err(|e| ProcessError::BadInput(format!("{}: {e}", a.config.display())))?;
-            let scenario = smsnav_config::Scenario::load(&a.config)?;
-            let indices = shard_indices(a.runs, k, n);
-            eprintln!(
-                "simulating the truth of {} once ({:.0} s)…",
-                a.config.display(),
-                scenario.duration_ns as f64 * 1e-9
-            );
-            let truth = SharedTruth::simulate(&scenario).map_err(|e| anyhow::anyhow!("{e}"))?;
-            let bar = ProgressBar::new(indices.len() as u64);
-            bar.set_style(
-                ProgressStyle::with_template("{bar:40} {pos}/{len} runs, {elapsed} (eta {eta})")
-                    .map_err(|e| anyhow::anyhow!("{e}"))?,
-            );
-            let t0 = std::time::Instant::now();
-            let part = run_part(
-                &scenario,
-                &truth,
-                fnv1a(&text),
+            if a.out.join("part.bin").exists() {
+                return Err(bad(format!(
+                    "{} already holds a campaign: `smsnav campaign resume {0}` completes it, or choose another --out",
+                    a.out.display()
+                )));
+            }
+            smsnav_config::Scenario::load(&a.config)?;
+            let spec = CampaignSpec::new(
+                &a.config,
                 a.seed,
                 a.runs,
-                &indices,
-                || bar.inc(1),
+                a.variant,
+                Dispersions {
+                    spin_rate_sigma_deg_s: a.spin_sigma_deg_s,
+                    calibration: a.disperse_calibration,
+                },
             )
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-            bar.finish();
-            write_part(&a.out, &part).map_err(|e| anyhow::anyhow!("{e}"))?;
-            let bad = part.records.iter().filter(|r| r.status != "ok").count();
-            println!(
-                "{} runs in {:.1} s ({bad} not ok); outputs in {}",
-                part.records.len(),
-                t0.elapsed().as_secs_f64(),
-                a.out.display()
-            );
-            Ok(())
+            .map_err(bad)?;
+            let campaign = start(spec)?;
+            let part = CampaignPart::empty(campaign.spec.clone(), shard(&a.shard)?);
+            complete(&campaign, part, &a.out, a.limit, a.checkpoint_every)
+        }
+        CampaignCommand::Resume(a) => {
+            let part = read(&a.dir)?;
+            let campaign = start(part.spec.clone())?;
+            complete(&campaign, part, &a.dir, a.limit, a.checkpoint_every)
         }
         CampaignCommand::Merge(a) => {
             let parts = a
                 .shards
                 .iter()
-                .map(|d| read_part(d))
-                .collect::<Result<Vec<_>, _>>()
-                .map_err(|e| ProcessError::BadInput(e.to_string()))?;
-            let all = merge_parts(&parts).map_err(|e| ProcessError::BadInput(e.to_string()))?;
-            write_part(&a.out, &all).map_err(|e| anyhow::anyhow!("{e}"))?;
+                .map(|d| read(d))
+                .collect::<Result<Vec<_>, _>>()?;
+            let all = merge_parts(&parts).map_err(bad)?;
+            let campaign_missing = all.missing();
+            write_outputs(&all, &a.out)?;
             println!(
-                "{} runs from {} shards; outputs in {}",
+                "{} runs from {} shards ({} of the campaign missing); outputs in {}",
                 all.records.len(),
                 parts.len(),
+                campaign_missing.len(),
                 a.out.display()
             );
+            Ok(())
+        }
+        CampaignCommand::Rerun(a) => {
+            let part = read(&a.dir)?;
+            let stored = part
+                .records
+                .iter()
+                .find(|r| r.index == a.index)
+                .ok_or_else(|| {
+                    bad(format!(
+                        "--index {}: not a run held in {}",
+                        a.index,
+                        a.dir.display()
+                    ))
+                })?
+                .clone();
+            let campaign = start(part.spec.clone())?;
+            let (rec, _, out) = campaign.run_record(a.index);
+            let dir = a.dir.join(format!("run-{}", a.index));
+            std::fs::create_dir_all(&dir).map_err(failed)?;
+            if let Some(out) = &out {
+                smsnav_runner::run::write_csv(&dir.join("estimates.csv"), &out.rows)
+                    .map_err(failed)?;
+                smsnav_runner::run::write_innovations_csv(&dir.join("innovations.csv"), out)
+                    .map_err(failed)?;
+            }
+            std::fs::write(
+                dir.join("record.json"),
+                serde_json::to_string_pretty(&rec).map_err(failed)?,
+            )
+            .map_err(failed)?;
+            if !same_bits(&rec, &stored) {
+                return Err(failed(format!(
+                    "run {} did not reproduce its record: stored {stored:?}, now {rec:?}",
+                    a.index
+                )));
+            }
+            println!(
+                "run {} ({}): reproduced its record bit for bit; outputs in {}",
+                a.index,
+                rec.status,
+                dir.display()
+            );
+            Ok(())
+        }
+        CampaignCommand::Report(a) => {
+            let part = read(&a.dir)?;
+            if !part.is_whole() {
+                return Err(bad(format!(
+                    "{}: {} runs missing (`smsnav campaign resume` or `merge` first)",
+                    a.dir.display(),
+                    part.missing().len()
+                )));
+            }
+            let compare = a
+                .compare
+                .iter()
+                .map(|d| read(d))
+                .collect::<Result<Vec<_>, _>>()?;
+            write_report(&part, &compare, &a.dir)?;
             Ok(())
         }
     }

@@ -17,6 +17,8 @@ pub enum Stream {
     Encoders = 3,
     /// Initial errors of the filter (index: Monte-Carlo run).
     FilterInit = 4,
+    /// Scenario dispersions of a Monte-Carlo run (target spin rate; index: run).
+    Dispersion = 5,
 }
 
 /// The generator of `stream` at `index` for the scenario `seed`.

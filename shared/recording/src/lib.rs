@@ -25,6 +25,7 @@
 //! | `/commands/base_wrench`, `/commands/joint_torque`, `/joints/angle` | inputs, 10 Hz |
 //! | `/events` | text log: faults, gated features, covariance repairs, divergence, restarts |
 
+pub mod campaign;
 pub mod journal;
 pub mod session;
 
@@ -79,7 +80,7 @@ pub enum RecordingError {
     Scenario(String),
 }
 
-fn rr<E: std::fmt::Display>(e: E) -> RecordingError {
+pub(crate) fn rr<E: std::fmt::Display>(e: E) -> RecordingError {
     RecordingError::Rerun(e.to_string())
 }
 

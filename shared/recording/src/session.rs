@@ -492,6 +492,8 @@ impl Session {
             max_cycle_s: 0.0,
             duration_s: self.duration_s,
             bound: Vec::new(),
+            // the logger has only the published 3σ, not the full covariance
+            nees: Vec::new(),
         };
         let mut summary = smsnav_runner::summarize(&out, &self.grp);
         summary.events = c

@@ -81,6 +81,9 @@ pub struct RunOutput {
     pub duration_s: f64,
     /// The bounds at every frame (when asked for).
     pub bound: Vec<smsnav_nav::bound::BoundRow>,
+    /// NEES of every row (`eᵀ P⁻¹ e`, the error in the filter's own coordinates, GRP for
+    /// attitude, with the full published covariance; NaN where P is not positive definite).
+    pub nees: Vec<f64>,
 }
 
 /// The truth's base and tool frames as a navigation state (what the evaluation compares with).
@@ -177,7 +180,12 @@ pub fn run_on(
         max_cycle_s: 0.0,
         duration_s: s.duration_ns as f64 * 1e-9,
         bound: Vec::new(),
+        nees: Vec::new(),
     };
+    let grp = smsnav_geometry::Grp::new(s.file.filter.grp_a, s.file.filter.grp_f)
+        .map_err(|e| RunError::Nav(e.to_string()))?;
+    // published covariances until their row (truth and encoders matched) is known
+    let mut covariances = std::collections::VecDeque::new();
     let mut outputs = Vec::new();
     for sample in samples {
         let (ts, cmd, nav_truth) = sample?;
@@ -233,14 +241,19 @@ pub fn run_on(
         }
         for item in outputs.drain(..) {
             match item {
-                Output::Estimate(e, _) => evaluator.on_estimate(&e),
+                Output::Estimate(e, p) => {
+                    evaluator.on_estimate(&e);
+                    covariances.push_back((p.t_ns, p.p));
+                }
                 Output::Innovations(h, items) => out.innovations.push((h.header.t_sim_ns, items)),
                 Output::Checkpoint(_) => {}
             }
         }
         evaluator.ready(false, &mut out.rows)?;
+        nees_of_new_rows(&mut out, &mut covariances, &grp);
     }
     evaluator.ready(true, &mut out.rows)?;
+    nees_of_new_rows(&mut out, &mut covariances, &grp);
     out.counters = Some(estimator.counters);
     if opts.bound {
         let mut f = initial_filter(s, opts.run_index)?;
@@ -249,6 +262,33 @@ pub fn run_on(
     }
     out.wall_s = wall0.elapsed().as_secs_f64();
     Ok(out)
+}
+
+/// The NEES of the rows added since the last call, from the covariances published with them.
+fn nees_of_new_rows(
+    out: &mut RunOutput,
+    covariances: &mut std::collections::VecDeque<(u64, smsnav_nav::usque::Mat24)>,
+    grp: &smsnav_geometry::Grp,
+) {
+    for r in &out.rows[out.nees.len()..] {
+        while covariances.front().is_some_and(|(t, _)| *t < r.t_ns) {
+            covariances.pop_front();
+        }
+        let nees = match covariances.front() {
+            Some((t, p)) if *t == r.t_ns => nees(&crate::summary::error_state(r, grp), p),
+            _ => f64::NAN,
+        };
+        out.nees.push(nees);
+    }
+}
+
+/// `eᵀ P⁻¹ e` (NaN where `p` is not positive definite).
+pub fn nees(e: &[f64; 24], p: &smsnav_nav::usque::Mat24) -> f64 {
+    let e = nalgebra::SVector::<f64, 24>::from_column_slice(e);
+    match p.cholesky() {
+        Some(c) => e.dot(&c.solve(&e)),
+        None => f64::NAN,
+    }
 }
 
 /// Writes `innovations.csv`: one row per feature of every update.

@@ -1,0 +1,231 @@
+//! Per-time ensemble sums of a campaign, in integers so that they merge exactly.
+
+use crate::RunError;
+use crate::run::RunOutput;
+use smsnav_msgs::{EST_FLAG_INCONSISTENT, EST_FLAG_UPDATED};
+use smsnav_nav::usque::{Z_975, chi2_quantile};
+
+/// Fixed-point scale of [`Ensemble`]'s sums: integer sums do not depend on the order in which
+/// runs or shards are added, so merged shards equal one big campaign bit for bit.
+const SCALE: f64 = (1u64 << 60) as f64;
+
+/// Values beyond this are clamped before the fixed-point conversion (a diverged run's NEES can
+/// be huge; 2^60 · 1e15 still leaves i128 room for 10^6 runs).
+const CLAMP: f64 = 1e15;
+
+fn fixed(x: f64) -> i128 {
+    (x.clamp(-CLAMP, CLAMP) * SCALE).round() as i128
+}
+
+fn float(x: i128) -> f64 {
+    x as f64 / SCALE
+}
+
+/// Dimension of the error state (NEES degrees of freedom per run).
+pub const DIM: usize = 24;
+
+/// Per estimate time, sums over the runs of the 24 error states (the filter's coordinates:
+/// GRP for attitude), their squares, the filter's variances, the count inside ±3σ, the NEES,
+/// the NIS with its degrees of freedom, and the runs flagged inconsistent.
+#[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct Ensemble {
+    /// Estimate times, ns (every run publishes at the same times).
+    pub t_ns: Vec<u64>,
+    /// Runs added per time.
+    pub n: Vec<u64>,
+    sum_e: Vec<[i128; DIM]>,
+    sum_e2: Vec<[i128; DIM]>,
+    sum_var: Vec<[i128; DIM]>,
+    inside: Vec<[u64; DIM]>,
+    sum_nees: Vec<i128>,
+    n_nees: Vec<u64>,
+    sum_nis: Vec<i128>,
+    nis_dof: Vec<u64>,
+    n_nis: Vec<u64>,
+    inconsistent: Vec<u64>,
+}
+
+/// An [`Ensemble`]'s statistics at one time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EnsembleStep {
+    /// Time, ns.
+    pub t_ns: u64,
+    /// Runs.
+    pub n: u64,
+    /// Mean error per error state.
+    pub mean: [f64; DIM],
+    /// Ensemble standard deviation (about the mean) per error state.
+    pub ensemble_sigma: [f64; DIM],
+    /// Root mean filter variance per error state.
+    pub filter_sigma: [f64; DIM],
+    /// Share of runs inside their ±3σ per error state.
+    pub inside_3sigma: [f64; DIM],
+    /// Average NEES over the runs (NaN where no run had a positive definite covariance).
+    pub nees: f64,
+    /// 95 % band of the average NEES: χ²(24 n) / n quantiles.
+    pub nees_band: [f64; 2],
+    /// Average NIS over the runs updated at this time (NaN where none was).
+    pub nis: f64,
+    /// 95 % band of the average NIS: χ²(Σ dof) / runs quantiles.
+    pub nis_band: [f64; 2],
+    /// Runs updated at this time.
+    pub nis_runs: u64,
+    /// Mean degrees of freedom of those updates.
+    pub nis_dof: f64,
+    /// Runs flagged inconsistent (the filter's divergence alarm) at this time.
+    pub inconsistent: u64,
+}
+
+impl EnsembleStep {
+    /// Whether the average NEES lies inside its band.
+    pub fn nees_inside(&self) -> bool {
+        self.nees >= self.nees_band[0] && self.nees <= self.nees_band[1]
+    }
+
+    /// Whether the average NIS lies inside its band (`None` without updates).
+    pub fn nis_inside(&self) -> Option<bool> {
+        (self.nis_runs > 0).then(|| self.nis >= self.nis_band[0] && self.nis <= self.nis_band[1])
+    }
+}
+
+/// The 95 % band of the mean of `n` χ² samples with `dof` degrees of freedom in all.
+fn band(dof: f64, n: f64) -> [f64; 2] {
+    if dof <= 0.0 || n <= 0.0 {
+        return [f64::NAN, f64::NAN];
+    }
+    [
+        chi2_quantile(dof, -Z_975) / n,
+        chi2_quantile(dof, Z_975) / n,
+    ]
+}
+
+impl Ensemble {
+    fn resize(&mut self, t_ns: Vec<u64>) {
+        let k = t_ns.len();
+        self.t_ns = t_ns;
+        self.n = vec![0; k];
+        self.sum_e = vec![[0; DIM]; k];
+        self.sum_e2 = vec![[0; DIM]; k];
+        self.sum_var = vec![[0; DIM]; k];
+        self.inside = vec![[0; DIM]; k];
+        self.sum_nees = vec![0; k];
+        self.n_nees = vec![0; k];
+        self.sum_nis = vec![0; k];
+        self.nis_dof = vec![0; k];
+        self.n_nis = vec![0; k];
+        self.inconsistent = vec![0; k];
+    }
+
+    /// Adds one run's rows (errors from `grp`, the scenario's attitude parametrization).
+    pub fn add(&mut self, out: &RunOutput, grp: &smsnav_geometry::Grp) -> Result<(), RunError> {
+        if self.t_ns.is_empty() {
+            self.resize(out.rows.iter().map(|r| r.t_ns).collect());
+        }
+        if out.rows.len() != self.t_ns.len()
+            || out.rows.iter().zip(&self.t_ns).any(|(r, t)| r.t_ns != *t)
+        {
+            return Err(RunError::Nav(
+                "a run's estimate times differ from the ensemble's".into(),
+            ));
+        }
+        for (j, r) in out.rows.iter().enumerate() {
+            let e = crate::summary::error_state(r, grp);
+            self.n[j] += 1;
+            for (i, (e, s3)) in e.iter().zip(&r.sigma3).enumerate() {
+                let sigma = s3 / 3.0;
+                self.sum_e[j][i] += fixed(*e);
+                self.sum_e2[j][i] += fixed(e * e);
+                self.sum_var[j][i] += fixed(sigma * sigma);
+                self.inside[j][i] += u64::from(e.abs() <= *s3);
+            }
+            if let Some(nees) = out.nees.get(j).filter(|x| x.is_finite()) {
+                self.sum_nees[j] += fixed(*nees);
+                self.n_nees[j] += 1;
+            }
+            if r.flags & EST_FLAG_UPDATED != 0 && r.n_measurements > 0 {
+                self.sum_nis[j] += fixed(r.nis);
+                self.nis_dof[j] += u64::from(r.n_measurements);
+                self.n_nis[j] += 1;
+            }
+            self.inconsistent[j] += u64::from(r.flags & EST_FLAG_INCONSISTENT != 0);
+        }
+        Ok(())
+    }
+
+    /// Adds another ensemble of the same times (a shard).
+    pub fn merge(&mut self, other: &Ensemble) -> Result<(), RunError> {
+        if self.t_ns.is_empty() {
+            *self = other.clone();
+            return Ok(());
+        }
+        if other.t_ns.is_empty() {
+            return Ok(());
+        }
+        if other.t_ns != self.t_ns {
+            return Err(RunError::Nav("merging ensembles of different times".into()));
+        }
+        for j in 0..self.t_ns.len() {
+            self.n[j] += other.n[j];
+            for i in 0..DIM {
+                self.sum_e[j][i] += other.sum_e[j][i];
+                self.sum_e2[j][i] += other.sum_e2[j][i];
+                self.sum_var[j][i] += other.sum_var[j][i];
+                self.inside[j][i] += other.inside[j][i];
+            }
+            self.sum_nees[j] += other.sum_nees[j];
+            self.n_nees[j] += other.n_nees[j];
+            self.sum_nis[j] += other.sum_nis[j];
+            self.nis_dof[j] += other.nis_dof[j];
+            self.n_nis[j] += other.n_nis[j];
+            self.inconsistent[j] += other.inconsistent[j];
+        }
+        Ok(())
+    }
+
+    /// The statistics per time.
+    pub fn steps(&self) -> Vec<EnsembleStep> {
+        (0..self.t_ns.len())
+            .map(|j| {
+                let n = self.n[j].max(1) as f64;
+                let mean: [f64; DIM] = std::array::from_fn(|i| float(self.sum_e[j][i]) / n);
+                let n_nees = self.n_nees[j] as f64;
+                let n_nis = self.n_nis[j] as f64;
+                EnsembleStep {
+                    t_ns: self.t_ns[j],
+                    n: self.n[j],
+                    mean,
+                    ensemble_sigma: std::array::from_fn(|i| {
+                        (float(self.sum_e2[j][i]) / n - mean[i] * mean[i])
+                            .max(0.0)
+                            .sqrt()
+                    }),
+                    filter_sigma: std::array::from_fn(|i| (float(self.sum_var[j][i]) / n).sqrt()),
+                    inside_3sigma: std::array::from_fn(|i| self.inside[j][i] as f64 / n),
+                    nees: float(self.sum_nees[j]) / n_nees,
+                    nees_band: band(DIM as f64 * n_nees, n_nees),
+                    nis: float(self.sum_nis[j]) / n_nis,
+                    nis_band: band(self.nis_dof[j] as f64, n_nis),
+                    nis_runs: self.n_nis[j],
+                    nis_dof: self.nis_dof[j] as f64 / n_nis.max(1.0),
+                    inconsistent: self.inconsistent[j],
+                }
+            })
+            .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The published bands: n = 24 over 900 runs [23.55, 24.46], over 50 [22.12, 25.96].
+    #[test]
+    fn nees_bands_match_the_published_ones() {
+        let b900 = band(24.0 * 900.0, 900.0);
+        let b50 = band(24.0 * 50.0, 50.0);
+        for (b, want) in [(b900, [23.55, 24.46]), (b50, [22.12, 25.96])] {
+            assert!((b[0] - want[0]).abs() < 0.01, "{b:?} vs {want:?}");
+            assert!((b[1] - want[1]).abs() < 0.01, "{b:?} vs {want:?}");
+        }
+    }
+}

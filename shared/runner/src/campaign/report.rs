@@ -1,0 +1,598 @@
+//! A campaign's outputs: `runs.csv`, `stats.csv`, `manifest.json` and `report.md` (tables and
+//! a consistency verdict). The figures are computed once here ([`Figures`]) and reused by the
+//! recording and the plots.
+
+use super::{CampaignPart, EnsembleStep, RunRecord, write_part_bin};
+use crate::RunError;
+use std::fmt::Write as _;
+use std::io::Write as _;
+use std::path::Path;
+
+/// The eight 3-vector quantities of the error state, in `msgs::error_state` order, with the
+/// unit they are reported in.
+pub const QUANTITIES: [(&str, &str); 8] = [
+    ("base attitude", "deg"),
+    ("base position", "mm"),
+    ("base rate", "deg/s"),
+    ("base velocity", "mm/s"),
+    ("EE attitude", "deg"),
+    ("EE position", "mm"),
+    ("EE rate", "deg/s"),
+    ("EE velocity", "mm/s"),
+];
+
+/// Column names of the error states (`base_att_x`, …).
+pub fn state_names() -> Vec<String> {
+    let mut v = Vec::new();
+    for b in ["base", "ee"] {
+        for q in ["att", "pos", "rate", "vel"] {
+            for a in ["x", "y", "z"] {
+                v.push(format!("{b}_{q}_{a}"));
+            }
+        }
+    }
+    v
+}
+
+/// Factor from the filter's units to the reported ones for error state `i` (GRP → deg for
+/// attitude with `rad_per_grp`, m → mm, rad/s → deg/s).
+pub fn unit_factor(i: usize, rad_per_grp: f64) -> f64 {
+    match (i % 12) / 3 {
+        0 => rad_per_grp.to_degrees(),
+        1 | 3 => 1e3,
+        _ => 1f64.to_degrees(),
+    }
+}
+
+/// Time before which the filter is converging (consistency figures are taken after it; half
+/// the run if that is shorter), s.
+pub const SETTLE_S: f64 = 60.0;
+
+/// Window of the steady-state figures at the end of the run (the whole run if shorter), s.
+pub const WINDOW_S: f64 = 200.0;
+
+/// A stretch where most runs are outside their ±3σ on one component at once.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stretch {
+    /// Error state.
+    pub state: usize,
+    /// Start and end, s.
+    pub t_s: [f64; 2],
+    /// Smallest share inside ±3σ in it.
+    pub min_inside: f64,
+}
+
+/// The campaign's headline figures.
+#[derive(Debug, Clone)]
+pub struct Figures {
+    /// Settling time used, s ([`SETTLE_S`]).
+    pub settle_s: f64,
+    /// End window used, s ([`WINDOW_S`]).
+    pub window_s: f64,
+    /// Runs ok, diverged, failed.
+    pub counts: [usize; 3],
+    /// Ensemble RMS (√(mean² + σ²), norm over the axes) of base position (mm), base attitude
+    /// (deg), EE position, EE attitude at the first estimate.
+    pub rms_start: [f64; 4],
+    /// The same, averaged over the last 200 s.
+    pub rms_end: [f64; 4],
+    /// Share of the steps after [`SETTLE_S`] with the average NEES inside its 95 % band.
+    pub nees_inside: f64,
+    /// Share of all steps with the average NEES inside its band.
+    pub nees_inside_all: f64,
+    /// Mean of the average NEES after [`SETTLE_S`].
+    pub nees_mean: f64,
+    /// Share of update steps after [`SETTLE_S`] with the average NIS inside its band.
+    pub nis_inside: f64,
+    /// Mean of the average NIS over the mean degrees of freedom after [`SETTLE_S`].
+    pub nis_over_dof: f64,
+    /// Per quantity: median over the steps after [`SETTLE_S`] of ensemble σ / mean filter σ
+    /// (the axes' ratios pooled).
+    pub sigma_ratio: [f64; 8],
+    /// Per quantity: share of runs inside ±3σ, averaged over the steps after [`SETTLE_S`] and
+    /// the axes.
+    pub inside_3sigma: [f64; 8],
+    /// Most runs flagged inconsistent at one time.
+    pub max_inconsistent: u64,
+    /// Stretches of at least 1 s where under half the runs are inside ±3σ on a component.
+    pub stretches: Vec<Stretch>,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.retain(|x| x.is_finite());
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v
+        .filter(|x| x.is_finite())
+        .fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 { f64::NAN } else { s / n as f64 }
+}
+
+fn t_s(st: &EnsembleStep) -> f64 {
+    st.t_ns as f64 * 1e-9
+}
+
+impl Figures {
+    /// From a part's records and per-time statistics (`rad_per_grp`: the attitude units).
+    pub fn new(part: &CampaignPart, steps: &[EnsembleStep], rad_per_grp: f64) -> Figures {
+        let count = |s: &str| part.records.iter().filter(|r| r.status == s).count();
+        let norm_rms = |st: &EnsembleStep, i0: usize| {
+            let k = unit_factor(i0, rad_per_grp);
+            (i0..i0 + 3)
+                .map(|i| st.mean[i].powi(2) + st.ensemble_sigma[i].powi(2))
+                .sum::<f64>()
+                .sqrt()
+                * k
+        };
+        let blocks = [3, 0, 15, 12];
+        let t_end = steps.last().map(t_s).unwrap_or(0.0);
+        let settle_s = SETTLE_S.min(t_end / 2.0);
+        let window_s = WINDOW_S.min(t_end);
+        let end: Vec<&EnsembleStep> = steps
+            .iter()
+            .filter(|s| t_s(s) >= t_end - window_s)
+            .collect();
+        let late: Vec<&EnsembleStep> = steps.iter().filter(|s| t_s(s) >= settle_s).collect();
+        let share = |v: &mut dyn Iterator<Item = bool>| {
+            let (a, n) = v.fold((0usize, 0usize), |(a, n), b| (a + usize::from(b), n + 1));
+            a as f64 / n.max(1) as f64
+        };
+        let mut stretches = Vec::new();
+        for i in 0..24 {
+            // (start, end, fewest inside) of the stretch being followed
+            let mut open: Option<(f64, f64, f64)> = None;
+            let mut close = |o: (f64, f64, f64)| {
+                if o.1 - o.0 >= 1.0 {
+                    stretches.push(Stretch {
+                        state: i,
+                        t_s: [o.0, o.1],
+                        min_inside: o.2,
+                    });
+                }
+            };
+            for st in steps {
+                let x = st.inside_3sigma[i];
+                open = match open {
+                    _ if x >= 0.5 => {
+                        open.map(&mut close);
+                        None
+                    }
+                    None => Some((t_s(st), t_s(st), x)),
+                    Some((a, _, m)) => Some((a, t_s(st), m.min(x))),
+                };
+            }
+            open.map(&mut close);
+        }
+        Figures {
+            settle_s,
+            window_s,
+            counts: [count("ok"), count("diverged"), count("failed")],
+            rms_start: blocks.map(|i0| steps.first().map(|s| norm_rms(s, i0)).unwrap_or(f64::NAN)),
+            rms_end: blocks.map(|i0| mean(end.iter().map(|s| norm_rms(s, i0)))),
+            nees_inside: share(&mut late.iter().map(|s| s.nees_inside())),
+            nees_inside_all: share(&mut steps.iter().map(|s| s.nees_inside())),
+            nees_mean: mean(late.iter().map(|s| s.nees)),
+            nis_inside: share(&mut late.iter().filter_map(|s| s.nis_inside())),
+            nis_over_dof: mean(
+                late.iter()
+                    .filter(|s| s.nis_runs > 0)
+                    .map(|s| s.nis / s.nis_dof),
+            ),
+            sigma_ratio: std::array::from_fn(|q| {
+                median(
+                    late.iter()
+                        .flat_map(|s| {
+                            (3 * q..3 * q + 3).map(|i| s.ensemble_sigma[i] / s.filter_sigma[i])
+                        })
+                        .collect(),
+                )
+            }),
+            inside_3sigma: std::array::from_fn(|q| {
+                mean(
+                    late.iter()
+                        .flat_map(|s| (3 * q..3 * q + 3).map(|i| s.inside_3sigma[i])),
+                )
+            }),
+            max_inconsistent: steps.iter().map(|s| s.inconsistent).max().unwrap_or(0),
+            stretches,
+        }
+    }
+}
+
+/// Writes `runs.csv`: one row per run (status, reason, dispersions applied, figures).
+pub fn write_runs_csv(path: &Path, records: &[RunRecord]) -> Result<(), RunError> {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let names = state_names();
+    writeln!(
+        w,
+        "index,seed,status,base_rms_mm,base_rms_deg,ee_rms_mm,ee_rms_deg,kin_ee_rms_mm,kin_ee_rms_deg,inside_3sigma_min,mean_nis,mean_nees,inconsistent_estimates,spin_rate_deg_s,calibration_seed,{},reason",
+        names
+            .iter()
+            .map(|n| format!("init_{n}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    )?;
+    for r in records {
+        let (spin, cal, init) = match &r.applied {
+            Some(a) => (
+                a.spin_rate_deg_s.to_string(),
+                a.calibration_seed.to_string(),
+                a.initial_offset.map(|x| format!("{x:e}")).join(","),
+            ),
+            None => (String::new(), String::new(), vec![""; 24].join(",")),
+        };
+        writeln!(
+            w,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{spin},{cal},{init},{}",
+            r.index,
+            r.seed,
+            r.status,
+            r.rms[0],
+            r.rms[1],
+            r.rms[2],
+            r.rms[3],
+            r.kinematic_rms[0],
+            r.kinematic_rms[1],
+            r.inside_3sigma_min,
+            r.mean_nis,
+            r.mean_nees,
+            r.inconsistent_estimates,
+            r.error.as_deref().unwrap_or("").replace(',', ";")
+        )?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// Writes `stats.csv`: per estimate time the runs, average NEES and NIS with their 95 %
+/// bands, runs flagged inconsistent, and per error state (filter units: GRP, m, rad/s, m/s)
+/// the ensemble mean, ensemble σ, mean filter σ and share inside ±3σ.
+pub fn write_stats_csv(path: &Path, steps: &[EnsembleStep]) -> Result<(), RunError> {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let mut head: Vec<String> = [
+        "t_s",
+        "runs",
+        "nees",
+        "nees_lo",
+        "nees_hi",
+        "nis",
+        "nis_lo",
+        "nis_hi",
+        "nis_runs",
+        "nis_dof",
+        "inconsistent",
+    ]
+    .map(String::from)
+    .to_vec();
+    let names = state_names();
+    for q in ["mean", "ens_sigma", "filter_sigma", "inside3"] {
+        head.extend(names.iter().map(|n| format!("{q}_{n}")));
+    }
+    writeln!(w, "{}", head.join(","))?;
+    for st in steps {
+        let mut row = vec![
+            format!("{}", t_s(st)),
+            st.n.to_string(),
+            format!("{:e}", st.nees),
+            format!("{:e}", st.nees_band[0]),
+            format!("{:e}", st.nees_band[1]),
+            format!("{:e}", st.nis),
+            format!("{:e}", st.nis_band[0]),
+            format!("{:e}", st.nis_band[1]),
+            st.nis_runs.to_string(),
+            format!("{:e}", st.nis_dof),
+            st.inconsistent.to_string(),
+        ];
+        for v in [
+            &st.mean,
+            &st.ensemble_sigma,
+            &st.filter_sigma,
+            &st.inside_3sigma,
+        ] {
+            row.extend(v.iter().map(|x| format!("{x:e}")));
+        }
+        writeln!(w, "{}", row.join(","))?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// Writes `manifest.json`: the campaign, the shard, counts per status, every run's status.
+pub fn write_manifest(path: &Path, part: &CampaignPart) -> Result<(), RunError> {
+    let count = |s: &str| part.records.iter().filter(|r| r.status == s).count();
+    let s = &part.spec;
+    let manifest = serde_json::json!({
+        "scenario": s.scenario_path.display().to_string(),
+        "scenario_hash": format!("{:016x}", s.scenario_hash),
+        "campaign_seed": s.campaign_seed,
+        "runs_total": s.runs_total,
+        "variant": format!("{:?}", s.variant).to_lowercase(),
+        "dispersions": s.dispersions,
+        "shard": format!("{}/{}", part.shard.0, part.shard.1),
+        "runs_here": part.records.len(),
+        "missing": part.missing().len(),
+        "ok": count("ok"),
+        "diverged": count("diverged"),
+        "failed": count("failed"),
+        "runs": part.records.iter().map(|r| serde_json::json!({
+            "index": r.index, "seed": r.seed, "status": r.status, "reason": r.error,
+        })).collect::<Vec<_>>(),
+    });
+    std::fs::write(
+        path,
+        serde_json::to_string_pretty(&manifest).map_err(|e| RunError::Nav(e.to_string()))?,
+    )?;
+    Ok(())
+}
+
+/// Writes everything but the report and the recording: `part.bin`, `runs.csv`, `stats.csv`,
+/// `manifest.json`.
+pub fn write_part(dir: &Path, part: &CampaignPart) -> Result<(), RunError> {
+    write_part_bin(dir, part)?;
+    write_runs_csv(&dir.join("runs.csv"), &part.records)?;
+    write_stats_csv(&dir.join("stats.csv"), &part.ensemble.steps())?;
+    write_manifest(&dir.join("manifest.json"), part)
+}
+
+/// Steady-state accuracy of one campaign: mean over its converged runs of the last-200 s RMS.
+fn steady_rows(part: &CampaignPart) -> Vec<(String, [f64; 4], usize)> {
+    let ok: Vec<&RunRecord> = part.records.iter().filter(|r| r.status == "ok").collect();
+    let name = format!("{:?}", part.spec.variant).to_uppercase();
+    let avg = |f: &dyn Fn(&RunRecord) -> f64| mean(ok.iter().map(|r| f(r)));
+    let mut rows = vec![(
+        name,
+        [
+            avg(&|r| r.rms[0]),
+            avg(&|r| r.rms[1]),
+            avg(&|r| r.rms[2]),
+            avg(&|r| r.rms[3]),
+        ],
+        ok.len(),
+    )];
+    if part.spec.variant == smsnav_config::FilterVariant::Usque {
+        rows.push((
+            "kinematic reconstruction (estimated base + nominal FK of the encoders)".into(),
+            [
+                f64::NAN,
+                f64::NAN,
+                avg(&|r| r.kinematic_rms[0]),
+                avg(&|r| r.kinematic_rms[1]),
+            ],
+            ok.len(),
+        ));
+    }
+    rows
+}
+
+fn fmt(x: f64, digits: usize) -> String {
+    if x.is_finite() {
+        format!("{x:.digits$}")
+    } else {
+        "—".into()
+    }
+}
+
+/// The markdown report of a whole campaign, with `compare` (other campaigns of the same
+/// scenario, e.g. the UKF) in the steady-state table. Returns the text and whether every
+/// acceptance check passed.
+pub fn report_markdown(
+    part: &CampaignPart,
+    compare: &[CampaignPart],
+    rad_per_grp: f64,
+) -> (String, bool) {
+    let steps = part.ensemble.steps();
+    let f = Figures::new(part, &steps, rad_per_grp);
+    let s = &part.spec;
+    let mut t = String::new();
+    let _ = writeln!(t, "# Monte-Carlo campaign report\n");
+    let _ = writeln!(
+        t,
+        "Scenario `{}` (hash {:016x}), campaign seed {}, {} runs, filter {:?}; dispersions: initial state (`[filter.initial_sigma]`), measurement noise{}{}; truth {}.\n",
+        s.scenario_path.display(),
+        s.scenario_hash,
+        s.campaign_seed,
+        s.runs_total,
+        s.variant,
+        if s.dispersions.spin_rate_sigma_deg_s > 0.0 {
+            format!(
+                ", target spin rate (1σ {} deg/s)",
+                s.dispersions.spin_rate_sigma_deg_s
+            )
+        } else {
+            String::new()
+        },
+        if s.dispersions.calibration {
+            ", arm calibration errors"
+        } else {
+            ""
+        },
+        if s.dispersions.shares_truth() {
+            "simulated once and shared"
+        } else {
+            "simulated per run"
+        }
+    );
+    let _ = writeln!(t, "## Runs\n");
+    let _ = writeln!(
+        t,
+        "{} ok, {} diverged (an inconsistency alarm), {} failed; at most {} runs flagged inconsistent at one time.\n",
+        f.counts[0], f.counts[1], f.counts[2], f.max_inconsistent
+    );
+    let bad: Vec<&RunRecord> = part.records.iter().filter(|r| r.status != "ok").collect();
+    if !bad.is_empty() {
+        let _ = writeln!(t, "| run | seed | status | why |\n|---|---|---|---|");
+        for r in bad.iter().take(50) {
+            let _ = writeln!(
+                t,
+                "| {} | {} | {} | {} |",
+                r.index,
+                r.seed,
+                r.status,
+                r.error.as_deref().unwrap_or("")
+            );
+        }
+        if bad.len() > 50 {
+            let _ = writeln!(t, "\n({} more in runs.csv)", bad.len() - 50);
+        }
+        let _ = writeln!(t);
+    }
+    let _ = writeln!(t, "## Errors from start to end\n");
+    let _ = writeln!(
+        t,
+        "Ensemble RMS (√(mean² + σ²) over the runs, norm over the axes): at the first estimate and averaged over the last {:.0} s.\n",
+        f.window_s
+    );
+    let _ = writeln!(
+        t,
+        "| | start | last {:.0} s | drop |\n|---|---|---|---|",
+        f.window_s
+    );
+    for (i, name) in [
+        "base position (mm)",
+        "base attitude (deg)",
+        "EE position (mm)",
+        "EE attitude (deg)",
+    ]
+    .iter()
+    .enumerate()
+    {
+        let _ = writeln!(
+            t,
+            "| {name} | {} | {} | {}× |",
+            fmt(f.rms_start[i], 3),
+            fmt(f.rms_end[i], 3),
+            fmt(f.rms_start[i] / f.rms_end[i], 1)
+        );
+    }
+    let _ = writeln!(t, "\n## Steady-state accuracy\n");
+    let _ = writeln!(
+        t,
+        "Mean over the converged runs of each run's RMS over the last {:.0} s.\n",
+        f.window_s
+    );
+    let _ = writeln!(
+        t,
+        "| estimator | runs | base position (mm) | base attitude (deg) | EE position (mm) | EE attitude (deg) |\n|---|---|---|---|---|---|"
+    );
+    for p in std::iter::once(part).chain(compare) {
+        for (name, v, n) in steady_rows(p) {
+            let _ = writeln!(
+                t,
+                "| {name} | {n} | {} | {} | {} | {} |",
+                fmt(v[0], 2),
+                fmt(v[1], 4),
+                fmt(v[2], 2),
+                fmt(v[3], 4)
+            );
+        }
+    }
+    let _ = writeln!(t, "\n## Consistency (after {:.0} s)\n", f.settle_s);
+    let _ = writeln!(
+        t,
+        "- average NEES (24 states, GRP for attitude): mean {}; inside its χ² 95 % band on {:.1} % of the steps ({:.1} % over the whole run);",
+        fmt(f.nees_mean, 2),
+        100.0 * f.nees_inside,
+        100.0 * f.nees_inside_all
+    );
+    let _ = writeln!(
+        t,
+        "- average NIS: {} × its degrees of freedom on average; inside its band on {:.1} % of the update steps;",
+        fmt(f.nis_over_dof, 3),
+        100.0 * f.nis_inside
+    );
+    let _ = writeln!(
+        t,
+        "\n| quantity | ensemble σ / filter σ (median) | runs inside ±3σ |\n|---|---|---|"
+    );
+    for (q, (name, unit)) in QUANTITIES.iter().enumerate() {
+        let _ = writeln!(
+            t,
+            "| {name} ({unit}) | {} | {:.1} % |",
+            fmt(f.sigma_ratio[q], 2),
+            100.0 * f.inside_3sigma[q]
+        );
+    }
+    if !f.stretches.is_empty() {
+        let names = state_names();
+        let _ = writeln!(
+            t,
+            "\nStretches of ≥ 1 s where fewer than half the runs are inside ±3σ on a component (an error common to the runs that the filter's covariance does not cover):\n"
+        );
+        let _ = writeln!(
+            t,
+            "| component | from (s) | to (s) | fewest inside |\n|---|---|---|---|"
+        );
+        for st in f.stretches.iter().take(40) {
+            let _ = writeln!(
+                t,
+                "| {} | {:.1} | {:.1} | {:.0} % |",
+                names[st.state],
+                st.t_s[0],
+                st.t_s[1],
+                100.0 * st.min_inside
+            );
+        }
+    }
+    let checks = [
+        (
+            f.counts[1] + f.counts[2] == 0,
+            format!(
+                "every run converged ({} not: listed above)",
+                f.counts[1] + f.counts[2]
+            ),
+        ),
+        (
+            f.sigma_ratio.iter().all(|r| (0.5..=1.5).contains(r)),
+            format!(
+                "the ensemble σ tracks the mean filter σ (median ratio per quantity in [0.5, 1.5]; measured {}–{})",
+                fmt(
+                    f.sigma_ratio.iter().copied().fold(f64::INFINITY, f64::min),
+                    2
+                ),
+                fmt(
+                    f.sigma_ratio
+                        .iter()
+                        .copied()
+                        .fold(f64::NEG_INFINITY, f64::max),
+                    2
+                )
+            ),
+        ),
+        (
+            f.nees_inside > 0.5,
+            format!(
+                "the average NEES is inside its χ² band for most of the run ({:.1} % of the steps after {:.0} s)",
+                100.0 * f.nees_inside,
+                f.settle_s
+            ),
+        ),
+        (
+            f.rms_start
+                .iter()
+                .zip(&f.rms_end)
+                .all(|(a, b)| a / b >= 10.0),
+            "errors drop by an order of magnitude from start to end (every pose quantity)".into(),
+        ),
+    ];
+    let _ = writeln!(t, "\n## Verdict\n");
+    for (ok, text) in &checks {
+        let _ = writeln!(t, "- {} {text}", if *ok { "PASS" } else { "FAIL" });
+    }
+    let all = checks.iter().all(|c| c.0);
+    let _ = writeln!(
+        t,
+        "\n**{}**",
+        if all {
+            "Consistent: every check passed."
+        } else {
+            "Not every check passed (see above)."
+        }
+    );
+    (t, all)
+}
