@@ -177,6 +177,10 @@ pub struct Applied {
     pub calibration_seed: u64,
 }
 
+/// A run whose NEES averages more than this over the last window has not converged: its
+/// errors are, on average, about 3σ in every one of the 24 states (10 × the dimension).
+pub const DIVERGED_NEES: f64 = 240.0;
+
 /// What one run of a campaign gave.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct RunRecord {
@@ -184,7 +188,8 @@ pub struct RunRecord {
     pub index: u64,
     /// Its seed ([`run_seed`]).
     pub seed: u64,
-    /// `ok`, `diverged` (an inconsistency alarm was raised) or `failed` (with `error`).
+    /// `ok`, `diverged` (the filter's inconsistency alarm was raised, or the NEES over the last
+    /// window averages more than [`DIVERGED_NEES`]) or `failed` (with `error`).
     pub status: String,
     /// Why it failed, or when it diverged.
     pub error: Option<String>,
@@ -200,6 +205,8 @@ pub struct RunRecord {
     pub mean_nis: f64,
     /// Mean NEES over the estimates after [`report::SETTLE_S`] (half the run if shorter).
     pub mean_nees: f64,
+    /// Mean NEES over the last [`report::WINDOW_S`] (the whole run if shorter).
+    pub mean_nees_end: f64,
     /// Estimates flagged inconsistent.
     pub inconsistent_estimates: u64,
 }
@@ -351,6 +358,7 @@ impl Campaign {
             inside_3sigma_min: f64::NAN,
             mean_nis: f64::NAN,
             mean_nees: f64::NAN,
+            mean_nees_end: f64::NAN,
             inconsistent_estimates: 0,
         };
         let (out, applied) = match self.execute(index) {
@@ -373,29 +381,37 @@ impl Campaign {
             .iter()
             .find(|r| r.flags & smsnav_msgs::EST_FLAG_INCONSISTENT != 0)
             .map(|r| r.t_ns as f64 * 1e-9);
-        let settle_ns = (report::SETTLE_S.min(out.duration_s / 2.0) * 1e9) as u64;
-        let late: Vec<f64> = out
-            .rows
-            .iter()
-            .zip(&out.nees)
-            .filter(|(r, n)| r.t_ns >= settle_ns && n.is_finite())
-            .map(|(_, n)| *n)
-            .collect();
+        let mean_nees_from = |t0_s: f64| {
+            let t0_ns = (t0_s * 1e9) as u64;
+            let v: Vec<f64> = out
+                .rows
+                .iter()
+                .zip(&out.nees)
+                .filter(|(r, n)| r.t_ns >= t0_ns && n.is_finite())
+                .map(|(_, n)| *n)
+                .collect();
+            v.iter().sum::<f64>() / v.len().max(1) as f64
+        };
+        let mean_nees = mean_nees_from(report::SETTLE_S.min(out.duration_s / 2.0));
+        let mean_nees_end = mean_nees_from((out.duration_s - report::WINDOW_S).max(0.0));
+        let reason = match first_alarm {
+            Some(t) => Some(format!(
+                "inconsistency alarm from {t:.1} s ({} estimates flagged)",
+                sm.inconsistent_estimates
+            )),
+            None if !(mean_nees_end <= DIVERGED_NEES) => Some(format!(
+                "the estimate left its covariance: NEES over the last {:.0} s averages {mean_nees_end:.0} (> {DIVERGED_NEES:.0}); last-window RMS EE {:.0} mm, {:.2} deg",
+                report::WINDOW_S.min(out.duration_s),
+                sm.ee.rms_position_mm,
+                sm.ee.rms_attitude_deg
+            )),
+            None => None,
+        };
         let rec = RunRecord {
             index,
             seed,
-            status: if first_alarm.is_some() {
-                "diverged"
-            } else {
-                "ok"
-            }
-            .into(),
-            error: first_alarm.map(|t| {
-                format!(
-                    "inconsistency alarm from {t:.1} s ({} estimates flagged)",
-                    sm.inconsistent_estimates
-                )
-            }),
+            status: if reason.is_some() { "diverged" } else { "ok" }.into(),
+            error: reason,
             applied: Some(applied),
             rms: [
                 sm.base.rms_position_mm,
@@ -409,7 +425,8 @@ impl Campaign {
             ],
             inside_3sigma_min: sm.inside_3sigma_min,
             mean_nis: sm.mean_nis,
-            mean_nees: late.iter().sum::<f64>() / late.len().max(1) as f64,
+            mean_nees,
+            mean_nees_end,
             inconsistent_estimates: sm.inconsistent_estimates,
         };
         (rec, ens, Some(out))

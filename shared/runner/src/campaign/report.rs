@@ -211,7 +211,7 @@ pub fn write_runs_csv(path: &Path, records: &[RunRecord]) -> Result<(), RunError
     let names = state_names();
     writeln!(
         w,
-        "index,seed,status,base_rms_mm,base_rms_deg,ee_rms_mm,ee_rms_deg,kin_ee_rms_mm,kin_ee_rms_deg,inside_3sigma_min,mean_nis,mean_nees,inconsistent_estimates,spin_rate_deg_s,calibration_seed,{},reason",
+        "index,seed,status,base_rms_mm,base_rms_deg,ee_rms_mm,ee_rms_deg,kin_ee_rms_mm,kin_ee_rms_deg,inside_3sigma_min,mean_nis,mean_nees,mean_nees_end,inconsistent_estimates,spin_rate_deg_s,calibration_seed,{},reason",
         names
             .iter()
             .map(|n| format!("init_{n}"))
@@ -229,7 +229,7 @@ pub fn write_runs_csv(path: &Path, records: &[RunRecord]) -> Result<(), RunError
         };
         writeln!(
             w,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{spin},{cal},{init},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{spin},{cal},{init},{}",
             r.index,
             r.seed,
             r.status,
@@ -242,6 +242,7 @@ pub fn write_runs_csv(path: &Path, records: &[RunRecord]) -> Result<(), RunError
             r.inside_3sigma_min,
             r.mean_nis,
             r.mean_nees,
+            r.mean_nees_end,
             r.inconsistent_estimates,
             r.error.as_deref().unwrap_or("").replace(',', ";")
         )?;
@@ -421,8 +422,12 @@ pub fn report_markdown(
     let _ = writeln!(t, "## Runs\n");
     let _ = writeln!(
         t,
-        "{} ok, {} diverged (an inconsistency alarm), {} failed; at most {} runs flagged inconsistent at one time.\n",
-        f.counts[0], f.counts[1], f.counts[2], f.max_inconsistent
+        "{} ok, {} diverged (an inconsistency alarm, or a NEES over the last window averaging more than {:.0}), {} failed; at most {} runs flagged inconsistent at one time.\n",
+        f.counts[0],
+        f.counts[1],
+        super::DIVERGED_NEES,
+        f.counts[2],
+        f.max_inconsistent
     );
     let bad: Vec<&RunRecord> = part.records.iter().filter(|r| r.status != "ok").collect();
     if !bad.is_empty() {
