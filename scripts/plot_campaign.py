@@ -51,8 +51,6 @@ def main() -> int:
     ap.add_argument("dir", help="campaign directory (stats.csv, runs.csv, manifest.json)")
     ap.add_argument("--compare", nargs="*", default=[], help="other campaign directories for runs.png")
     ap.add_argument("--out", help="figure directory (default: DIR)")
-    ap.add_argument("--grp-a", type=float, default=1.0, help="scenario's filter.grp_a")
-    ap.add_argument("--grp-f", type=float, default=4.0, help="scenario's filter.grp_f")
     args = ap.parse_args()
     d = Path(args.dir)
     out = Path(args.out or d)
@@ -61,7 +59,7 @@ def main() -> int:
     manifest = json.loads((d / "manifest.json").read_text())
     n_runs = manifest["runs_here"]
     variant = manifest["variant"].upper()
-    rad_per_grp = 2.0 * (args.grp_a + 1.0) / args.grp_f
+    rad_per_grp = manifest["rad_per_grp"]
     factor = {"att": math.degrees(rad_per_grp), "pos": 1e3, "rate": math.degrees(1.0), "vel": 1e3}
     t = np.array([float(r["t_s"]) for r in stats])
 
@@ -92,7 +90,7 @@ def main() -> int:
         axes[0][0].legend(fontsize=8, loc="upper right")
         fig.suptitle(f"{title}: ensemble vs filter 3σ over {n_runs} runs ({variant}; the paper's Fig. 8)")
         fig.tight_layout()
-        fig.savefig(out / f"ensemble_{body}.png", dpi=100)
+        fig.savefig(out / f"ensemble_{body}.png", dpi=90)
         plt.close(fig)
 
     fig, axes = plt.subplots(2, 2, figsize=(12, 7), sharex=True)
@@ -112,7 +110,7 @@ def main() -> int:
     axes[0][0].legend(fontsize=8)
     fig.suptitle(f"errors over {n_runs} runs ({variant})")
     fig.tight_layout()
-    fig.savefig(out / "errors.png", dpi=100)
+    fig.savefig(out / "errors.png", dpi=90)
     plt.close(fig)
 
     fig, axes = plt.subplots(4, 1, figsize=(12, 11), sharex=True)
@@ -150,7 +148,7 @@ def main() -> int:
     ax.set_xlabel("time (s)")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(out / "consistency.png", dpi=100)
+    fig.savefig(out / "consistency.png", dpi=90)
     plt.close(fig)
 
     fig, axes = plt.subplots(1, 4, figsize=(15, 4))
@@ -172,7 +170,7 @@ def main() -> int:
         axes[i].grid(alpha=0.3, which="both")
     fig.suptitle("steady-state RMS per run (last 200 s)")
     fig.tight_layout()
-    fig.savefig(out / "runs.png", dpi=100)
+    fig.savefig(out / "runs.png", dpi=90)
     plt.close(fig)
     print(f"figures in {out}: ensemble_base.png, ensemble_ee.png, errors.png, consistency.png, runs.png")
     return 0

@@ -42,6 +42,10 @@ python3 tests/oracle/plot_visibility.py --csv "$CARGO_TARGET_DIR/figures/visibil
 step "figures: the estimator on the default scenario (the paper's Figs. 6 and 7)"
 "$CARGO_TARGET_DIR/release/smsnav" estimate configs/default.toml --out "$CARGO_TARGET_DIR/figures/estimate"
 python3 tests/oracle/plot_estimate.py --dir "$CARGO_TARGET_DIR/figures/estimate"
+step "figures: a 20-run Monte-Carlo campaign of the default scenario (the paper's Fig. 8 shape)"
+rm -rf "$CARGO_TARGET_DIR/figures/campaign"
+"$CARGO_TARGET_DIR/release/smsnav" campaign run configs/default.toml --runs 20 --out "$CARGO_TARGET_DIR/figures/campaign"
+python3 scripts/plot_campaign.py "$CARGO_TARGET_DIR/figures/campaign"
 step "tests"
 SMSNAV_BIN_DIR="$CARGO_TARGET_DIR/release" \
   cargo nextest run --release --workspace --locked --no-fail-fast

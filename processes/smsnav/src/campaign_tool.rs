@@ -31,8 +31,9 @@ pub enum CampaignCommand {
     /// Re-execute one run of a campaign and check it reproduces its record bit for bit; writes
     /// its estimates.csv, innovations.csv and record.json into DIR/run-K.
     Rerun(RerunArgs),
-    /// Write report.md and campaign.rrd of a whole campaign, with other campaigns of the same
-    /// scenario (e.g. --variant ukf) in the steady-state table.
+    /// Write every output of a whole campaign again from its part.bin (CSVs, manifest,
+    /// report.md, campaign.rrd), with other campaigns of the same scenario (e.g. --variant ukf)
+    /// in the report's steady-state table.
     Report(ReportArgs),
 }
 
@@ -342,6 +343,7 @@ pub fn run(cmd: &CampaignCommand) -> Result<(), ProcessError> {
                 .iter()
                 .map(|d| read(d))
                 .collect::<Result<Vec<_>, _>>()?;
+            write_part(&a.dir, &part).map_err(failed)?;
             write_report(&part, &compare, &a.dir)?;
             Ok(())
         }

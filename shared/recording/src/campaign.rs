@@ -62,12 +62,21 @@ pub fn write(path: &Path, steps: &[EnsembleStep], rad_per_grp: f64) -> Result<()
         .iter()
         .map(|s| i64::try_from(s.t_ns).unwrap_or(i64::MAX))
         .collect();
-    let send = |entity: &str, names: &[&str], values: Vec<f64>| -> Result<(), RecordingError> {
-        rec.log_static(
-            entity,
-            &SeriesLines::new().with_names(names.iter().copied()),
-        )
-        .map_err(rr)?;
+    // the paper's Fig. 8 colours: ensemble red, filter black (mean error grey)
+    const GREY: [u8; 3] = [150, 150, 150];
+    const RED: [u8; 3] = [214, 39, 40];
+    const BLACK: [u8; 3] = [20, 20, 20];
+    const BLUE: [u8; 3] = [31, 119, 180];
+    let send = |entity: &str,
+                names: &[&str],
+                colors: &[[u8; 3]],
+                values: Vec<f64>|
+     -> Result<(), RecordingError> {
+        let mut style = SeriesLines::new().with_names(names.iter().copied());
+        if !colors.is_empty() {
+            style = style.with_colors(colors.iter().copied());
+        }
+        rec.log_static(entity, &style).map_err(rr)?;
         let width = names.len();
         let cols = Scalars::new(values)
             .columns(std::iter::repeat_n(width, times.len()))
@@ -107,6 +116,7 @@ pub fn write(path: &Path, steps: &[EnsembleStep], rad_per_grp: f64) -> Result<()
                         "filter +3σ",
                         "filter −3σ",
                     ],
+                    &[GREY, RED, RED, BLACK, BLACK],
                     v,
                 )?;
             }
@@ -123,12 +133,14 @@ pub fn write(path: &Path, steps: &[EnsembleStep], rad_per_grp: f64) -> Result<()
         send(
             &format!("/consistency/inside_3sigma/{body}"),
             &QUANTITIES,
+            &[],
             v,
         )?;
     }
     send(
         "/consistency/nees",
         &["average NEES", "2.5 %", "97.5 %"],
+        &[BLUE, BLACK, BLACK],
         steps
             .iter()
             .flat_map(|s| [s.nees, s.nees_band[0], s.nees_band[1]])
@@ -138,7 +150,9 @@ pub fn write(path: &Path, steps: &[EnsembleStep], rad_per_grp: f64) -> Result<()
     let upd: Vec<&EnsembleStep> = steps.iter().filter(|s| s.nis_runs > 0).collect();
     rec.log_static(
         "/consistency/nis",
-        &SeriesLines::new().with_names(["average NIS", "2.5 %", "97.5 %"]),
+        &SeriesLines::new()
+            .with_names(["average NIS", "2.5 %", "97.5 %"])
+            .with_colors([BLUE, BLACK, BLACK]),
     )
     .map_err(rr)?;
     rec.send_columns(
@@ -159,6 +173,7 @@ pub fn write(path: &Path, steps: &[EnsembleStep], rad_per_grp: f64) -> Result<()
     send(
         "/consistency/inconsistent",
         &["runs"],
+        &[RED],
         steps.iter().map(|s| s.inconsistent as f64).collect(),
     )?;
     rec.flush_blocking().map_err(rr)?;

@@ -399,7 +399,7 @@ impl Campaign {
                 "inconsistency alarm from {t:.1} s ({} estimates flagged)",
                 sm.inconsistent_estimates
             )),
-            None if !(mean_nees_end <= DIVERGED_NEES) => Some(format!(
+            None if mean_nees_end.is_nan() || mean_nees_end > DIVERGED_NEES => Some(format!(
                 "the estimate left its covariance: NEES over the last {:.0} s averages {mean_nees_end:.0} (> {DIVERGED_NEES:.0}); last-window RMS EE {:.0} mm, {:.2} deg",
                 report::WINDOW_S.min(out.duration_s),
                 sm.ee.rms_position_mm,

@@ -76,6 +76,8 @@ pub struct Figures {
     pub rms_start: [f64; 4],
     /// The same, averaged over the last 200 s.
     pub rms_end: [f64; 4],
+    /// The same, largest over the run.
+    pub rms_peak: [f64; 4],
     /// Share of the steps after [`SETTLE_S`] with the average NEES inside its 95 % band.
     pub nees_inside: f64,
     /// Share of all steps with the average NEES inside its band.
@@ -175,6 +177,12 @@ impl Figures {
             counts: [count("ok"), count("diverged"), count("failed")],
             rms_start: blocks.map(|i0| steps.first().map(|s| norm_rms(s, i0)).unwrap_or(f64::NAN)),
             rms_end: blocks.map(|i0| mean(end.iter().map(|s| norm_rms(s, i0)))),
+            rms_peak: blocks.map(|i0| {
+                steps
+                    .iter()
+                    .map(|s| norm_rms(s, i0))
+                    .fold(f64::NAN, f64::max)
+            }),
             nees_inside: share(&mut late.iter().map(|s| s.nees_inside())),
             nees_inside_all: share(&mut steps.iter().map(|s| s.nees_inside())),
             nees_mean: mean(late.iter().map(|s| s.nees)),
@@ -308,7 +316,13 @@ pub fn write_stats_csv(path: &Path, steps: &[EnsembleStep]) -> Result<(), RunErr
 pub fn write_manifest(path: &Path, part: &CampaignPart) -> Result<(), RunError> {
     let count = |s: &str| part.records.iter().filter(|r| r.status == s).count();
     let s = &part.spec;
+    let filter = smsnav_config::Scenario::from_toml(&s.scenario_toml, &s.scenario_path)
+        .map_err(|e| RunError::Nav(e.to_string()))?
+        .file
+        .filter;
     let manifest = serde_json::json!({
+        // radians per GRP unit: the attitude errors of stats.csv are in GRP
+        "rad_per_grp": 2.0 * (filter.grp_a + 1.0) / filter.grp_f,
         "scenario": s.scenario_path.display().to_string(),
         "scenario_hash": format!("{:016x}", s.scenario_hash),
         "campaign_seed": s.campaign_seed,
@@ -450,12 +464,12 @@ pub fn report_markdown(
     let _ = writeln!(t, "## Errors from start to end\n");
     let _ = writeln!(
         t,
-        "Ensemble RMS (√(mean² + σ²) over the runs, norm over the axes): at the first estimate and averaged over the last {:.0} s.\n",
+        "Ensemble RMS (√(mean² + σ²) over the runs, norm over the axes): at the first estimate, at its largest, and averaged over the last {:.0} s.\n",
         f.window_s
     );
     let _ = writeln!(
         t,
-        "| | start | last {:.0} s | drop |\n|---|---|---|---|",
+        "| | start | peak | last {:.0} s | drop from start | from peak |\n|---|---|---|---|---|---|",
         f.window_s
     );
     for (i, name) in [
@@ -469,10 +483,12 @@ pub fn report_markdown(
     {
         let _ = writeln!(
             t,
-            "| {name} | {} | {} | {}× |",
+            "| {name} | {} | {} | {} | {}× | {}× |",
             fmt(f.rms_start[i], 3),
+            fmt(f.rms_peak[i], 3),
             fmt(f.rms_end[i], 3),
-            fmt(f.rms_start[i] / f.rms_end[i], 1)
+            fmt(f.rms_start[i] / f.rms_end[i], 1),
+            fmt(f.rms_peak[i] / f.rms_end[i], 1)
         );
     }
     let _ = writeln!(t, "\n## Steady-state accuracy\n");
