@@ -145,19 +145,13 @@ fn failed(e: impl std::fmt::Display) -> ProcessError {
     ProcessError::Runtime(anyhow::anyhow!("{e}"))
 }
 
-/// Radians per GRP unit of the campaign's scenario (the attitude units of the outputs).
-fn rad_per_grp(spec: &CampaignSpec) -> Result<f64, ProcessError> {
-    let s = smsnav_config::Scenario::from_toml(&spec.scenario_toml, &spec.scenario_path)?;
-    Ok(2.0 * (s.file.filter.grp_a + 1.0) / s.file.filter.grp_f)
-}
-
 /// report.md and campaign.rrd of a whole campaign; whether every check passed.
 fn write_report(
     part: &CampaignPart,
     compare: &[CampaignPart],
     out: &Path,
 ) -> Result<bool, ProcessError> {
-    let k = rad_per_grp(&part.spec)?;
+    let k = part.spec.rad_per_grp().map_err(bad)?;
     let (md, ok) = report_markdown(part, compare, k);
     std::fs::write(out.join("report.md"), md).map_err(failed)?;
     smsnav_recording::campaign::write(&out.join("campaign.rrd"), &part.ensemble.steps(), k)

@@ -162,6 +162,15 @@ impl CampaignSpec {
             dispersions,
         })
     }
+
+    /// Radians per GRP unit of the scenario's filter (the attitude unit of the error states).
+    pub fn rad_per_grp(&self) -> Result<f64, RunError> {
+        let f = Scenario::from_toml(&self.scenario_toml, &self.scenario_path)
+            .map_err(|e| RunError::Nav(e.to_string()))?
+            .file
+            .filter;
+        Ok(2.0 * (f.grp_a + 1.0) / f.grp_f)
+    }
 }
 
 /// The dispersions a run actually got (recorded per run; [`Campaign::scenario_of`] is the

@@ -316,13 +316,9 @@ pub fn write_stats_csv(path: &Path, steps: &[EnsembleStep]) -> Result<(), RunErr
 pub fn write_manifest(path: &Path, part: &CampaignPart) -> Result<(), RunError> {
     let count = |s: &str| part.records.iter().filter(|r| r.status == s).count();
     let s = &part.spec;
-    let filter = smsnav_config::Scenario::from_toml(&s.scenario_toml, &s.scenario_path)
-        .map_err(|e| RunError::Nav(e.to_string()))?
-        .file
-        .filter;
     let manifest = serde_json::json!({
         // radians per GRP unit: the attitude errors of stats.csv are in GRP
-        "rad_per_grp": 2.0 * (filter.grp_a + 1.0) / filter.grp_f,
+        "rad_per_grp": s.rad_per_grp()?,
         "scenario": s.scenario_path.display().to_string(),
         "scenario_hash": format!("{:016x}", s.scenario_hash),
         "campaign_seed": s.campaign_seed,
