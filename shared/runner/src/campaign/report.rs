@@ -94,6 +94,12 @@ pub struct Figures {
     /// Per quantity: share of runs inside ±3σ, averaged over the steps after [`SETTLE_S`] and
     /// the axes.
     pub inside_3sigma: [f64; 8],
+    /// Per quantity, its part of the average NEES without correlations, averaged over the
+    /// steps after [`SETTLE_S`]: Σ over its axes of (ensemble mean / filter σ)², the error
+    /// common to the runs (0 for a consistent filter) …
+    pub nees_bias: [f64; 8],
+    /// … and Σ of (ensemble σ / filter σ)², the spread (3 for a consistent filter).
+    pub nees_spread: [f64; 8],
     /// Most runs flagged inconsistent at one time.
     pub max_inconsistent: u64,
     /// Stretches of at least 1 s where under half the runs are inside ±3σ on a component.
@@ -206,6 +212,20 @@ impl Figures {
                     late.iter()
                         .flat_map(|s| (3 * q..3 * q + 3).map(|i| s.inside_3sigma[i])),
                 )
+            }),
+            nees_bias: std::array::from_fn(|q| {
+                mean(late.iter().map(|s| {
+                    (3 * q..3 * q + 3)
+                        .map(|i| (s.mean[i] / s.filter_sigma[i]).powi(2))
+                        .sum::<f64>()
+                }))
+            }),
+            nees_spread: std::array::from_fn(|q| {
+                mean(late.iter().map(|s| {
+                    (3 * q..3 * q + 3)
+                        .map(|i| (s.ensemble_sigma[i] / s.filter_sigma[i]).powi(2))
+                        .sum::<f64>()
+                }))
             }),
             max_inconsistent: steps.iter().map(|s| s.inconsistent).max().unwrap_or(0),
             stretches,
@@ -525,14 +545,20 @@ pub fn report_markdown(
     );
     let _ = writeln!(
         t,
-        "\n| quantity | ensemble σ / filter σ (median) | runs inside ±3σ |\n|---|---|---|"
+        "\nPer quantity (its three axes): the median ensemble/filter σ ratio, the runs inside ±3σ, and its part of the average NEES without correlations, split into the error common to the runs, Σ(mean/σ)² (0 when consistent), and the spread, Σ(σ_ensemble/σ)² (3 when consistent).\n"
+    );
+    let _ = writeln!(
+        t,
+        "| quantity | ensemble σ / filter σ (median) | runs inside ±3σ | NEES part: common error | NEES part: spread |\n|---|---|---|---|---|"
     );
     for (q, (name, unit)) in QUANTITIES.iter().enumerate() {
         let _ = writeln!(
             t,
-            "| {name} ({unit}) | {} | {:.1} % |",
+            "| {name} ({unit}) | {} | {:.1} % | {} | {} |",
             fmt(f.sigma_ratio[q], 2),
-            100.0 * f.inside_3sigma[q]
+            100.0 * f.inside_3sigma[q],
+            fmt(f.nees_bias[q], 2),
+            fmt(f.nees_spread[q], 2)
         );
     }
     if !f.stretches.is_empty() {
