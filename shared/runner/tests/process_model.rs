@@ -5,7 +5,7 @@ use smsnav_msgs::FLAG_END_OF_RUN;
 use smsnav_nav::dynamics::NavModel;
 use smsnav_nav::estimator::Output;
 use smsnav_nav::usque::{FilterConfig, Mat24};
-use smsnav_nav::{Estimator, Filter};
+use smsnav_nav::{Estimator, Filter, NavState};
 use smsnav_pipeline::EncoderStep;
 use smsnav_pipeline::truth::TruthRun;
 use smsnav_runner::run::truth_state;
@@ -20,14 +20,19 @@ fn scenario() -> smsnav_config::Scenario {
 /// Propagates the truth's state at `t0` over `seconds` (frames without features every second,
 /// restarted from the truth at each) and returns the worst one-second errors
 /// (base pos, base att, ee pos, ee att, ee rate, ee vel).
-fn one_second_errors(s: &smsnav_config::Scenario, seconds: u64) -> [f64; 6] {
+/// Per second k of the first `seconds` of the truth (simulated with `opts`), the filter's
+/// model propagated from the true state at k over 1 s (commands and encoders, a frame without
+/// features at k + 1), with the truth at k + 1.
+fn one_second_propagations(
+    s: &smsnav_config::Scenario,
+    seconds: u64,
+    opts: smsnav_plant::Options,
+) -> Vec<(NavState, NavState)> {
     let cfg = FilterConfig::from_scenario(s).unwrap();
     let model = Arc::new(NavModel::new(s, cfg.step_ns / 2).unwrap());
-    let mut truth = TruthRun::new(s, smsnav_plant::Options::default()).unwrap();
+    let mut truth = TruthRun::new(s, opts).unwrap();
     let mut enc = EncoderStep::new(s);
-    let mut states = Vec::new();
-    let mut cmds = Vec::new();
-    let mut joints = Vec::new();
+    let (mut states, mut cmds, mut joints) = (Vec::new(), Vec::new(), Vec::new());
     while let Some(x) = truth.next_sample() {
         let (o, ts, c) = x.unwrap();
         if o.t_ns > seconds * 1_000_000_000 {
@@ -40,33 +45,39 @@ fn one_second_errors(s: &smsnav_config::Scenario, seconds: u64) -> [f64; 6] {
         cmds.push(c);
         states.push(truth_state(&o));
     }
+    (0..(states.len() - 1) / 100)
+        .map(|k| {
+            let t0 = k as u64 * 1_000_000_000;
+            let p0 = Mat24::identity() * 1e-12;
+            let filter = Filter::new(cfg.clone(), model.clone(), t0, states[k * 100], &p0);
+            let mut est = Estimator::new(filter);
+            for i in k * 100..=(k + 1) * 100 {
+                est.on_commands(&cmds[i]).unwrap();
+                est.on_joints(&joints[i]).unwrap();
+            }
+            let mut h = smsnav_msgs::FeatureFrameHeader::default();
+            h.header.t_sim_ns = t0 + 1_000_000_000;
+            h.header.seq = k as u64;
+            assert!(est.on_frame(&h, &[]));
+            let mut out = Vec::new();
+            est.poll(&mut out);
+            let p = out
+                .iter()
+                .rev()
+                .find_map(|o| match o {
+                    Output::Estimate(_, p) => Some(p.state),
+                    _ => None,
+                })
+                .unwrap();
+            (p, states[(k + 1) * 100])
+        })
+        .collect()
+}
+
+fn one_second_errors(s: &smsnav_config::Scenario, seconds: u64) -> [f64; 6] {
     let mut worst = [0.0f64; 6];
     let mut sq = [0.0f64; 6];
-    for k in 0..seconds as usize {
-        let t0 = k as u64 * 1_000_000_000;
-        let x0 = states[k * 100];
-        let p0 = Mat24::identity() * 1e-12;
-        let filter = Filter::new(cfg.clone(), model.clone(), t0, x0, &p0);
-        let mut est = Estimator::new(filter);
-        for i in k * 100..=(k + 1) * 100 {
-            est.on_commands(&cmds[i]).unwrap();
-            est.on_joints(&joints[i]).unwrap();
-        }
-        let mut h = smsnav_msgs::FeatureFrameHeader::default();
-        h.header.t_sim_ns = t0 + 1_000_000_000;
-        h.header.seq = k as u64;
-        assert!(est.on_frame(&h, &[]));
-        let mut out = Vec::new();
-        est.poll(&mut out);
-        let p = out
-            .iter()
-            .rev()
-            .find_map(|o| match o {
-                Output::Estimate(_, p) => Some(p.state),
-                _ => None,
-            })
-            .unwrap();
-        let tr = states[(k + 1) * 100];
+    for (p, tr) in one_second_propagations(s, seconds, smsnav_plant::Options::default()) {
         let e = [
             (p.base.r - tr.base.r).norm(),
             p.base.q.angle_to(&tr.base.q),
@@ -197,55 +208,13 @@ fn per_second_errors(
     seconds: u64,
     opts: smsnav_plant::Options,
 ) -> Vec<(f64, [f64; 24])> {
-    let cfg = FilterConfig::from_scenario(s).unwrap();
-    let model = Arc::new(NavModel::new(s, cfg.step_ns / 2).unwrap());
     let grp = smsnav_geometry::Grp::new(s.file.filter.grp_a, s.file.filter.grp_f).unwrap();
-    let mut truth = TruthRun::new(s, opts).unwrap();
-    let mut enc = EncoderStep::new(s);
-    let (mut states, mut cmds, mut joints) = (Vec::new(), Vec::new(), Vec::new());
-    while let Some(x) = truth.next_sample() {
-        let (o, ts, c) = x.unwrap();
-        if o.t_ns > seconds * 1_000_000_000 {
-            break;
-        }
-        let last = ts.header.flags & FLAG_END_OF_RUN != 0;
-        if let Some(j) = enc.on_truth(&ts, last).unwrap() {
-            joints.push(j);
-        }
-        cmds.push(c);
-        states.push(truth_state(&o));
-    }
-    let mut out = Vec::new();
-    for k in 0..(states.len() - 1) / 100 {
-        let t0 = k as u64 * 1_000_000_000;
-        let filter = Filter::new(
-            cfg.clone(),
-            model.clone(),
-            t0,
-            states[k * 100],
-            &(Mat24::identity() * 1e-12),
-        );
-        let mut est = Estimator::new(filter);
-        for i in k * 100..=(k + 1) * 100 {
-            est.on_commands(&cmds[i]).unwrap();
-            est.on_joints(&joints[i]).unwrap();
-        }
-        let mut h = smsnav_msgs::FeatureFrameHeader::default();
-        h.header.t_sim_ns = t0 + 1_000_000_000;
-        h.header.seq = k as u64;
-        assert!(est.on_frame(&h, &[]));
-        let mut o = Vec::new();
-        est.poll(&mut o);
-        let p = o
-            .iter()
-            .rev()
-            .find_map(|o| match o {
-                Output::Estimate(_, p) => Some(p.state),
-                _ => None,
-            })
-            .unwrap();
-        let e = states[(k + 1) * 100].error_from(&p, &grp);
-        out.push((k as f64, std::array::from_fn(|i| e[i])));
-    }
-    out
+    one_second_propagations(s, seconds, opts)
+        .into_iter()
+        .enumerate()
+        .map(|(k, (p, tr))| {
+            let e = tr.error_from(&p, &grp);
+            (k as f64, std::array::from_fn(|i| e[i]))
+        })
+        .collect()
 }
