@@ -263,6 +263,10 @@ pub const EST_FLAG_INCONSISTENT: u32 = 1 << 3;
 /// `DEGRADED_AFTER_FRAMES` frames in a row (outage, occlusion or every feature gated); the
 /// bodies it observes are propagated on the model alone and their covariance grows.
 pub const EST_FLAG_DEGRADED: u32 = 1 << 4;
+/// Estimator flag: a camera locked out by the gate (no accepted feature for
+/// `DEGRADED_AFTER_FRAMES` frames, every feature of this frame gated) was re-acquired: the
+/// covariance of the body it observes was grown until its features were consistent.
+pub const EST_FLAG_REACQUIRED: u32 = 1 << 5;
 /// Frames in a row without an accepted feature of a camera before [`EST_FLAG_DEGRADED`].
 pub const DEGRADED_AFTER_FRAMES: u32 = 3;
 /// All estimate flags a valid sample may carry.
@@ -270,7 +274,8 @@ pub const EST_FLAGS_KNOWN: u32 = EST_FLAG_UPDATED
     | EST_FLAG_COVARIANCE_REPAIRED
     | EST_FLAG_RESUMED
     | EST_FLAG_INCONSISTENT
-    | EST_FLAG_DEGRADED;
+    | EST_FLAG_DEGRADED
+    | EST_FLAG_REACQUIRED;
 
 /// The estimate published by `estimator` after every propagation/update.
 #[repr(C)]

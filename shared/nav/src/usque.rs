@@ -37,7 +37,7 @@ use smsnav_config::{FilterVariant, ProcessModel, Scenario};
 use smsnav_geometry::Grp;
 use smsnav_msgs::{
     DEGRADED_AFTER_FRAMES, ERROR_STATE_DIM, EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_DEGRADED,
-    EST_FLAG_INCONSISTENT, EST_FLAG_UPDATED, Feature, error_state as es,
+    EST_FLAG_INCONSISTENT, EST_FLAG_REACQUIRED, EST_FLAG_UPDATED, Feature, error_state as es,
 };
 use std::sync::Arc;
 
@@ -233,6 +233,9 @@ pub struct StepReport {
     pub repaired: bool,
     /// Distinct forward-dynamics evaluations in the propagation.
     pub dynamics_evaluations: u64,
+    /// Per camera, the growth of its body's covariance block on re-acquiring it after a gating
+    /// lockout (0: not re-acquired in this step; see `Filter::lockout_inflation`).
+    pub reacquired: [f64; 2],
 }
 
 /// The filter: state, covariance, time.
@@ -254,6 +257,14 @@ pub struct Filter {
 
 /// Updates in a row with NIS above its 99.9 % bound before the filter flags divergence.
 pub const DIVERGENCE_STREAK: u32 = 5;
+
+/// Largest growth of a body's covariance block on re-acquiring a locked-out camera (σ × 100).
+pub const MAX_LOCKOUT_INFLATION: f64 = 1e4;
+
+/// Features of one camera in a frame needed to re-acquire it: three markers fix a pose up to
+/// a few discrete solutions (one or two admit a continuum, and an update that inflated the
+/// covariance would lock onto a wrong pose that fits them: measured with a 30° initial error).
+pub const REACQUIRE_MIN_FEATURES: usize = 3;
 
 impl Filter {
     /// A filter at `t_ns` with estimate `x` and error-state covariance `p24` (USQUE order;
@@ -393,14 +404,7 @@ impl Filter {
                     .ok_or(FilterError::NonFinite { t_ns: t0 })?
             }
         } * w.scale.sqrt();
-        let mut sigma: Vec<NavState> = Vec::with_capacity(2 * n + 1);
-        sigma.push(self.x);
-        for sign in [1.0, -1.0] {
-            for k in 0..n {
-                let col: Vec<f64> = l.column(k).iter().map(|v| v * sign).collect();
-                sigma.push(self.retract(&self.x, &col));
-            }
-        }
+        let mut sigma = self.sigma_points(&self.x, &l);
         // 3: propagation, with propagated outputs on the way
         let mut t = t0;
         let step = self.cfg.step_ns;
@@ -453,18 +457,30 @@ impl Filter {
         let mut p_plus = p_minus.clone();
         let mut flags = 0u32;
         if !ids.is_empty() {
-            let m = 2 * ids.len();
-            let mut y = DMatrix::<f64>::zeros(m, sigma.len());
-            let mut buf = vec![0.0; m];
-            for (i, s) in sigma.iter().enumerate() {
-                self.model.predict(s, t1_s, &ids, &mut buf);
-                y.column_mut(i).copy_from_slice(&buf);
-            }
             let r: Vec<f64> = ids
                 .iter()
                 .flat_map(|id| [self.model.pixel_sigma_px[id.camera as usize].powi(2); 2])
                 .collect();
-            let u = unscented_update(&errs, &mean, &p_minus, &y, &r, &z, &w, self.cfg.gate_chi2);
+            let mut u =
+                self.unscented_update_at(&sigma, &errs, &mean, &p_minus, &ids, &r, &z, t1_s);
+            let mut reference = (sigma[0], mean.clone());
+            // 7b: re-acquisition of a locked-out camera (see `lockout_inflation`)
+            let inflation = self.lockout_inflation(&ids, &u, &r, &z);
+            if inflation.iter().any(|s| *s > 1.0) {
+                let p_infl = self.inflated(&p_minus, &inflation);
+                if let Some(l) = sigma_offsets(&p_infl, w.scale) {
+                    let points = self.sigma_points(&state, &l);
+                    let mut errs2 = DMatrix::<f64>::zeros(n, points.len());
+                    let (mean2, _) = self.moments(&points, &mut errs2, &w, &DMatrix::zeros(n, n));
+                    u = self
+                        .unscented_update_at(&points, &errs2, &mean2, &p_infl, &ids, &r, &z, t1_s);
+                    report.reacquired = inflation;
+                    flags |= EST_FLAG_REACQUIRED;
+                    // without an accepted feature the inflated covariance stands
+                    p_plus = p_infl;
+                    reference = (state, mean2);
+                }
+            }
             for (k, id) in ids.iter().enumerate() {
                 report.innovations.push(FeatureInnovation {
                     id: *id,
@@ -480,7 +496,7 @@ impl Filter {
                 report.nis = u.nis;
                 report.n_measurements = u.n_measurements;
                 p_plus = u.p_plus;
-                state = self.retract(&sigma[0], (&mean + dx).as_slice());
+                state = self.retract(&reference.0, (&reference.1 + dx).as_slice());
                 flags |= EST_FLAG_UPDATED;
             }
         }
@@ -550,6 +566,120 @@ impl Filter {
             t += h;
         }
         Ok(evals)
+    }
+
+    /// `x` and `x ⊞ ±cols(l)` (centre first, then the + and the − offsets).
+    fn sigma_points(&self, x: &NavState, l: &DMatrix<f64>) -> Vec<NavState> {
+        let n = l.ncols();
+        let mut points = Vec::with_capacity(2 * n + 1);
+        points.push(*x);
+        for sign in [1.0, -1.0] {
+            for k in 0..n {
+                let col: Vec<f64> = l.column(k).iter().map(|v| v * sign).collect();
+                points.push(self.retract(x, &col));
+            }
+        }
+        points
+    }
+
+    /// Steps 6–7 for sigma points `points` (errors `errs` about point 0, mean `mean`, covariance
+    /// `p_minus`): their predicted pixels of `ids` at `t1_s`, then [`unscented_update`].
+    #[allow(clippy::too_many_arguments)]
+    fn unscented_update_at(
+        &self,
+        points: &[NavState],
+        errs: &DMatrix<f64>,
+        mean: &DVector<f64>,
+        p_minus: &DMatrix<f64>,
+        ids: &[FeatureId],
+        r: &[f64],
+        z: &[f64],
+        t1_s: f64,
+    ) -> Update {
+        let m = 2 * ids.len();
+        let mut y = DMatrix::<f64>::zeros(m, points.len());
+        let mut buf = vec![0.0; m];
+        for (i, s) in points.iter().enumerate() {
+            self.model.predict(s, t1_s, ids, &mut buf);
+            y.column_mut(i).copy_from_slice(&buf);
+        }
+        let w = self.cfg.weights();
+        unscented_update(errs, mean, p_minus, &y, r, z, &w, self.cfg.gate_chi2)
+    }
+
+    /// Gating lockout: a camera that has given no accepted feature for
+    /// [`DEGRADED_AFTER_FRAMES`] updates and whose every feature of this frame (at least
+    /// [`REACQUIRE_MIN_FEATURES`]) fails the gate is not seeing outliers (those are single
+    /// features, at random frames): the prediction of
+    /// the body it observes is over-confident, and per-feature gating would keep the
+    /// correcting measurements out for good. Per locked-out camera, the factor `s` by which its
+    /// body's block of `P⁻` (pose, rates and their correlations) must grow for the frame's
+    /// features of that camera to be consistent on average: `Σ νₖᵀ (s Mₖ + Rₖ)⁻¹ νₖ = 2K` over its
+    /// K features, `Mₖ` the state part of feature k's innovation covariance (a fading factor of
+    /// the strong-tracking filters, applied only on lockout). 0 for a camera that is not locked
+    /// out.
+    fn lockout_inflation(&self, ids: &[FeatureId], u: &Update, r: &[f64], z: &[f64]) -> [f64; 2] {
+        let mut out = [0.0; 2];
+        if self.cfg.gate_chi2 == 0.0 {
+            return out;
+        }
+        for (c, s_out) in out.iter_mut().enumerate() {
+            let feats: Vec<usize> = (0..ids.len())
+                .filter(|k| ids[*k].camera as usize == c)
+                .collect();
+            if self.starved[c] < DEGRADED_AFTER_FRAMES
+                || feats.len() < REACQUIRE_MIN_FEATURES
+                || feats.iter().any(|k| u.accepted[*k])
+            {
+                continue;
+            }
+            let d2 = |s: f64| -> f64 {
+                feats
+                    .iter()
+                    .map(|&k| {
+                        let [a, b, cc] = u.s_px2[k];
+                        let (ru, rv) = (r[2 * k], r[2 * k + 1]);
+                        let (a, b, cc) = (s * (a - ru) + ru, s * b, s * (cc - rv) + rv);
+                        let (nu, nv) = (
+                            z[2 * k] - u.y_mean[2 * k],
+                            z[2 * k + 1] - u.y_mean[2 * k + 1],
+                        );
+                        let det = a * cc - b * b;
+                        if det > 0.0 {
+                            (cc * nu * nu - 2.0 * b * nu * nv + a * nv * nv) / det
+                        } else {
+                            f64::INFINITY
+                        }
+                    })
+                    .sum()
+            };
+            let target = 2.0 * feats.len() as f64;
+            let (mut lo, mut hi) = (0.0f64, MAX_LOCKOUT_INFLATION.ln());
+            if d2(MAX_LOCKOUT_INFLATION) > target {
+                lo = hi;
+            } else {
+                for _ in 0..60 {
+                    let mid = 0.5 * (lo + hi);
+                    if d2(mid.exp()) > target {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+            }
+            *s_out = hi.max(lo).exp().max(1.0);
+        }
+        out
+    }
+
+    /// `D P D` with `D` = √s on the block of the body camera c observes (base for camera 0,
+    /// EE for camera 1), 1 elsewhere; `s ≤ 1` leaves a block as it is.
+    fn inflated(&self, p: &DMatrix<f64>, inflation: &[f64; 2]) -> DMatrix<f64> {
+        let per_body = self.cfg.dim() / 2;
+        let d: Vec<f64> = (0..self.cfg.dim())
+            .map(|i| inflation[i / per_body].max(1.0).sqrt())
+            .collect();
+        DMatrix::from_fn(p.nrows(), p.ncols(), |i, j| d[i] * p[(i, j)] * d[j])
     }
 
     /// Mean (about point 0) and covariance of the sigma points, plus `q_add`.

@@ -7,8 +7,8 @@ use crate::journal::{self, Commit, Contents, Entry, Journal, segment_path};
 use crate::{CAMERAS, Recorder, RecordingError, SceneInfo};
 use smsnav_msgs::{
     Commands, EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_DEGRADED, EST_FLAG_INCONSISTENT,
-    EST_FLAG_RESUMED, Estimate, Feature, FeatureFrameHeader, Health, HealthState, Innovation,
-    InnovationHeader, JointReadings, Source, TruthState,
+    EST_FLAG_REACQUIRED, EST_FLAG_RESUMED, Estimate, Feature, FeatureFrameHeader, Health,
+    HealthState, Innovation, InnovationHeader, JointReadings, Source, TruthState,
 };
 use smsnav_runner::evaluate::Evaluator;
 use smsnav_runner::{Row, RunOutput, Summary};
@@ -305,6 +305,15 @@ impl Session {
         }
         if f & EST_FLAG_RESUMED != 0 {
             self.event(t, "WARN", "estimator resumed from its checkpoint".into())?;
+        }
+        if f & EST_FLAG_REACQUIRED != 0 {
+            self.event(
+                t,
+                "WARN",
+                "camera re-acquired: every feature gated after frames without any accepted; \
+                 the covariance of the body it observes grown until they fit"
+                    .into(),
+            )?;
         }
         // flags that hold over a stretch of the run: an event where they rise and fall
         let stretches = [

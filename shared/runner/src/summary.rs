@@ -4,7 +4,8 @@
 use crate::run::{Row, RunOutput};
 use serde::Serialize;
 use smsnav_msgs::{
-    EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_DEGRADED, EST_FLAG_INCONSISTENT, EST_FLAG_UPDATED,
+    EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_DEGRADED, EST_FLAG_INCONSISTENT, EST_FLAG_REACQUIRED,
+    EST_FLAG_UPDATED,
 };
 use smsnav_nav::usque::{Z_975, chi2_quantile};
 use std::fmt::Write as _;
@@ -66,6 +67,8 @@ pub struct Summary {
     pub inconsistent_estimates: u64,
     /// Estimates flagged degraded (a camera without accepted features for several frames).
     pub degraded_estimates: u64,
+    /// Updates that re-acquired a camera locked out by the gate.
+    pub reacquisitions: u64,
     /// What happened during the run (faults, restarts, flags), one line each; empty in-process.
     pub events: Vec<String>,
     /// Wall time of the run, s.
@@ -347,6 +350,7 @@ pub fn summarize(run: &RunOutput, grp: &smsnav_geometry::Grp) -> Summary {
         covariance_repairs: count_flag(EST_FLAG_COVARIANCE_REPAIRED),
         inconsistent_estimates: count_flag(EST_FLAG_INCONSISTENT),
         degraded_estimates: count_flag(EST_FLAG_DEGRADED),
+        reacquisitions: count_flag(EST_FLAG_REACQUIRED),
         events: Vec::new(),
         wall_s: run.wall_s,
         real_time_factor: run.duration_s / run.wall_s.max(1e-9),
@@ -408,8 +412,8 @@ pub fn text_table(s: &Summary) -> String {
         .map_or("not known".to_string(), |n| n.to_string());
     let _ = writeln!(
         t,
-        "failed steps {failed}; covariance repairs {}; inconsistent estimates {}; degraded estimates {}",
-        s.covariance_repairs, s.inconsistent_estimates, s.degraded_estimates
+        "failed steps {failed}; covariance repairs {}; inconsistent estimates {}; degraded estimates {}; camera re-acquisitions {}",
+        s.covariance_repairs, s.inconsistent_estimates, s.degraded_estimates, s.reacquisitions
     );
     if let Some(b) = &s.bound {
         let _ = writeln!(

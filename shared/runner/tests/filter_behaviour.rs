@@ -211,3 +211,117 @@ fn restart_from_a_checkpoint_continues_bit_identically() {
     }
     assert_ne!(eb[0].0.flags & smsnav_msgs::EST_FLAG_RESUMED, 0);
 }
+
+/// Setup: the first 150 s, the filter told its initial attitude is good to 0.1° and its rates
+/// to 0.005°/s per axis while the base starts 2° off about its y axis (20σ: an over-confident
+/// prior, as a run whose base drifted unobserved ends up), the EE on the planned state.
+/// Fault: none; the base camera's features (one marker from ≈ 10 s, three from ≈ 49 s) arrive
+/// far outside their innovation covariance. Expected: per-feature gating alone refuses them
+/// (a lockout: the prediction they would correct is what is wrong; measured without
+/// re-acquisition: every base feature gated until ≈ 110 s, the base 2° off all that time); the
+/// base camera has given no accepted feature for `DEGRADED_AFTER_FRAMES` updates, so once it
+/// offers `REACQUIRE_MIN_FEATURES` markers the filter re-acquires it (`EST_FLAG_REACQUIRED`),
+/// its features are accepted from then on in nine frames of ten, the base attitude error stays
+/// below 1° from 60 s on (0.53° measured) and ends below 0.2°, inside its 3σ. Invariant: the
+/// unfaulted start of the default scenario is never re-acquired.
+#[test]
+fn a_camera_locked_out_by_the_gate_is_reacquired() {
+    use smsnav_msgs::{EST_FLAG_REACQUIRED, EST_FLAG_UPDATED};
+    let s = scenario(|t| {
+        t.replacen("duration_s = 600.0", "duration_s = 150.0", 1)
+            .replacen("attitude_deg = 0.7 ", "attitude_deg = 0.1 ", 1)
+            .replacen("rate_deg_s = 0.181 ", "rate_deg_s = 0.005 ", 1)
+    });
+    let deg = std::f64::consts::PI / 180.0;
+    let out = run(
+        &s,
+        &RunOptions {
+            initial_rotation: Some([
+                nalgebra::Vector3::new(0.0, 2.0 * deg, 0.0),
+                nalgebra::Vector3::zeros(),
+            ]),
+            ..RunOptions::default()
+        },
+    )
+    .unwrap();
+    let base_accepted = |t: u64| {
+        out.innovations
+            .iter()
+            .find(|(ti, _)| *ti == t)
+            .is_some_and(|(_, v)| v.iter().any(|i| i.camera == 0 && i.accepted != 0))
+    };
+    let base_offered = |t: u64| {
+        out.innovations
+            .iter()
+            .find(|(ti, _)| *ti == t)
+            .is_some_and(|(_, v)| v.iter().any(|i| i.camera == 0))
+    };
+    let reacq: Vec<&smsnav_runner::Row> = out
+        .rows
+        .iter()
+        .filter(|r| r.flags & EST_FLAG_REACQUIRED != 0)
+        .collect();
+    let e = |r: &smsnav_runner::Row| r.est.base.q.angle_to(&r.truth.base.q).to_degrees();
+    let last = out.rows.last().unwrap();
+    let grp = smsnav_geometry::Grp::A1_F4;
+    let err = last.est.error_from(&last.truth, &grp);
+    eprintln!(
+        "base re-acquired {} times, first at {:.0} s; base attitude error {:.3}° at the end",
+        reacq.len(),
+        reacq.first().map_or(f64::NAN, |r| r.t_ns as f64 * 1e-9),
+        e(last)
+    );
+    let worst_after_60 = out
+        .rows
+        .iter()
+        .filter(|r| r.t_ns >= 60_000_000_000)
+        .map(e)
+        .fold(0.0, f64::max);
+    assert!(
+        worst_after_60 < 1.0,
+        "base attitude error up to {worst_after_60}° after 60 s"
+    );
+    assert!(e(last) < 0.2, "{}°", e(last));
+    for k in 0..3 {
+        assert!(err[k].abs() <= last.sigma3[k], "axis {k}: {err}");
+    }
+    assert!(!reacq.is_empty(), "the base camera was never re-acquired");
+    let first = reacq[0].t_ns;
+    // before it: no base feature accepted for at least DEGRADED_AFTER_FRAMES updates
+    let updates_before = out
+        .rows
+        .iter()
+        .filter(|r| r.t_ns < first && r.flags & EST_FLAG_UPDATED != 0)
+        .count();
+    assert!(
+        updates_before >= smsnav_msgs::DEGRADED_AFTER_FRAMES as usize
+            && !out
+                .rows
+                .iter()
+                .any(|r| r.t_ns < first && base_accepted(r.t_ns)),
+        "re-acquired at {} s after {updates_before} updates",
+        first as f64 * 1e-9
+    );
+    assert!(
+        base_accepted(first),
+        "features refused at the re-acquisition"
+    );
+    // accepted base features from the re-acquisition on, in most frames that offer them
+    let (offered, accepted) = out
+        .rows
+        .iter()
+        .filter(|r| r.t_ns >= first && r.flags & EST_FLAG_UPDATED != 0 && base_offered(r.t_ns))
+        .fold((0, 0), |(o, a), r| {
+            (o + 1, a + usize::from(base_accepted(r.t_ns)))
+        });
+    assert!(accepted * 10 >= offered * 9, "{accepted} of {offered}");
+    // the unfaulted default start never needs it
+    let default = scenario(|t| t.replacen("duration_s = 600.0", "duration_s = 150.0", 1));
+    let clean = run(&default, &RunOptions::default()).unwrap();
+    assert!(
+        clean
+            .rows
+            .iter()
+            .all(|r| r.flags & EST_FLAG_REACQUIRED == 0)
+    );
+}

@@ -218,6 +218,8 @@ pub struct RunRecord {
     pub mean_nees_end: f64,
     /// Estimates flagged inconsistent.
     pub inconsistent_estimates: u64,
+    /// Updates that re-acquired a camera locked out by the gate.
+    pub reacquisitions: u64,
 }
 
 /// A campaign or a shard of one: the runs it holds and their ensemble.
@@ -369,6 +371,7 @@ impl Campaign {
             mean_nees: f64::NAN,
             mean_nees_end: f64::NAN,
             inconsistent_estimates: 0,
+            reacquisitions: 0,
         };
         let (out, applied) = match self.execute(index) {
             Ok(x) => x,
@@ -437,6 +440,7 @@ impl Campaign {
             mean_nees,
             mean_nees_end,
             inconsistent_estimates: sm.inconsistent_estimates,
+            reacquisitions: sm.reacquisitions,
         };
         (rec, ens, Some(out))
     }

@@ -239,7 +239,7 @@ pub fn write_runs_csv(path: &Path, records: &[RunRecord]) -> Result<(), RunError
     let names = state_names();
     writeln!(
         w,
-        "index,seed,status,base_rms_mm,base_rms_deg,ee_rms_mm,ee_rms_deg,kin_ee_rms_mm,kin_ee_rms_deg,inside_3sigma_min,mean_nis,mean_nees,mean_nees_end,inconsistent_estimates,spin_rate_deg_s,calibration_seed,{},reason",
+        "index,seed,status,base_rms_mm,base_rms_deg,ee_rms_mm,ee_rms_deg,kin_ee_rms_mm,kin_ee_rms_deg,inside_3sigma_min,mean_nis,mean_nees,mean_nees_end,inconsistent_estimates,reacquisitions,spin_rate_deg_s,calibration_seed,{},reason",
         names
             .iter()
             .map(|n| format!("init_{n}"))
@@ -257,7 +257,7 @@ pub fn write_runs_csv(path: &Path, records: &[RunRecord]) -> Result<(), RunError
         };
         writeln!(
             w,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{spin},{cal},{init},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{spin},{cal},{init},{}",
             r.index,
             r.seed,
             r.status,
@@ -272,6 +272,7 @@ pub fn write_runs_csv(path: &Path, records: &[RunRecord]) -> Result<(), RunError
             r.mean_nees,
             r.mean_nees_end,
             r.inconsistent_estimates,
+            r.reacquisitions,
             r.error.as_deref().unwrap_or("").replace(',', ";")
         )?;
     }
@@ -474,6 +475,50 @@ pub fn report_markdown(
         }
         if bad.len() > 50 {
             let _ = writeln!(t, "\n({} more in runs.csv)", bad.len() - 50);
+        }
+        let _ = writeln!(t);
+    }
+    let reacq: Vec<&RunRecord> = part
+        .records
+        .iter()
+        .filter(|r| r.reacquisitions > 0)
+        .collect();
+    let _ = writeln!(
+        t,
+        "{} runs re-acquired a camera locked out by the gate ({} re-acquisitions in all).\n",
+        reacq.len(),
+        reacq.iter().map(|r| r.reacquisitions).sum::<u64>()
+    );
+    let mut by_nees: Vec<&RunRecord> = part
+        .records
+        .iter()
+        .filter(|r| r.mean_nees.is_finite())
+        .collect();
+    by_nees.sort_by(|a, b| {
+        b.mean_nees
+            .total_cmp(&a.mean_nees)
+            .then(a.index.cmp(&b.index))
+    });
+    if !by_nees.is_empty() {
+        let _ = writeln!(
+            t,
+            "Runs with the largest mean NEES after {:.0} s (a heavy tail here moves the average NEES more than any quantity's bias):\n\n| run | status | mean NEES | last {:.0} s | base (mm, deg) | EE (mm, deg) | re-acquisitions |\n|---|---|---|---|---|---|---|",
+            f.settle_s, f.window_s
+        );
+        for r in by_nees.iter().take(5) {
+            let _ = writeln!(
+                t,
+                "| {} | {} | {:.1} | {:.1} | {:.2}, {:.4} | {:.2}, {:.4} | {} |",
+                r.index,
+                r.status,
+                r.mean_nees,
+                r.mean_nees_end,
+                r.rms[0],
+                r.rms[1],
+                r.rms[2],
+                r.rms[3],
+                r.reacquisitions
+            );
         }
         let _ = writeln!(t);
     }
