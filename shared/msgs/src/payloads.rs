@@ -264,8 +264,9 @@ pub const EST_FLAG_INCONSISTENT: u32 = 1 << 3;
 /// bodies it observes are propagated on the model alone and their covariance grows.
 pub const EST_FLAG_DEGRADED: u32 = 1 << 4;
 /// Estimator flag: a camera locked out by the gate (no accepted feature for
-/// `DEGRADED_AFTER_FRAMES` frames, every feature of this frame gated) was re-acquired: the
-/// covariance of the body it observes was grown until its features were consistent.
+/// `DEGRADED_AFTER_FRAMES` frames, every one of at least three features of this frame gated)
+/// was re-acquired: the covariance of the body it observes was grown until its features were
+/// consistent.
 pub const EST_FLAG_REACQUIRED: u32 = 1 << 5;
 /// Frames in a row without an accepted feature of a camera before [`EST_FLAG_DEGRADED`].
 pub const DEGRADED_AFTER_FRAMES: u32 = 3;

@@ -310,7 +310,7 @@ impl Session {
             self.event(
                 t,
                 "WARN",
-                "camera re-acquired: every feature gated after frames without any accepted; \
+                "camera re-acquired: every feature gated after frames without an accepted one; \
                  the covariance of the body it observes grown until they fit"
                     .into(),
             )?;

@@ -502,7 +502,7 @@ pub fn report_markdown(
     if !by_nees.is_empty() {
         let _ = writeln!(
             t,
-            "Runs with the largest mean NEES after {:.0} s (a heavy tail here moves the average NEES more than any quantity's bias):\n\n| run | status | mean NEES | last {:.0} s | base (mm, deg) | EE (mm, deg) | re-acquisitions |\n|---|---|---|---|---|---|---|",
+            "Runs with the largest mean NEES after {:.0} s (where a heavy tail of the average NEES shows):\n\n| run | status | mean NEES | last {:.0} s | base (mm, deg) | EE (mm, deg) | re-acquisitions |\n|---|---|---|---|---|---|---|",
             f.settle_s, f.window_s
         );
         for r in by_nees.iter().take(5) {
