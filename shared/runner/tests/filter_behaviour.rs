@@ -244,18 +244,18 @@ fn a_camera_locked_out_by_the_gate_is_reacquired() {
         },
     )
     .unwrap();
-    let base_accepted = |t: u64| {
+    // whether the update at t had base-camera features (accepted ones only, or any)
+    let base_features = |t: u64, accepted_only: bool| {
         out.innovations
             .iter()
             .find(|(ti, _)| *ti == t)
-            .is_some_and(|(_, v)| v.iter().any(|i| i.camera == 0 && i.accepted != 0))
+            .is_some_and(|(_, v)| {
+                v.iter()
+                    .any(|i| i.camera == 0 && (!accepted_only || i.accepted != 0))
+            })
     };
-    let base_offered = |t: u64| {
-        out.innovations
-            .iter()
-            .find(|(ti, _)| *ti == t)
-            .is_some_and(|(_, v)| v.iter().any(|i| i.camera == 0))
-    };
+    let base_accepted = |t: u64| base_features(t, true);
+    let base_offered = |t: u64| base_features(t, false);
     let reacq: Vec<&smsnav_runner::Row> = out
         .rows
         .iter()
