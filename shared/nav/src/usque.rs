@@ -462,7 +462,7 @@ impl Filter {
                 .flat_map(|id| [self.model.pixel_sigma_px[id.camera as usize].powi(2); 2])
                 .collect();
             let mut u =
-                self.unscented_update_at(&sigma, &errs, &mean, &p_minus, &ids, &r, &z, t1_s);
+                self.unscented_update_at(&sigma, &errs, &mean, &p_minus, &ids, &r, &z, t1_s, &w);
             let mut reference = (sigma[0], mean.clone());
             // 7b: re-acquisition of a locked-out camera (see `lockout_inflation`)
             let inflation = self.lockout_inflation(&ids, &u, &r, &z);
@@ -472,8 +472,9 @@ impl Filter {
                     let points = self.sigma_points(&state, &l);
                     let mut errs2 = DMatrix::<f64>::zeros(n, points.len());
                     let (mean2, _) = self.moments(&points, &mut errs2, &w, &DMatrix::zeros(n, n));
-                    u = self
-                        .unscented_update_at(&points, &errs2, &mean2, &p_infl, &ids, &r, &z, t1_s);
+                    u = self.unscented_update_at(
+                        &points, &errs2, &mean2, &p_infl, &ids, &r, &z, t1_s, &w,
+                    );
                     report.reacquired = inflation;
                     flags |= EST_FLAG_REACQUIRED;
                     // without an accepted feature the inflated covariance stands
@@ -595,6 +596,7 @@ impl Filter {
         r: &[f64],
         z: &[f64],
         t1_s: f64,
+        w: &Weights,
     ) -> Update {
         let m = 2 * ids.len();
         let mut y = DMatrix::<f64>::zeros(m, points.len());
@@ -603,8 +605,7 @@ impl Filter {
             self.model.predict(s, t1_s, ids, &mut buf);
             y.column_mut(i).copy_from_slice(&buf);
         }
-        let w = self.cfg.weights();
-        unscented_update(errs, mean, p_minus, &y, r, z, &w, self.cfg.gate_chi2)
+        unscented_update(errs, mean, p_minus, &y, r, z, w, self.cfg.gate_chi2)
     }
 
     /// Gating lockout: a camera that has given no accepted feature for
@@ -640,16 +641,11 @@ impl Filter {
                         let [a, b, cc] = u.s_px2[k];
                         let (ru, rv) = (r[2 * k], r[2 * k + 1]);
                         let (a, b, cc) = (s * (a - ru) + ru, s * b, s * (cc - rv) + rv);
-                        let (nu, nv) = (
+                        let nu = [
                             z[2 * k] - u.y_mean[2 * k],
                             z[2 * k + 1] - u.y_mean[2 * k + 1],
-                        );
-                        let det = a * cc - b * b;
-                        if det > 0.0 {
-                            (cc * nu * nu - 2.0 * b * nu * nv + a * nv * nv) / det
-                        } else {
-                            f64::INFINITY
-                        }
+                        ];
+                        feature_d2([a, b, cc], nu)
                     })
                     .sum()
             };
@@ -690,13 +686,11 @@ impl Filter {
         w: &Weights,
         q_add: &DMatrix<f64>,
     ) -> (DVector<f64>, DMatrix<f64>) {
-        let n = self.cfg.dim();
-        let mut buf = vec![0.0; n];
+        let mut buf = vec![0.0; self.cfg.dim()];
         for (i, s) in sigma.iter().enumerate() {
             self.local(s, &sigma[0], &mut buf);
             errs.column_mut(i).copy_from_slice(&buf);
         }
-        let _ = n;
         weighted_moments(errs, w, q_add)
     }
 
@@ -975,6 +969,17 @@ pub struct Update {
     pub accepted: Vec<bool>,
 }
 
+/// The χ²₂ statistic `νᵀ S⁻¹ ν` of one 2-D feature, `S = [s_uu, s_uv, s_vv]`; infinite when
+/// `S` is not positive definite.
+fn feature_d2([a, b, c]: [f64; 3], [nu, nv]: [f64; 2]) -> f64 {
+    let det = a * c - b * b;
+    if det > 0.0 {
+        (c * nu * nu - 2.0 * b * nu * nv + a * nv * nv) / det
+    } else {
+        f64::INFINITY
+    }
+}
+
 /// Steps 6–7: the unscented update with measurements in 2-D features (`z` and the rows of `y`
 /// pair up as `[u0, v0, u1, v1, …]`), per-feature gate `gate` (0: off), measurement noise
 /// variances `r` (one per scalar).
@@ -1015,13 +1020,7 @@ pub fn unscented_update(
             p_yy[(2 * k, 2 * k + 1)],
             p_yy[(2 * k + 1, 2 * k + 1)],
         );
-        let det = a * c - b * b;
-        let (nu_u, nu_v) = (nu[2 * k], nu[2 * k + 1]);
-        let d2 = if det > 0.0 {
-            (c * nu_u * nu_u - 2.0 * b * nu_u * nu_v + a * nu_v * nu_v) / det
-        } else {
-            f64::INFINITY
-        };
+        let d2 = feature_d2([a, b, c], [nu[2 * k], nu[2 * k + 1]]);
         let ok = d2.is_finite() && (gate == 0.0 || d2 <= gate);
         if ok {
             rows.push(2 * k);
