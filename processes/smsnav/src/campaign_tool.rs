@@ -9,6 +9,7 @@ use smsnav_runner::campaign::{
     write_part_bin,
 };
 use smsnav_runtime::ProcessError;
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 /// Campaign commands.
@@ -62,6 +63,14 @@ pub struct RunArgs {
     /// Draw the arm's calibration errors per run (the filter keeps the nominal URDF).
     #[arg(long)]
     pub disperse_calibration: bool,
+    /// Design-model campaign: the base and the EE follow the filter's own process model (the
+    /// nominal rigid arm under the commands and encoder readings the filter gets) driven by
+    /// white accelerations of its [filter.process_noise] PSDs, drawn per run, seen by cameras
+    /// on the nominal mounts. The filter's model is then exact, so its NEES must sit in its χ²
+    /// band: the check of the filter itself, apart from the plant's flexibility and
+    /// calibration errors (which the default campaign includes).
+    #[arg(long)]
+    pub model_truth: bool,
     /// Save part.bin every this many finished runs (0: only at the end).
     #[arg(long, default_value_t = 10)]
     pub checkpoint_every: usize,
@@ -188,13 +197,27 @@ fn complete(
             .map_err(failed)?,
     );
     let t0 = std::time::Instant::now();
+    // in a pipe (a batch job's log) the bar is hidden: a line every 5 % of the runs instead
+    let piped = !std::io::stderr().is_terminal();
+    let line_every = (missing / 20).max(1);
+    let finished = std::sync::atomic::AtomicU64::new(0);
     let part = campaign
         .complete(
             part,
             limit,
             every,
             |p| write_part_bin(out, p),
-            || bar.inc(1),
+            || {
+                bar.inc(1);
+                let k = finished.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                if piped && (k.is_multiple_of(line_every) || k == missing) {
+                    let el = t0.elapsed().as_secs_f64();
+                    eprintln!(
+                        "{k}/{missing} runs, {el:.0} s (eta {:.0} s)",
+                        el / k as f64 * (missing - k) as f64
+                    );
+                }
+            },
         )
         .map_err(failed)?;
     bar.finish();
@@ -250,6 +273,7 @@ pub fn run(cmd: &CampaignCommand) -> Result<(), ProcessError> {
                 Dispersions {
                     spin_rate_sigma_deg_s: a.spin_sigma_deg_s,
                     calibration: a.disperse_calibration,
+                    model_truth: a.model_truth,
                 },
             )
             .map_err(bad)?;

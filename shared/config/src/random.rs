@@ -19,6 +19,8 @@ pub enum Stream {
     FilterInit = 4,
     /// Scenario dispersions of a Monte-Carlo run (target spin rate; index: run).
     Dispersion = 5,
+    /// White accelerations of a model truth (`runner::model_truth`; index 0, drawn in order).
+    ProcessNoise = 6,
 }
 
 /// The generator of `stream` at `index` for the scenario `seed`.

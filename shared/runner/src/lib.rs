@@ -7,6 +7,7 @@
 pub mod campaign;
 pub mod evaluate;
 pub mod initial;
+pub mod model_truth;
 pub mod run;
 pub mod summary;
 

@@ -40,6 +40,11 @@ impl SharedTruth {
         Ok(SharedTruth { samples })
     }
 
+    /// The samples, in order.
+    pub fn samples(&self) -> &[(TruthState, Commands)] {
+        &self.samples
+    }
+
     /// Samples held.
     pub fn len(&self) -> usize {
         self.samples.len()
@@ -51,8 +56,14 @@ impl SharedTruth {
     }
 
     fn items(&self) -> impl Iterator<Item = Result<TruthItem, RunError>> + '_ {
-        self.samples.iter().map(|(t, c)| Ok((*t, *c, None)))
+        items_of(&self.samples)
     }
+}
+
+fn items_of(
+    samples: &[(TruthState, Commands)],
+) -> impl Iterator<Item = Result<TruthItem, RunError>> + '_ {
+    samples.iter().map(|(t, c)| Ok((*t, *c, None)))
 }
 
 /// The truth of `scenario` as a stream of samples (with the navigation state if `nav`).
@@ -102,6 +113,10 @@ pub struct Dispersions {
     /// Draw the arm's calibration errors per run (from the run's seed) instead of once from
     /// the scenario's seed. The filter keeps the nominal URDF either way.
     pub calibration: bool,
+    /// Replace the plant's base and EE by the filter's own process model driven by white
+    /// accelerations of the filter's PSDs, drawn per run (`crate::model_truth`): the
+    /// design-model campaign, in which the NEES must sit in its band.
+    pub model_truth: bool,
 }
 
 impl Dispersions {
@@ -342,13 +357,24 @@ impl Campaign {
             run_index: index,
             ..RunOptions::default()
         };
-        let out = match &self.truth {
-            Some(t) => run_on(&s, &opts, t.items(), Instant::now())?,
-            None => {
-                // the truth of this run: its spin rate, its calibration seed
-                let mut ts = s.clone();
-                ts.file.run.seed = applied.calibration_seed;
-                run_on(&s, &opts, truth_items(&ts, false), Instant::now())?
+        let wall0 = Instant::now();
+        // the truth of this run: its spin rate, its calibration seed
+        let mut ts = s.clone();
+        ts.file.run.seed = applied.calibration_seed;
+        let out = match (&self.truth, self.spec.dispersions.model_truth) {
+            (Some(t), false) => run_on(&s, &opts, t.items(), wall0)?,
+            (None, false) => run_on(&s, &opts, truth_items(&ts, false), wall0)?,
+            (shared, true) => {
+                let own;
+                let plant = match shared {
+                    Some(t) => &t.samples,
+                    None => {
+                        own = SharedTruth::simulate(&ts)?;
+                        &own.samples
+                    }
+                };
+                let model = crate::model_truth::replace(&s, plant)?;
+                run_on(&s, &opts, items_of(&model), wall0)?
             }
         };
         Ok((out, applied))
@@ -672,6 +698,7 @@ mod tests {
         let d = Dispersions {
             spin_rate_sigma_deg_s: 0.5,
             calibration: true,
+            model_truth: false,
         };
         let c = Campaign::new(spec(6.0, 3, d)).unwrap();
         assert!(!c.shares_truth());

@@ -387,7 +387,11 @@ fn steady_rows(part: &CampaignPart) -> Vec<(String, [f64; 4], usize)> {
         ],
         ok.len(),
     )];
-    if part.spec.variant == smsnav_config::FilterVariant::Usque {
+    // a model truth's EE is a filter state of its own, not the FK of its joints: no
+    // kinematic reconstruction to compare with
+    if part.spec.variant == smsnav_config::FilterVariant::Usque
+        && !part.spec.dispersions.model_truth
+    {
         rows.push((
             "kinematic reconstruction (estimated base + nominal FK of the encoders)".into(),
             [
@@ -444,10 +448,11 @@ pub fn report_markdown(
         } else {
             ""
         },
-        if s.dispersions.shares_truth() {
-            "simulated once and shared"
-        } else {
-            "simulated per run"
+        match (s.dispersions.model_truth, s.dispersions.shares_truth()) {
+            (true, _) =>
+                "**the filter's own model** (nominal rigid arm, white accelerations of the filter's PSDs drawn per run, nominal camera mounts: the design-model check, in which the filter's model is exact)",
+            (false, true) => "simulated once and shared",
+            (false, false) => "simulated per run",
         }
     );
     let _ = writeln!(t, "## Runs\n");
