@@ -258,6 +258,15 @@ pub struct Filter {
 /// Updates in a row with NIS above its 99.9 % bound before the filter flags divergence.
 pub const DIVERGENCE_STREAK: u32 = 5;
 
+/// Posterior-linearization passes after the unscented update (see `Filter::relinearized`).
+pub const POSTERIOR_ITERATIONS: usize = 2;
+
+/// The passes run when some accepted feature's predicted pixel variance from the state
+/// exceeds this many times its noise variance (the prior spread over which the measurement's
+/// curvature matters: early, with degrees of attitude uncertainty, it is hundreds; in the
+/// steady state of the default scenario ≈ 1–3, where the passes would change nothing).
+pub const RELINEARIZE_SPREAD: f64 = 10.0;
+
 /// Largest growth of a body's covariance block on re-acquiring a locked-out camera (σ × 100).
 pub const MAX_LOCKOUT_INFLATION: f64 = 1e4;
 
@@ -464,6 +473,7 @@ impl Filter {
             let mut u =
                 self.unscented_update_at(&sigma, &errs, &mean, &p_minus, &ids, &r, &z, t1_s, &w);
             let mut reference = (sigma[0], mean.clone());
+            let mut prior_p = p_minus.clone();
             // 7b: re-acquisition of a locked-out camera (see `lockout_inflation`)
             let inflation = self.lockout_inflation(&ids, &u, &r, &z);
             if inflation.iter().any(|s| *s > 1.0) {
@@ -478,7 +488,8 @@ impl Filter {
                     report.reacquired = inflation;
                     flags |= EST_FLAG_REACQUIRED;
                     // without an accepted feature the inflated covariance stands
-                    p_plus = p_infl;
+                    p_plus = p_infl.clone();
+                    prior_p = p_infl;
                     reference = (state, mean2);
                 }
             }
@@ -496,8 +507,39 @@ impl Filter {
             if let Some(dx) = &u.dx {
                 report.nis = u.nis;
                 report.n_measurements = u.n_measurements;
-                p_plus = u.p_plus;
-                state = self.retract(&reference.0, (&reference.1 + dx).as_slice());
+                let (mut dx, mut p) = (dx.clone(), u.p_plus.clone());
+                // 7c: posterior linearization (see `relinearized`), where the prior's
+                // prediction is uncertain enough for the measurement's curvature to matter
+                let spread = (0..ids.len())
+                    .filter(|k| u.accepted[*k])
+                    .map(|k| {
+                        let [a, _, c] = u.s_px2[k];
+                        (a + c - r[2 * k] - r[2 * k + 1]) / (r[2 * k] + r[2 * k + 1])
+                    })
+                    .fold(0.0, f64::max);
+                let passes = if spread > RELINEARIZE_SPREAD {
+                    POSTERIOR_ITERATIONS
+                } else {
+                    0
+                };
+                for _ in 0..passes {
+                    match self.relinearized(
+                        &reference,
+                        &prior_p,
+                        (&dx, &p),
+                        &ids,
+                        &u,
+                        &r,
+                        &z,
+                        t1_s,
+                        &w,
+                    ) {
+                        Some(next) => (dx, p) = next,
+                        None => break,
+                    }
+                }
+                p_plus = p;
+                state = self.retract(&reference.0, (&reference.1 + &dx).as_slice());
                 flags |= EST_FLAG_UPDATED;
             }
         }
@@ -606,6 +648,83 @@ impl Filter {
             y.column_mut(i).copy_from_slice(&buf);
         }
         unscented_update(errs, mean, p_minus, &y, r, z, w, self.cfg.gate_chi2)
+    }
+
+    /// One iteration of the posterior-linearized update (García-Fernández et al., "Posterior
+    /// linearization filter", 2015): the measurement is linearized statistically over sigma
+    /// points of the current posterior `(dx, p)` instead of the prior (the slope `A = Ψᵀ P⁻¹`,
+    /// the residual `Ω = Φ − A P Aᵀ`), and the prior `(reference, prior_p)` is updated with
+    /// that linear model: `S = A P⁻ Aᵀ + Ω + R`, `K = P⁻ Aᵀ S⁻¹`,
+    /// `dx' = K (z − ȳ − A (0 − dx))` about the prior mean. The first pass (about the prior) is
+    /// the plain unscented update. Why: with few markers and degrees of uncertainty, the prior's
+    /// sigma points put a marker's pixels where the predicted pose puts them, and its slope in
+    /// the weakly observed directions (a base camera's roll about the line of sight to a lone
+    /// marker) is that of the wrong pose: the update gained confidence along it while moving
+    /// away from the truth (design-model campaign: base roll 14σ off in the worst of 900 runs,
+    /// the ensemble's base-roll variance 4× the filter's over 50–130 s). The accepted features
+    /// of the first pass are kept. `None` when a covariance is not positive definite.
+    #[allow(clippy::too_many_arguments)]
+    fn relinearized(
+        &self,
+        reference: &(NavState, DVector<f64>),
+        prior_p: &DMatrix<f64>,
+        (dx, p): (&DVector<f64>, &DMatrix<f64>),
+        ids: &[FeatureId],
+        first: &Update,
+        r: &[f64],
+        z: &[f64],
+        t1_s: f64,
+        w: &Weights,
+    ) -> Option<(DVector<f64>, DMatrix<f64>)> {
+        let keep: Vec<usize> = (0..ids.len()).filter(|k| first.accepted[*k]).collect();
+        let ids_a: Vec<FeatureId> = keep.iter().map(|k| ids[*k]).collect();
+        let rows: Vec<usize> = keep.iter().flat_map(|k| [2 * k, 2 * k + 1]).collect();
+        let m = rows.len();
+        let centre = &reference.1 + dx;
+        let l = sigma_offsets(p, w.scale)?;
+        let n = l.ncols();
+        let mut errs = DMatrix::<f64>::zeros(n, 2 * n + 1);
+        errs.column_mut(0).copy_from(&centre);
+        for k in 0..n {
+            errs.column_mut(1 + k).copy_from(&(&centre + l.column(k)));
+            errs.column_mut(1 + n + k)
+                .copy_from(&(&centre - l.column(k)));
+        }
+        let mut y = DMatrix::<f64>::zeros(m, errs.ncols());
+        let mut buf = vec![0.0; m];
+        for i in 0..errs.ncols() {
+            let x = self.retract(&reference.0, errs.column(i).as_slice());
+            self.model.predict(&x, t1_s, &ids_a, &mut buf);
+            y.column_mut(i).copy_from_slice(&buf);
+        }
+        let mut y_mean = DVector::<f64>::zeros(m);
+        let mut e_mean = DVector::<f64>::zeros(n);
+        for i in 0..y.ncols() {
+            y_mean.axpy(w.m(i), &y.column(i), 1.0);
+            e_mean.axpy(w.m(i), &errs.column(i), 1.0);
+        }
+        let (mut phi, mut psi) = (DMatrix::<f64>::zeros(m, m), DMatrix::<f64>::zeros(n, m));
+        for i in 0..y.ncols() {
+            let dy = y.column(i) - &y_mean;
+            let de = errs.column(i) - &e_mean;
+            phi.ger(w.c(i), &dy, &dy, 1.0);
+            psi.ger(w.c(i), &de, &dy, 1.0);
+        }
+        // Aᵀ = P⁻¹ Ψ
+        let at = p.clone().cholesky()?.solve(&psi);
+        let a = at.transpose();
+        let mut s = &a * (prior_p - p) * &at + phi;
+        for (i, row) in rows.iter().enumerate() {
+            s[(i, i)] += r[*row];
+        }
+        symmetrize(&mut s);
+        let ch = s.clone().cholesky()?;
+        let pa = prior_p * &at;
+        let kt = ch.solve(&pa.transpose());
+        let k = kt.transpose();
+        let nu = DVector::from_fn(m, |i, _| z[rows[i]] - y_mean[i]) + &a * dx;
+        let p_next = prior_p - &k * &s * &kt;
+        Some((&k * nu, p_next))
     }
 
     /// Gating lockout: a camera that has given no accepted feature for

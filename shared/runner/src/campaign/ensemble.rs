@@ -29,7 +29,8 @@ pub const DIM: usize = 24;
 /// the NIS with its degrees of freedom, and the runs flagged inconsistent.
 #[derive(Debug, Clone, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Ensemble {
-    /// Estimate times, ns (every run publishes at the same times).
+    /// Estimate times, ns (the union over the runs; every run publishes at the same times
+    /// unless its filter discarded a step).
     pub t_ns: Vec<u64>,
     /// Runs added per time.
     pub n: Vec<u64>,
@@ -152,34 +153,45 @@ impl Ensemble {
         Ok(())
     }
 
-    /// Adds another ensemble of the same times (a shard).
+    /// Adds another ensemble (a shard, or one run). Times missing from either (a run whose
+    /// filter discarded a non-finite step publishes nothing at that time) count only the runs
+    /// that have them; the union of times and the integer sums do not depend on the order.
     pub fn merge(&mut self, other: &Ensemble) -> Result<(), RunError> {
-        if self.t_ns.is_empty() {
-            *self = other.clone();
-            return Ok(());
-        }
         if other.t_ns.is_empty() {
             return Ok(());
         }
-        if other.t_ns != self.t_ns {
-            return Err(RunError::Nav("merging ensembles of different times".into()));
+        if self.t_ns != other.t_ns {
+            let mut times: Vec<u64> = self.t_ns.iter().chain(&other.t_ns).copied().collect();
+            times.sort_unstable();
+            times.dedup();
+            let mine = std::mem::take(self);
+            self.resize(times);
+            self.add_steps(&mine);
         }
-        for j in 0..self.t_ns.len() {
-            self.n[j] += other.n[j];
-            for i in 0..DIM {
-                self.sum_e[j][i] += other.sum_e[j][i];
-                self.sum_e2[j][i] += other.sum_e2[j][i];
-                self.sum_var[j][i] += other.sum_var[j][i];
-                self.inside[j][i] += other.inside[j][i];
-            }
-            self.sum_nees[j] += other.sum_nees[j];
-            self.n_nees[j] += other.n_nees[j];
-            self.sum_nis[j] += other.sum_nis[j];
-            self.nis_dof[j] += other.nis_dof[j];
-            self.n_nis[j] += other.n_nis[j];
-            self.inconsistent[j] += other.inconsistent[j];
-        }
+        self.add_steps(other);
         Ok(())
+    }
+
+    /// Adds every step of `other` to the step of the same time here (which must exist).
+    fn add_steps(&mut self, other: &Ensemble) {
+        for (k, t) in other.t_ns.iter().enumerate() {
+            let Ok(j) = self.t_ns.binary_search(t) else {
+                unreachable!("merge builds the union of the times first")
+            };
+            self.n[j] += other.n[k];
+            for i in 0..DIM {
+                self.sum_e[j][i] += other.sum_e[k][i];
+                self.sum_e2[j][i] += other.sum_e2[k][i];
+                self.sum_var[j][i] += other.sum_var[k][i];
+                self.inside[j][i] += other.inside[k][i];
+            }
+            self.sum_nees[j] += other.sum_nees[k];
+            self.n_nees[j] += other.n_nees[k];
+            self.sum_nis[j] += other.sum_nis[k];
+            self.nis_dof[j] += other.nis_dof[k];
+            self.n_nis[j] += other.n_nis[k];
+            self.inconsistent[j] += other.inconsistent[k];
+        }
     }
 
     /// The statistics per time.
@@ -227,5 +239,46 @@ mod tests {
             assert!((b[0] - want[0]).abs() < 0.01, "{b:?} vs {want:?}");
             assert!((b[1] - want[1]).abs() < 0.01, "{b:?} vs {want:?}");
         }
+    }
+
+    /// An ensemble of one run at `times`, each step's first error and NEES set to `x`.
+    fn one_run(times: &[u64], x: f64) -> Ensemble {
+        let mut e = Ensemble::default();
+        e.resize(times.to_vec());
+        for j in 0..times.len() {
+            e.n[j] = 1;
+            e.sum_e[j][0] = fixed(x);
+            e.sum_nees[j] = fixed(x);
+            e.n_nees[j] = 1;
+        }
+        e
+    }
+
+    /// A run that misses a time (a discarded filter step) merges into the union of the
+    /// times, counted only where it has rows, and the result does not depend on the order.
+    #[test]
+    fn runs_with_missing_times_merge_into_the_union_in_any_order() {
+        let a = one_run(&[0, 10, 20, 30], 1.0);
+        let b = one_run(&[0, 20, 30], 3.0);
+        let c = one_run(&[0, 10, 20, 30, 40], 5.0);
+        let mut abc = Ensemble::default();
+        for e in [&a, &b, &c] {
+            abc.merge(e).unwrap();
+        }
+        let mut cba = Ensemble::default();
+        for e in [&c, &b, &a] {
+            cba.merge(e).unwrap();
+        }
+        assert_eq!(abc, cba);
+        assert_eq!(abc.t_ns, vec![0, 10, 20, 30, 40]);
+        assert_eq!(abc.n, vec![3, 2, 3, 3, 1]);
+        let steps = abc.steps();
+        assert!(
+            (steps[1].mean[0] - 3.0).abs() < 1e-12,
+            "{}",
+            steps[1].mean[0]
+        );
+        assert!((steps[2].mean[0] - 3.0).abs() < 1e-12);
+        assert!((steps[4].nees - 5.0).abs() < 1e-12);
     }
 }
