@@ -697,34 +697,9 @@ impl Filter {
             self.model.predict(&x, t1_s, &ids_a, &mut buf);
             y.column_mut(i).copy_from_slice(&buf);
         }
-        let mut y_mean = DVector::<f64>::zeros(m);
-        let mut e_mean = DVector::<f64>::zeros(n);
-        for i in 0..y.ncols() {
-            y_mean.axpy(w.m(i), &y.column(i), 1.0);
-            e_mean.axpy(w.m(i), &errs.column(i), 1.0);
-        }
-        let (mut phi, mut psi) = (DMatrix::<f64>::zeros(m, m), DMatrix::<f64>::zeros(n, m));
-        for i in 0..y.ncols() {
-            let dy = y.column(i) - &y_mean;
-            let de = errs.column(i) - &e_mean;
-            phi.ger(w.c(i), &dy, &dy, 1.0);
-            psi.ger(w.c(i), &de, &dy, 1.0);
-        }
-        // Aᵀ = P⁻¹ Ψ
-        let at = p.clone().cholesky()?.solve(&psi);
-        let a = at.transpose();
-        let mut s = &a * (prior_p - p) * &at + phi;
-        for (i, row) in rows.iter().enumerate() {
-            s[(i, i)] += r[*row];
-        }
-        symmetrize(&mut s);
-        let ch = s.clone().cholesky()?;
-        let pa = prior_p * &at;
-        let kt = ch.solve(&pa.transpose());
-        let k = kt.transpose();
-        let nu = DVector::from_fn(m, |i, _| z[rows[i]] - y_mean[i]) + &a * dx;
-        let p_next = prior_p - &k * &s * &kt;
-        Some((&k * nu, p_next))
+        let z_a: Vec<f64> = rows.iter().map(|i| z[*i]).collect();
+        let r_a: Vec<f64> = rows.iter().map(|i| r[*i]).collect();
+        linearized_update(&errs, &y, w, p, prior_p, dx, &z_a, &r_a)
     }
 
     /// Gating lockout: a camera that has given no accepted feature for
@@ -1067,6 +1042,54 @@ pub fn sigma_offsets(p: &DMatrix<f64>, scale: f64) -> Option<DMatrix<f64>> {
     p.clone().cholesky().map(|c| c.l() * scale.sqrt())
 }
 
+/// The update of the prior (mean 0 in its chart, covariance `prior_p`) with the measurement
+/// linearized statistically over sigma points `errs` (columns, centre first; chart
+/// coordinates) drawn around `dx` with covariance `p`, their predictions `y`: slope
+/// `A = Ψᵀ p⁻¹`, residual `Ω = Φ − A p Aᵀ`, then `S = A P⁻ Aᵀ + Ω + R`, `K = P⁻ Aᵀ S⁻¹`, and
+/// the correction `K (z − ȳ + A dx)` with `P⁻ − K S Kᵀ` (one pass of the posterior
+/// linearization filter; with `dx = 0, p = P⁻` it is the unscented update). `None` when `p` or
+/// `S` is not positive definite.
+#[allow(clippy::too_many_arguments)]
+pub fn linearized_update(
+    errs: &DMatrix<f64>,
+    y: &DMatrix<f64>,
+    w: &Weights,
+    p: &DMatrix<f64>,
+    prior_p: &DMatrix<f64>,
+    dx: &DVector<f64>,
+    z: &[f64],
+    r: &[f64],
+) -> Option<(DVector<f64>, DMatrix<f64>)> {
+    let (n, m) = (errs.nrows(), y.nrows());
+    let mut y_mean = DVector::<f64>::zeros(m);
+    let mut e_mean = DVector::<f64>::zeros(n);
+    for i in 0..y.ncols() {
+        y_mean.axpy(w.m(i), &y.column(i), 1.0);
+        e_mean.axpy(w.m(i), &errs.column(i), 1.0);
+    }
+    let (mut phi, mut psi) = (DMatrix::<f64>::zeros(m, m), DMatrix::<f64>::zeros(n, m));
+    for i in 0..y.ncols() {
+        let dy = y.column(i) - &y_mean;
+        let de = errs.column(i) - &e_mean;
+        phi.ger(w.c(i), &dy, &dy, 1.0);
+        psi.ger(w.c(i), &de, &dy, 1.0);
+    }
+    // Aᵀ = p⁻¹ Ψ
+    let at = p.clone().cholesky()?.solve(&psi);
+    let a = at.transpose();
+    let mut s = &a * (prior_p - p) * &at + phi;
+    for (i, ri) in r.iter().enumerate() {
+        s[(i, i)] += ri;
+    }
+    symmetrize(&mut s);
+    let ch = s.clone().cholesky()?;
+    let kt = ch.solve(&(prior_p * &at).transpose());
+    let k = kt.transpose();
+    let nu = DVector::from_fn(m, |i, _| z[i] - y_mean[i]) + &a * dx;
+    let p_next = prior_p - &k * &s * &kt;
+    Some((&k * nu, p_next))
+}
+
 /// What the unscented measurement update gives.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Update {
@@ -1242,6 +1265,46 @@ mod tests {
     /// The per-feature gate: a 50 px outlier in one feature is rejected by its own χ²₂ test
     /// while the other feature enters the update (a gate on the stacked vector would not
     /// separate them).
+    /// For a linear measurement the posterior-linearized pass is the Kalman update whatever
+    /// its linearization point (the slope is exact, the residual zero): from sigma points about
+    /// an arbitrary `dx` and covariance it gives the Kalman correction and covariance. With a
+    /// quadratic term it differs (the test can tell a pass that ignores its point).
+    #[test]
+    fn a_posterior_linearized_pass_on_a_linear_measurement_is_the_kalman_update() {
+        let n = 5;
+        let w = Weights::new(n, 1.0, 2.0, 1.0);
+        let prior = spd(n);
+        let h = DMatrix::from_fn(3, n, |i, j| ((i * n + j) as f64 * 0.37).sin());
+        let r = [0.2, 0.3, 0.25];
+        let z = [0.4, -0.1, 0.7];
+        let rm = DMatrix::from_diagonal(&DVector::from_column_slice(&r));
+        let s = &h * &prior * h.transpose() + &rm;
+        let k = &prior * h.transpose() * s.clone().try_inverse().unwrap();
+        let dx_kf = &k * DVector::from_column_slice(&z);
+        let p_kf = &prior - &k * &s * k.transpose();
+        // an arbitrary linearization point and spread
+        let dx = DVector::from_fn(n, |i, _| 0.3 * (i as f64 - 2.0));
+        let p = &prior * 0.3 + DMatrix::identity(n, n) * 0.05;
+        let points = |f: &dyn Fn(&DVector<f64>) -> DVector<f64>| {
+            let l = sigma_offsets(&p, w.scale).unwrap();
+            let mut e = DMatrix::zeros(n, 2 * n + 1);
+            e.column_mut(0).copy_from(&dx);
+            for j in 0..n {
+                e.column_mut(1 + j).copy_from(&(&dx + l.column(j)));
+                e.column_mut(1 + n + j).copy_from(&(&dx - l.column(j)));
+            }
+            let y = DMatrix::from_fn(3, 2 * n + 1, |i, j| f(&e.column(j).into_owned())[i]);
+            (e, y)
+        };
+        let (e, y) = points(&|x| &h * x);
+        let (d, pp) = linearized_update(&e, &y, &w, &p, &prior, &dx, &z, &r).unwrap();
+        assert_relative_eq!(d, dx_kf, epsilon = 1e-10);
+        assert_relative_eq!(pp, p_kf, epsilon = 1e-10);
+        let (e, y) = points(&|x| &h * x + DVector::from_element(3, 0.5 * x[0] * x[0]));
+        let (d2, _) = linearized_update(&e, &y, &w, &p, &prior, &dx, &z, &r).unwrap();
+        assert!((d2 - &dx_kf).norm() > 1e-3);
+    }
+
     #[test]
     fn the_gate_rejects_one_outlying_feature_and_keeps_the_other() {
         let n = 4;
