@@ -1262,9 +1262,6 @@ mod tests {
         assert_eq!(u.n_measurements, 4);
     }
 
-    /// The per-feature gate: a 50 px outlier in one feature is rejected by its own χ²₂ test
-    /// while the other feature enters the update (a gate on the stacked vector would not
-    /// separate them).
     /// For a linear measurement the posterior-linearized pass is the Kalman update whatever
     /// its linearization point (the slope is exact, the residual zero): from sigma points about
     /// an arbitrary `dx` and covariance it gives the Kalman correction and covariance. With a
@@ -1305,6 +1302,9 @@ mod tests {
         assert!((d2 - &dx_kf).norm() > 1e-3);
     }
 
+    /// The per-feature gate: a 50 px outlier in one feature is rejected by its own χ²₂ test
+    /// while the other feature enters the update (a gate on the stacked vector would not
+    /// separate them).
     #[test]
     fn the_gate_rejects_one_outlying_feature_and_keeps_the_other() {
         let n = 4;
