@@ -473,7 +473,6 @@ impl Filter {
             let mut u =
                 self.unscented_update_at(&sigma, &errs, &mean, &p_minus, &ids, &r, &z, t1_s, &w);
             let mut reference = (sigma[0], mean.clone());
-            let mut prior_p = p_minus.clone();
             // 7b: re-acquisition of a locked-out camera (see `lockout_inflation`)
             let inflation = self.lockout_inflation(&ids, &u, &r, &z);
             if inflation.iter().any(|s| *s > 1.0) {
@@ -487,9 +486,9 @@ impl Filter {
                     );
                     report.reacquired = inflation;
                     flags |= EST_FLAG_REACQUIRED;
-                    // without an accepted feature the inflated covariance stands
-                    p_plus = p_infl.clone();
-                    prior_p = p_infl;
+                    // without an accepted feature the inflated covariance stands (and it is
+                    // the prior of the update below)
+                    p_plus = p_infl;
                     reference = (state, mean2);
                 }
             }
@@ -525,7 +524,7 @@ impl Filter {
                 for _ in 0..passes {
                     match self.relinearized(
                         &reference,
-                        &prior_p,
+                        &p_plus,
                         (&dx, &p),
                         &ids,
                         &u,

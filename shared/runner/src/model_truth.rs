@@ -42,6 +42,14 @@ pub fn trajectory(
     s: &Scenario,
     samples: &[(TruthState, Commands)],
 ) -> Result<Vec<NavState>, RunError> {
+    Ok(propagated(s, samples)?.0)
+}
+
+/// [`trajectory`] and the model it was propagated in.
+fn propagated(
+    s: &Scenario,
+    samples: &[(TruthState, Commands)],
+) -> Result<(Vec<NavState>, Arc<NavModel>), RunError> {
     let nav = |e: &dyn std::fmt::Display| RunError::Nav(format!("model truth: {e}"));
     let step = MODEL_TRUTH_STEP_NS;
     let on_grid = |what: &str, p: u64| {
@@ -73,11 +81,11 @@ pub fn trajectory(
     let mut ms = s.clone();
     ms.filter_step_ns = step;
     let cfg = FilterConfig::from_scenario(&ms).map_err(|e| nav(&e))?;
-    let model = NavModel::new(&ms, step / 2).map_err(|e| nav(&e))?;
+    let model = Arc::new(NavModel::new(&ms, step / 2).map_err(|e| nav(&e))?);
     let x0 = planned_initial_state(s)?;
     let q = process_noise24(&cfg.psd, step as f64 * 1e-9);
     let grp = cfg.grp;
-    let mut filter = Filter::new(cfg, Arc::new(model), 0, x0, &Mat24::zeros());
+    let mut filter = Filter::new(cfg, Arc::clone(&model), 0, x0, &Mat24::zeros());
     let mut rng = stream(s.file.run.seed, Stream::ProcessNoise, 0);
     let mut x = [x0];
     let mut out = vec![x0];
@@ -90,7 +98,7 @@ pub fn trajectory(
         t += step;
         out.push(x[0]);
     }
-    Ok(out)
+    Ok((out, model))
 }
 
 /// A draw of the error state with covariance `q` (the 2 × 2 blocks per axis of
@@ -139,9 +147,8 @@ pub fn replace(
     s: &Scenario,
     samples: &[(TruthState, Commands)],
 ) -> Result<Vec<(TruthState, Commands)>, RunError> {
-    let traj = trajectory(s, samples)?;
-    let model = NavModel::new(s, s.filter_step_ns / 2)
-        .map_err(|e| RunError::Nav(format!("model truth: {e}")))?;
+    // the camera mounts of the model the trajectory was propagated in
+    let (traj, model) = propagated(s, samples)?;
     let mut out = Vec::with_capacity(samples.len());
     for (ts, cmd) in samples {
         let t = ts.header.t_sim_ns;
