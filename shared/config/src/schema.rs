@@ -403,8 +403,8 @@ pub struct Filter {
     pub process_model: ProcessModel,
     /// RK4 step of the sigma-point propagation, s; divides every camera period.
     pub integration_step_s: f64,
-    /// Propagated estimates published between updates, Hz (0 = only at updates); its period is a
-    /// multiple of the integration step.
+    /// Propagated estimates published between updates, Hz (0 = only at updates); any whole-ns
+    /// period (an output inside an integration step is the step's RK4 continuous extension).
     pub output_rate_hz: f64,
     /// GRP parameter a, [0, 1].
     pub grp_a: f64,

@@ -767,15 +767,8 @@ pub(crate) fn check_filter_timing(
     let out = if f.output_rate_hz == 0.0 {
         0
     } else {
-        let p = c.period_ns("filter.output_rate_hz", f.output_rate_hz)?;
-        if p % step != 0 {
-            c.issue(
-                "filter.output_rate_hz",
-                f.output_rate_hz,
-                format!("a period that is a multiple of filter.integration_step_s ({step} ns)"),
-            );
-        }
-        p
+        // any whole-ns period: an output inside an RK4 step comes from the step's stages
+        c.period_ns("filter.output_rate_hz", f.output_rate_hz)?
     };
     Some((step, out))
 }

@@ -119,15 +119,35 @@ pub fn nav_step(x: &NavState, d: &NavDot, dt: f64) -> NavState {
     }
 }
 
-/// `x + dt (k1 + 2 k2 + 2 k3 + k4) / 6` (RK4 combination).
-pub fn nav_rk4_combine(x: &NavState, k: &[NavDot; 4], dt: f64) -> NavState {
+/// Weights of the RK4 stages for the state at `θ h` into a step of length `h` (`θ` in
+/// `(0, 1]`): the classical `[1, 2, 2, 1] / 6` at `θ = 1`, and inside the step the continuous
+/// extension of order 3 (Hairer, Nørsett & Wanner, *Solving ODEs I*, II.6):
+/// `b1 = θ − 3θ²/2 + 2θ³/3`, `b2 = b3 = θ² − 2θ³/3`, `b4 = −θ²/2 + 2θ³/3`. It reuses the step's
+/// stages, so an output inside a step costs no dynamics evaluation.
+pub fn rk4_weights(theta: f64) -> [f64; 4] {
+    if theta == 1.0 {
+        return [1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0];
+    }
+    let (t2, t3) = (theta * theta, theta * theta * theta);
+    let mid = t2 - 2.0 * t3 / 3.0;
+    [
+        theta - 1.5 * t2 + 2.0 * t3 / 3.0,
+        mid,
+        mid,
+        -0.5 * t2 + 2.0 * t3 / 3.0,
+    ]
+}
+
+/// `x + dt Σ bᵢ kᵢ` with the stages `k` of an RK4 step from `x` and weights `b`
+/// ([`rk4_weights`]: `θ = 1` for the step itself).
+pub fn nav_rk4_combine(x: &NavState, k: &[NavDot; 4], b: [f64; 4], dt: f64) -> NavState {
     let comb = |f: &dyn Fn(&NavDot) -> BodyDot| {
-        let [a, b, c, d] = [f(&k[0]), f(&k[1]), f(&k[2]), f(&k[3])];
+        let s: [BodyDot; 4] = std::array::from_fn(|i| f(&k[i]));
         BodyDot {
-            q: (a.q + b.q * 2.0 + c.q * 2.0 + d.q) / 6.0,
-            r: (a.r + b.r * 2.0 + c.r * 2.0 + d.r) / 6.0,
-            w: (a.w + b.w * 2.0 + c.w * 2.0 + d.w) / 6.0,
-            v: (a.v + b.v * 2.0 + c.v * 2.0 + d.v) / 6.0,
+            q: s[0].q * b[0] + s[1].q * b[1] + s[2].q * b[2] + s[3].q * b[3],
+            r: s[0].r * b[0] + s[1].r * b[1] + s[2].r * b[2] + s[3].r * b[3],
+            w: s[0].w * b[0] + s[1].w * b[1] + s[2].w * b[2] + s[3].w * b[3],
+            v: s[0].v * b[0] + s[1].v * b[1] + s[2].v * b[2] + s[3].v * b[3],
         }
     };
     let d = NavDot {
@@ -327,5 +347,96 @@ pub fn cv_derivative(x: &NavState) -> NavDot {
     NavDot {
         base: body(&x.base),
         ee: body(&x.ee),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Rotation3;
+    use smsnav_orbit::LvlhFrame;
+
+    /// Setup: both bodies tumbling at 0.1–0.2 rad/s and drifting in a rotating LVLH frame under
+    /// constant inertial accelerations; one 1 s RK4 step. Expected: the continuous extension at
+    /// θ = ¼, ½, ¾ of the step (the step's own stages, no new evaluation) matches a 1 ms RK4
+    /// reference to ≈ 2e-6 (rad, m, rad/s, m/s: an order-3 error at rates 10× the scenario's)
+    /// while interpolating the step's start and end linearly misses by over 100× more; at θ = 1 the weights are the classical ones.
+    #[test]
+    fn rk4_continuous_extension_matches_a_fine_integration_inside_the_step() {
+        let at = FrameAt {
+            frame: LvlhFrame {
+                inertial_from_lvlh: Rotation3::identity(),
+                omega_lvlh: Vector3::new(0.0, -1.1e-3, 2e-5),
+                omega_dot_lvlh: Vector3::new(0.0, 1e-7, 0.0),
+            },
+            r_target: Vector3::new(7.0e6, 0.0, 0.0),
+        };
+        let body = |w: [f64; 3], r: f64| BodyEst {
+            q: UnitQuaternion::from_euler_angles(0.3, -0.2, 1.0),
+            r: Vector3::new(r, -2.0, 0.5),
+            w: Vector3::from(w),
+            v: Vector3::new(0.02, -0.01, 0.005),
+        };
+        let x0 = NavState {
+            base: body([0.1, -0.05, 0.08], 5.0),
+            ee: body([-0.2, 0.15, 0.1], 6.0),
+        };
+        let acc = Accels {
+            alpha_base: Vector3::new(1e-3, -2e-3, 5e-4),
+            a_base: Vector3::new(1e-4, 2e-4, -1e-4),
+            alpha_ee: Vector3::new(-4e-3, 1e-3, 2e-3),
+            a_ee: Vector3::new(-3e-4, 1e-4, 2e-4),
+        };
+        let rk4 = |x: &NavState, h: f64| -> (NavState, [NavDot; 4]) {
+            let k1 = nav_derivative(x, &acc, &at);
+            let k2 = nav_derivative(&nav_step(x, &k1, h / 2.0), &acc, &at);
+            let k3 = nav_derivative(&nav_step(x, &k2, h / 2.0), &acc, &at);
+            let k4 = nav_derivative(&nav_step(x, &k3, h), &acc, &at);
+            let k = [k1, k2, k3, k4];
+            (nav_rk4_combine(x, &k, rk4_weights(1.0), h), k)
+        };
+        let h = 1.0;
+        let (x1, k) = rk4(&x0, h);
+        let gap = |a: &NavState, b: &NavState| {
+            [&a.base, &a.ee]
+                .iter()
+                .zip([&b.base, &b.ee])
+                .map(|(p, q)| {
+                    p.q.angle_to(&q.q)
+                        .max((p.r - q.r).norm())
+                        .max((p.w - q.w).norm())
+                        .max((p.v - q.v).norm())
+                })
+                .fold(0.0, f64::max)
+        };
+        for theta in [0.25, 0.5, 0.75] {
+            let mut reference = x0;
+            for _ in 0..(1000.0 * theta) as usize {
+                reference = rk4(&reference, 1e-3).0;
+            }
+            let dense = nav_rk4_combine(&x0, &k, rk4_weights(theta), h);
+            let lerp = |a: f64, b: f64| a + (b - a) * theta;
+            let lin = |a: &BodyEst, b: &BodyEst| BodyEst {
+                q: a.q.slerp(&b.q, theta),
+                r: a.r.zip_map(&b.r, lerp),
+                w: a.w.zip_map(&b.w, lerp),
+                v: a.v.zip_map(&b.v, lerp),
+            };
+            let linear = NavState {
+                base: lin(&x0.base, &x1.base),
+                ee: lin(&x0.ee, &x1.ee),
+            };
+            let (e_dense, e_linear) = (gap(&dense, &reference), gap(&linear, &reference));
+            eprintln!("θ = {theta}: continuous extension {e_dense:.2e}, linear {e_linear:.2e}");
+            assert!(e_dense < 5e-6, "θ = {theta}: {e_dense:e}");
+            assert!(
+                e_linear > 100.0 * e_dense,
+                "θ = {theta}: {e_linear:e} vs {e_dense:e}"
+            );
+        }
+        let b = rk4_weights(1.0);
+        assert_eq!(b, [1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0]);
+        let b = rk4_weights(1.0 - 1e-12);
+        assert!((b.iter().sum::<f64>() - 1.0).abs() < 1e-11 && (b[0] - 1.0 / 6.0).abs() < 1e-11);
     }
 }

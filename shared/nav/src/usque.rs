@@ -27,7 +27,7 @@
 use crate::NavError;
 use crate::dynamics::{
     Accels, DynWorkspace, NavDot, NavModel, cv_derivative, nav_derivative, nav_rk4_combine,
-    nav_step,
+    nav_step, rk4_weights,
 };
 use crate::inputs::Inputs;
 use crate::measurement::FeatureId;
@@ -248,6 +248,8 @@ pub struct Filter {
     p: DMatrix<f64>,
     t_ns: u64,
     dw: DynWorkspace,
+    /// The RK4 stages of every sigma point in the last step (kept for outputs inside it).
+    stages: Vec<[NavDot; 4]>,
     nis_streak: u32,
     /// Per camera, updates in a row without an accepted feature of it.
     starved: [u32; 2],
@@ -291,6 +293,7 @@ impl Filter {
         };
         Filter {
             dw: model.workspace(),
+            stages: Vec::new(),
             cfg,
             model,
             x,
@@ -414,21 +417,46 @@ impl Filter {
             }
         } * w.scale.sqrt();
         let mut sigma = self.sigma_points(&self.x, &l);
-        // 3: propagation, with propagated outputs on the way
+        // 3: propagation, with propagated outputs on the way: at the output period, strictly
+        // inside the interval; one inside an RK4 step from the step's own stages
+        // (`rk4_weights`), so the output rate does not set the integration step
         let mut t = t0;
         let step = self.cfg.step_ns;
+        let op = self.cfg.output_period_ns;
         let mut errs = DMatrix::<f64>::zeros(n, sigma.len());
+        let mut start = Vec::new();
         while t < t1_ns {
             let h_ns = step.min(t1_ns - t);
+            let outputs: Vec<u64> = match t.checked_div(op) {
+                None => Vec::new(),
+                Some(k0) => (k0 + 1..)
+                    .map(|k| k * op)
+                    .take_while(|to| *to <= t + h_ns && *to < t1_ns)
+                    .collect(),
+            };
+            if outputs.iter().any(|to| *to < t + h_ns) {
+                start.clone_from(&sigma);
+            }
             report.dynamics_evaluations += self.rk4_all(&mut sigma, t, h_ns, inputs)?;
-            t += h_ns;
-            let op = self.cfg.output_period_ns;
-            if op > 0 && t < t1_ns && t.is_multiple_of(op) {
-                let frac = (t - t0) as f64 / (t1_ns - t0) as f64;
-                let (mean, p) = self.moments(&sigma, &mut errs, &w, &(&q_half * frac));
-                let state = self.retract(&sigma[0], mean.as_slice());
+            for to in outputs {
+                let dense: Vec<NavState>;
+                let points = if to == t + h_ns {
+                    &sigma
+                } else {
+                    let b = rk4_weights((to - t) as f64 / h_ns as f64);
+                    let h = h_ns as f64 * 1e-9;
+                    dense = start
+                        .iter()
+                        .zip(&self.stages)
+                        .map(|(x, k)| nav_rk4_combine(x, k, b, h))
+                        .collect();
+                    &dense
+                };
+                let frac = (to - t0) as f64 / (t1_ns - t0) as f64;
+                let (mean, p) = self.moments(points, &mut errs, &w, &(&q_half * frac));
+                let state = self.retract(&points[0], mean.as_slice());
                 out.push(Published {
-                    t_ns: t,
+                    t_ns: to,
                     p: self.error_cov(&state, &p),
                     state,
                     nis: 0.0,
@@ -442,6 +470,7 @@ impl Filter {
                     },
                 });
             }
+            t += h_ns;
         }
         // 4–5: mean and covariance about propagated point 0
         let (mean, p_minus) = self.moments(&sigma, &mut errs, &w, &q_half);
@@ -787,8 +816,8 @@ impl Filter {
         weighted_moments(errs, w, q_add)
     }
 
-    /// One RK4 step of every sigma point over `[t, t + h]`; returns the number of distinct
-    /// forward-dynamics evaluations.
+    /// One RK4 step of every sigma point over `[t, t + h]` (its stages left in `self.stages`);
+    /// returns the number of distinct forward-dynamics evaluations.
     fn rk4_all(
         &mut self,
         sigma: &mut [NavState],
@@ -800,7 +829,9 @@ impl Filter {
         let stage_t = [t_ns, t_ns + h_ns / 2, t_ns + h_ns / 2, t_ns + h_ns];
         let stage_dt = [0.0, h / 2.0, h / 2.0, h];
         let mut evals = 0u64;
-        let mut k: Vec<[NavDot; 4]> = vec![[zero_dot(); 4]; sigma.len()];
+        let mut k = std::mem::take(&mut self.stages);
+        k.clear();
+        k.resize(sigma.len(), [zero_dot(); 4]);
         let mut stage: Vec<NavState> = sigma.to_vec();
         let nj = self.model.n_joints();
         let (mut q, mut qd) = ([0.0; 16], [0.0; 16]);
@@ -840,9 +871,11 @@ impl Filter {
                 k[i][s] = nav_derivative(x, &acc, &at);
             }
         }
+        let b = rk4_weights(1.0);
         for (i, x) in sigma.iter_mut().enumerate() {
-            *x = nav_rk4_combine(x, &k[i], h);
+            *x = nav_rk4_combine(x, &k[i], b, h);
         }
+        self.stages = k;
         Ok(evals)
     }
 }
