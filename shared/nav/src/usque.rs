@@ -708,16 +708,7 @@ impl Filter {
         let ids_a: Vec<FeatureId> = keep.iter().map(|k| ids[*k]).collect();
         let rows: Vec<usize> = keep.iter().flat_map(|k| [2 * k, 2 * k + 1]).collect();
         let m = rows.len();
-        let centre = &reference.1 + dx;
-        let l = sigma_offsets(p, w.scale)?;
-        let n = l.ncols();
-        let mut errs = DMatrix::<f64>::zeros(n, 2 * n + 1);
-        errs.column_mut(0).copy_from(&centre);
-        for k in 0..n {
-            errs.column_mut(1 + k).copy_from(&(&centre + l.column(k)));
-            errs.column_mut(1 + n + k)
-                .copy_from(&(&centre - l.column(k)));
-        }
+        let errs = chart_points(&(&reference.1 + dx), &sigma_offsets(p, w.scale)?);
         let mut y = DMatrix::<f64>::zeros(m, errs.ncols());
         let mut buf = vec![0.0; m];
         for i in 0..errs.ncols() {
@@ -1092,20 +1083,12 @@ pub fn linearized_update(
     z: &[f64],
     r: &[f64],
 ) -> Option<(DVector<f64>, DMatrix<f64>)> {
-    let (n, m) = (errs.nrows(), y.nrows());
-    let mut y_mean = DVector::<f64>::zeros(m);
-    let mut e_mean = DVector::<f64>::zeros(n);
-    for i in 0..y.ncols() {
-        y_mean.axpy(w.m(i), &y.column(i), 1.0);
+    let m = y.nrows();
+    let mut e_mean = DVector::<f64>::zeros(errs.nrows());
+    for i in 0..errs.ncols() {
         e_mean.axpy(w.m(i), &errs.column(i), 1.0);
     }
-    let (mut phi, mut psi) = (DMatrix::<f64>::zeros(m, m), DMatrix::<f64>::zeros(n, m));
-    for i in 0..y.ncols() {
-        let dy = y.column(i) - &y_mean;
-        let de = errs.column(i) - &e_mean;
-        phi.ger(w.c(i), &dy, &dy, 1.0);
-        psi.ger(w.c(i), &de, &dy, 1.0);
-    }
+    let (y_mean, phi, psi) = measurement_moments(errs, &e_mean, y, w);
     // Aᵀ = p⁻¹ Ψ
     let at = p.clone().cholesky()?.solve(&psi);
     let a = at.transpose();
@@ -1120,6 +1103,43 @@ pub fn linearized_update(
     let nu = DVector::from_fn(m, |i, _| z[i] - y_mean[i]) + &a * dx;
     let p_next = prior_p - &k * &s * &kt;
     Some((&k * nu, p_next))
+}
+
+/// The weighted mean `ȳ` of the predictions `y` (columns) of sigma points `errs` (columns,
+/// mean `e_mean`), their covariance `P_yy` and the cross-covariance `P_xy` (no noise added).
+fn measurement_moments(
+    errs: &DMatrix<f64>,
+    e_mean: &DVector<f64>,
+    y: &DMatrix<f64>,
+    w: &Weights,
+) -> (DVector<f64>, DMatrix<f64>, DMatrix<f64>) {
+    let (n, m) = (errs.nrows(), y.nrows());
+    let mut y_mean = DVector::<f64>::zeros(m);
+    for i in 0..y.ncols() {
+        y_mean.axpy(w.m(i), &y.column(i), 1.0);
+    }
+    let mut p_yy = DMatrix::<f64>::zeros(m, m);
+    let mut p_xy = DMatrix::<f64>::zeros(n, m);
+    for i in 0..y.ncols() {
+        let dy = y.column(i) - &y_mean;
+        let dx = errs.column(i) - e_mean;
+        p_yy.ger(w.c(i), &dy, &dy, 1.0);
+        p_xy.ger(w.c(i), &dx, &dy, 1.0);
+    }
+    (y_mean, p_yy, p_xy)
+}
+
+/// Sigma points in chart coordinates: `centre` and `centre ± cols(l)` as columns (centre
+/// first, then the + and the − offsets, as [`Filter::sigma_points`] orders its states).
+pub fn chart_points(centre: &DVector<f64>, l: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = l.ncols();
+    let mut e = DMatrix::<f64>::zeros(centre.len(), 2 * n + 1);
+    e.column_mut(0).copy_from(centre);
+    for k in 0..n {
+        e.column_mut(1 + k).copy_from(&(centre + l.column(k)));
+        e.column_mut(1 + n + k).copy_from(&(centre - l.column(k)));
+    }
+    e
 }
 
 /// What the unscented measurement update gives.
@@ -1169,18 +1189,7 @@ pub fn unscented_update(
     gate: f64,
 ) -> Update {
     let (n, m) = (errs.nrows(), y.nrows());
-    let mut y_mean = DVector::<f64>::zeros(m);
-    for i in 0..y.ncols() {
-        y_mean.axpy(w.m(i), &y.column(i), 1.0);
-    }
-    let mut p_yy = DMatrix::<f64>::zeros(m, m);
-    let mut p_xy = DMatrix::<f64>::zeros(n, m);
-    for i in 0..y.ncols() {
-        let dy = y.column(i) - &y_mean;
-        let dx = errs.column(i) - mean;
-        p_yy.ger(w.c(i), &dy, &dy, 1.0);
-        p_xy.ger(w.c(i), &dx, &dy, 1.0);
-    }
+    let (y_mean, mut p_yy, p_xy) = measurement_moments(errs, mean, y, w);
     for (k, rk) in r.iter().enumerate() {
         p_yy[(k, k)] += rk;
     }
@@ -1315,13 +1324,7 @@ mod tests {
         let dx = DVector::from_fn(n, |i, _| 0.3 * (i as f64 - 2.0));
         let p = &prior * 0.3 + DMatrix::identity(n, n) * 0.05;
         let points = |f: &dyn Fn(&DVector<f64>) -> DVector<f64>| {
-            let l = sigma_offsets(&p, w.scale).unwrap();
-            let mut e = DMatrix::zeros(n, 2 * n + 1);
-            e.column_mut(0).copy_from(&dx);
-            for j in 0..n {
-                e.column_mut(1 + j).copy_from(&(&dx + l.column(j)));
-                e.column_mut(1 + n + j).copy_from(&(&dx - l.column(j)));
-            }
+            let e = chart_points(&dx, &sigma_offsets(&p, w.scale).unwrap());
             let y = DMatrix::from_fn(3, 2 * n + 1, |i, j| f(&e.column(j).into_owned())[i]);
             (e, y)
         };
