@@ -54,20 +54,22 @@ def main() -> int:
         s3p = np.array([math.sqrt(sum(float(r[f"sigma3_{s_pos + k}"]) ** 2 for k in range(3))) for r in rows]) * 1e3
         s3a = np.degrees([math.sqrt(sum(float(r[f"sigma3_{s_att + k}"]) ** 2 for k in range(3))) for r in rows])
         tb = np.array([float(r["t_s"]) for r in bound])
-        bp = np.array([3 * float(r[f"{body}_pcrb_pos_m"]) for r in bound]) * 1e3
-        ba = np.degrees([3 * float(r[f"{body}_pcrb_att_rad"]) for r in bound])
-        for row, (err, s3, b, unit) in enumerate([(pos, s3p, bp, "mm"), (att, s3a, ba, "deg")]):
+        lim = {k: (np.array([3 * float(r[f"{body}_{k}_pos_m"]) for r in bound]) * 1e3,
+                   np.degrees([3 * float(r[f"{body}_{k}_att_rad"]) for r in bound]))
+               for k in ("limit", "learn")}
+        for row, (err, s3, unit) in enumerate([(pos, s3p, "mm"), (att, s3a, "deg")]):
             ax = axes[row][col]
             ax.semilogy(t, err, lw=0.8, label="error")
             ax.semilogy(t, s3, "k", lw=1.0, label="filter 3σ")
-            ax.semilogy(tb, b, "r--", lw=1.0, label="posterior bound 3σ")
+            ax.semilogy(tb, lim["learn"][row], "r--", lw=1.0, label="3σ limit, calibration unknown")
+            ax.semilogy(tb, lim["limit"][row], "m:", lw=1.0, label="3σ information limit")
             ax.set_ylabel(f"{body.upper()} {'position' if row == 0 else 'attitude'} error ({unit})")
             ax.grid(True, which="both", alpha=0.3)
             if row == 1:
                 ax.set_xlabel("time (s)")
             if row == 0 and col == 0:
                 ax.legend(loc="upper right")
-    fig.suptitle("USQUE on the default scenario: error norms, filter 3σ and the posterior bound")
+    fig.suptitle("USQUE on the default scenario: error norms, filter 3σ and the information limits")
     fig.tight_layout()
     fig.savefig(d / "errors.png", dpi=110)
 

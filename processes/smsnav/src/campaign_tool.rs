@@ -243,6 +243,11 @@ fn write_outputs(part: &CampaignPart, out: &Path) -> Result<(), ProcessError> {
 }
 
 fn start(spec: CampaignSpec) -> Result<Campaign, ProcessError> {
+    let scenario = smsnav_config::Scenario::from_toml(&spec.scenario_toml, &spec.scenario_path)
+        .map_err(bad)?;
+    for w in scenario.warnings() {
+        eprintln!("WARNING: {w}");
+    }
     if spec.dispersions.shares_truth() {
         eprintln!(
             "simulating the truth of {} once…",

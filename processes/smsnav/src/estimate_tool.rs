@@ -24,9 +24,13 @@ estimates.csv: one row per published estimate (updates and propagated ones), wit
 innovations.csv: per update and feature: t_s, camera, marker_id, nu_u_px, nu_v_px (measured minus
   predicted), s_uu_px2, s_uv_px2, s_vv_px2 (innovation covariance), d2 (χ²₂ gate statistic),
   accepted.
-bound.csv: per frame, √trace of the position (m) and attitude (rad) blocks of the posterior
-  Cramér–Rao bound of the filter's model along the truth, and of the constant-pose-offset bound
-  from every frame so far, for base and EE.
+bound.csv: per frame, for base and EE, √trace of the position (m) and attitude (rad) blocks of
+  three posterior Cramér–Rao bounds along the truth: B_limit_* the information limit (the
+  truth's own robot, zero process noise, the filter's initial prior), B_learn_* the limit of a
+  filter that must learn the arm's calibration (its 28 parameters unknown constants with the
+  scenario's prior), B_noise_* the bound of the filter's assumed noise (its nominal model and
+  process-noise PSDs: what the filter believes, not a lower bound); then the
+  constant-pose-offset bound from every frame so far.
 summary.json: RMS errors over the last 200 s, shares inside ±3σ after 60 s, mean NIS with its
 95 % band, the kinematic reconstruction, the bounds and the filter's efficiency, timing.";
 
@@ -56,6 +60,9 @@ pub struct EstimateArgs {
 
 pub fn run_tool(a: &EstimateArgs) -> Result<(), ProcessError> {
     let scenario = smsnav_config::Scenario::load(&a.config)?;
+    for w in scenario.warnings() {
+        eprintln!("WARNING: {w}");
+    }
     let opts = RunOptions {
         variant: a.variant.as_deref().map(|v| match v {
             "ukf" => FilterVariant::Ukf,
@@ -90,8 +97,8 @@ pub fn run_tool(a: &EstimateArgs) -> Result<(), ProcessError> {
     let io = |e: smsnav_runner::RunError| anyhow::anyhow!("{e}");
     smsnav_runner::run::write_csv(&a.out.join("estimates.csv"), &out.rows).map_err(io)?;
     smsnav_runner::run::write_innovations_csv(&a.out.join("innovations.csv"), &out).map_err(io)?;
-    if !out.bound.is_empty() {
-        smsnav_runner::run::write_bound_csv(&a.out.join("bound.csv"), &out).map_err(io)?;
+    if let Some(b) = &out.bounds {
+        smsnav_runner::run::write_bound_csv(&a.out.join("bound.csv"), b).map_err(io)?;
     }
     let grp = smsnav_geometry::Grp::new(scenario.file.filter.grp_a, scenario.file.filter.grp_f)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -115,9 +122,10 @@ pub struct BoundArgs {
     pub out: PathBuf,
 }
 
-/// `smsnav bound`: the posterior bound and the constant-offset bounds along the scenario's
-/// truth, with the features each camera actually sees (the run that produces them also runs
-/// the filter, whose efficiency is printed).
+/// `smsnav bound`: the information limit, the learn-the-robot limit, the bound of the filter's
+/// assumed noise and the constant-offset bounds along the scenario's truth, with the features
+/// each camera actually sees (the run that produces them also runs the filter, whose
+/// efficiency against the learn-the-robot limit is printed).
 pub fn run_bound(a: &BoundArgs) -> Result<(), ProcessError> {
     run_tool(&EstimateArgs {
         config: a.config.clone(),

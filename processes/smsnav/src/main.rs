@@ -60,8 +60,9 @@ enum Command {
     /// Run truth, sensors and the estimator in-process and write estimates.csv and summary.json
     /// (the library code of the pipeline processes; see --help for the columns).
     Estimate(estimate_tool::EstimateArgs),
-    /// The posterior Cramér–Rao bound of the filter's model along the scenario's truth and the
-    /// constant-pose-offset bounds (bound.csv), with the filter's efficiency against them.
+    /// Posterior Cramér–Rao bounds along the scenario's truth (bound.csv): the information
+    /// limit, the limit with the arm's calibration unknown, the bound of the filter's assumed
+    /// noise, and the constant-pose-offset bounds, with the filter's efficiency.
     Bound(estimate_tool::BoundArgs),
     /// Monte-Carlo campaigns in-process: run (or one shard of) a campaign, merge shards.
     #[command(subcommand)]

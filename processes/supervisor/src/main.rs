@@ -183,6 +183,10 @@ fn run(args: &Args) -> Result<(), ProcessError> {
         )));
     }
     let (scenario, scn_path) = run_scenario(args, &dir)?;
+    for w in scenario.warnings() {
+        tracing::warn!("{w}");
+        eprintln!("WARNING: {w}");
+    }
     let sup = scenario.file.supervisor.clone();
     let bin_dir = match &args.bin_dir {
         Some(d) => d.clone(),

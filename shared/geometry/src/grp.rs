@@ -56,6 +56,13 @@ impl Grp {
         self.f
     }
 
+    /// GRP units per radian for small angles, `f / (2(a + 1))`: `|δp| ≈ θ · per_radian()`
+    /// (1 for `a = 1, f = 4`; ¼ for modified Rodrigues parameters). Covariances of attitude
+    /// errors in radians scale by its square into GRP units.
+    pub fn per_radian(&self) -> f64 {
+        self.f / (2.0 * (self.a + 1.0))
+    }
+
     fn is_a1_f4(&self) -> bool {
         self.a == 1.0 && self.f == 4.0
     }

@@ -268,6 +268,9 @@ pub const EST_FLAG_DEGRADED: u32 = 1 << 4;
 /// was re-acquired: the covariance of the body it observes was grown until its features were
 /// consistent.
 pub const EST_FLAG_REACQUIRED: u32 = 1 << 5;
+/// Estimator flag: the frame's features passed the gate but the update was refused: their
+/// innovation covariance was not positive definite (the features are counted as rejected).
+pub const EST_FLAG_UPDATE_REFUSED: u32 = 1 << 6;
 /// Frames in a row without an accepted feature of a camera before [`EST_FLAG_DEGRADED`].
 pub const DEGRADED_AFTER_FRAMES: u32 = 3;
 /// All estimate flags a valid sample may carry.
@@ -276,7 +279,8 @@ pub const EST_FLAGS_KNOWN: u32 = EST_FLAG_UPDATED
     | EST_FLAG_RESUMED
     | EST_FLAG_INCONSISTENT
     | EST_FLAG_DEGRADED
-    | EST_FLAG_REACQUIRED;
+    | EST_FLAG_REACQUIRED
+    | EST_FLAG_UPDATE_REFUSED;
 
 /// The estimate published by `estimator` after every propagation/update.
 #[repr(C)]

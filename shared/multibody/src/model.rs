@@ -157,6 +157,37 @@ fn link_inertia(link: &urdf_rs::Link) -> Result<SpatialInertia, ModelError> {
 }
 
 impl Model {
+    /// This model with joint calibration offsets: joint `i` (joint order) has its zero turned
+    /// by `zero_offsets_rad[i]` about its own axis and its origin moved by `origin_offsets_m[i]`
+    /// (parent body axes): `parent_from_joint ← (t + δp, R) · Rot(axis, δ)`. Reading the same
+    /// joint coordinates, the offset model is the calibrated robot (the truth's robot, or a
+    /// filter's estimate of it). Missing entries count as zero.
+    pub fn with_joint_offsets(
+        &self,
+        zero_offsets_rad: &[f64],
+        origin_offsets_m: &[Vector3<f64>],
+    ) -> Model {
+        let mut m = self.clone();
+        for (i, b) in m.bodies.iter_mut().skip(1).enumerate() {
+            let (dz, dp) = (
+                zero_offsets_rad.get(i).copied().unwrap_or(0.0),
+                origin_offsets_m
+                    .get(i)
+                    .copied()
+                    .unwrap_or_else(Vector3::zeros),
+            );
+            let Some(joint) = b.joint.as_ref() else {
+                continue;
+            };
+            b.parent_from_joint = Isometry3::from_parts(
+                Translation3::from(b.parent_from_joint.translation.vector + dp),
+                b.parent_from_joint.rotation,
+            ) * UnitQuaternion::from_axis_angle(&joint.axis, dz);
+            b.x_tree = Transform::from_placement(&b.parent_from_joint);
+        }
+        m
+    }
+
     /// Loads a URDF file.
     pub fn from_urdf_file(path: &std::path::Path, base: BaseKind) -> Result<Model, ModelError> {
         let robot = urdf_rs::read_file(path)

@@ -1,22 +1,42 @@
-//! How good can the filter be: the posterior Cramér–Rao bound of its own model along the true
-//! trajectory (Tichavský, Muravchik & Nehorai, IEEE TSP 46(5), 1998), and the bound of a perfect
-//! motion model (a constant pose offset of each body, estimated from every frame).
+//! How good can a filter be: posterior Cramér–Rao bounds along the true trajectory
+//! (Tichavský, Muravchik & Nehorai, IEEE TSP 46(5), 1998), in covariance form so that they hold
+//! with zero process noise, and the bound of a perfect motion model (a constant pose offset of
+//! each body, estimated from every frame).
 //!
 //! With additive Gaussian process noise `Q` and pixel noise `R`, linearized along the truth
 //! (`F` the error-state transition over one frame interval, `H` the pixel Jacobian of the
-//! features each camera actually saw), the information recursion is
-//! `J_{k+1} = D22 − D21 (J_k + D11)⁻¹ D12` with `D11 = Fᵀ Q⁻¹ F`, `D12 = −Fᵀ Q⁻¹ = D21ᵀ`,
-//! `D22 = Q⁻¹ + Hᵀ R⁻¹ H`, from `J_0 = P_0⁻¹ + H_0ᵀ R⁻¹ H_0`; the bound is `J⁻¹`. `F` and `H`
-//! come from central differences of the filter's own propagation and projection in its error
-//! coordinates.
+//! features each camera actually saw), the bound is the Kalman filter's covariance along the
+//! truth: `P⁻ = F P Fᵀ + Q`, `P⁺ = (I − K H) P⁻ (I − K H)ᵀ + K R Kᵀ` (Joseph form) with
+//! `K = P⁻ Hᵀ (H P⁻ Hᵀ + R)⁻¹`, from the prior `P₀` updated with the first frame. This equals
+//! the information recursion `J' = D22 − D21 (J + D11)⁻¹ D12` where that exists; unlike it, it
+//! needs no `Q⁻¹` and holds at `Q = 0` (the information form broke there: "information
+//! singular").
+//!
+//! A bound may carry unknown constant parameters `c` (the arm's calibration): the state is
+//! augmented with them, `x' = f(x, c)` with `∂f/∂c` by central differences of the propagation
+//! with models moved by ±ε along each parameter, their prior covariance in `P₀`, no process
+//! noise on them. What the bound assumes is the caller's: the model whose dynamics propagate
+//! the truth (the truth's own calibration for the information limit, the filter's nominal one
+//! for the filter's own bound) and `Q` (zero for a limit, the filter's PSDs for the bound of its
+//! assumed noise).
+//!
+//! [`batch_limit`] computes the zero-noise limit a second, independent way: the batch
+//! information of the initial state, `J_k = P₀⁻¹ + Σ_{i ≤ k} Φ_iᵀ H_iᵀ R⁻¹ H_i Φ_i`, with the
+//! transition `Φ_i = ∂x(t_i)/∂x(t₀)` from one long propagation of perturbed initial states (not
+//! a product of one-frame `F`), and `P_k = Φ_k J_k⁻¹ Φ_kᵀ`.
+//!
+//! `F` and `H` come from central differences of the filter's own propagation and projection in
+//! its error coordinates.
 
 use crate::NavError;
+use crate::dynamics::NavModel;
 use crate::inputs::Inputs;
 use crate::measurement::FeatureId;
 use crate::state::{ErrorVec, NavState};
-use crate::usque::{Filter, Mat24, process_noise24};
-use nalgebra::{DMatrix, SMatrix};
+use crate::usque::{Filter, FilterConfig, Mat24, Psd, process_noise24};
+use nalgebra::{DMatrix, DVector, SMatrix, Vector3};
 use smsnav_msgs::error_state as es;
+use std::sync::Arc;
 
 /// 6 × 6 information of one body's constant pose offset (δθ body axes, δr LVLH).
 pub type Mat6 = SMatrix<f64, 6, 6>;
@@ -32,23 +52,161 @@ pub struct TruthFrame {
     pub features: Vec<FeatureId>,
 }
 
-/// The bounds at one frame.
+/// A bound at one frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BoundRow {
     /// Time, ns.
     pub t_ns: u64,
-    /// Posterior bound on the error state (after the frame's measurements).
-    pub pcrb: Mat24,
+    /// Bound on the error state (after the frame's measurements), 24 × 24.
+    pub p: Mat24,
+    /// 1σ of each unknown parameter after the frame (empty without parameters).
+    pub param_sigma: Vec<f64>,
+}
+
+/// The constant-pose-offset information at one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OffsetRow {
+    /// Time, ns.
+    pub t_ns: u64,
     /// Constant-offset information of base and EE from every frame so far.
     pub offset_info: [Mat6; 2],
     /// Information of this frame alone about each body's pose (its own camera).
     pub frame_info: [Mat6; 2],
 }
 
+/// Unknown constant parameters of a bound: the centre model moved by ±ε along each.
+pub struct Parameters {
+    /// Name of each parameter (for reports).
+    pub names: Vec<String>,
+    /// Prior 1σ of each.
+    pub prior_sigma: Vec<f64>,
+    /// Central-difference step of each.
+    pub eps: Vec<f64>,
+    /// Propagators with the model at `+ε` and `−ε` along each parameter.
+    moved: Vec<[Filter; 2]>,
+}
+
+impl Parameters {
+    /// The arm's calibration as unknown constants about `zero_offsets_rad`, `origin_offsets_m`
+    /// (the linearization point: the truth's values), with prior σ `zero_sigma_rad` per joint
+    /// and `origin_sigma_m` per axis: 7 zero offsets, then 21 joint-origin offsets (joint-major,
+    /// x y z), as the truth draws them. `nominal` is the uncalibrated model; the bound's own
+    /// propagator must be `nominal.calibrated(zero_offsets_rad, origin_offsets_m)`.
+    pub fn calibration(
+        cfg: &FilterConfig,
+        nominal: &NavModel,
+        zero_offsets_rad: &[f64],
+        origin_offsets_m: &[Vector3<f64>],
+        zero_sigma_rad: f64,
+        origin_sigma_m: f64,
+    ) -> Parameters {
+        let n = nominal.n_joints();
+        let nominal_zero: Vec<f64> = (0..n)
+            .map(|i| zero_offsets_rad.get(i).copied().unwrap_or(0.0))
+            .collect();
+        let nominal_origin: Vec<Vector3<f64>> = (0..n)
+            .map(|i| {
+                origin_offsets_m
+                    .get(i)
+                    .copied()
+                    .unwrap_or_else(Vector3::zeros)
+            })
+            .collect();
+        let mut p = Parameters {
+            names: Vec::new(),
+            prior_sigma: Vec::new(),
+            eps: Vec::new(),
+            moved: Vec::new(),
+        };
+        let mut push = |name: String,
+                        sigma: f64,
+                        eps: f64,
+                        zero: [Vec<f64>; 2],
+                        origin: [Vec<Vector3<f64>>; 2]| {
+            let [zp, zm] = zero;
+            let [op, om] = origin;
+            let moved = [(zp, op), (zm, om)].map(|(z, o)| {
+                let m = Arc::new(nominal.calibrated(&z, &o));
+                Filter::new(
+                    cfg.clone(),
+                    m,
+                    0,
+                    NavState {
+                        base: crate::BodyEst::identity(),
+                        ee: crate::BodyEst::identity(),
+                    },
+                    &Mat24::identity(),
+                )
+            });
+            p.names.push(name);
+            p.prior_sigma.push(sigma);
+            p.eps.push(eps);
+            p.moved.push(moved);
+        };
+        const EPS_RAD: f64 = 1e-6;
+        const EPS_M: f64 = 1e-6;
+        for i in 0..n {
+            let mv = |s: f64| {
+                let mut z = nominal_zero.clone();
+                z[i] += s * EPS_RAD;
+                z
+            };
+            push(
+                format!("zero_offset_{i}_rad"),
+                zero_sigma_rad,
+                EPS_RAD,
+                [mv(1.0), mv(-1.0)],
+                [nominal_origin.clone(), nominal_origin.clone()],
+            );
+        }
+        for i in 0..n {
+            for (a, axis) in ["x", "y", "z"].into_iter().enumerate() {
+                let mv = |s: f64| {
+                    let mut o = nominal_origin.clone();
+                    o[i][a] += s * EPS_M;
+                    o
+                };
+                push(
+                    format!("origin_offset_{i}_{axis}_m"),
+                    origin_sigma_m,
+                    EPS_M,
+                    [nominal_zero.clone(), nominal_zero.clone()],
+                    [mv(1.0), mv(-1.0)],
+                );
+            }
+        }
+        p
+    }
+
+    /// Number of parameters.
+    pub fn len(&self) -> usize {
+        self.names.len()
+    }
+
+    /// Whether there are none.
+    pub fn is_empty(&self) -> bool {
+        self.names.is_empty()
+    }
+}
+
+/// What a bound assumes: the propagator (its model and settings), the process noise (`None`:
+/// zero) and the unknown constant parameters.
+pub struct BoundSetup {
+    /// Propagates the truth (its model is the bound's process model; its estimate is unused).
+    pub propagator: Filter,
+    /// Process-noise PSDs (`None`: no process noise, the information limit).
+    pub psd: Option<Psd>,
+    /// Unknown constant parameters.
+    pub params: Option<Parameters>,
+    /// Propagate each body's error on its own: the EE's dependence on the base state (its
+    /// acceleration is computed from the base's state and the joints) is cut from `F`.
+    pub independent_bodies: bool,
+}
+
 const EPS: f64 = 1e-6;
 
 /// Pixel Jacobian (2m × 24) of `features` at `x`, central differences in error coordinates.
-fn pixel_jacobian(filter: &Filter, x: &NavState, t_s: f64, f: &[FeatureId]) -> DMatrix<f64> {
+pub fn pixel_jacobian(filter: &Filter, x: &NavState, t_s: f64, f: &[FeatureId]) -> DMatrix<f64> {
     let grp = filter.config().grp;
     let m = 2 * f.len();
     let mut h = DMatrix::zeros(m, 24);
@@ -69,99 +227,345 @@ fn pixel_jacobian(filter: &Filter, x: &NavState, t_s: f64, f: &[FeatureId]) -> D
     h
 }
 
-fn inverse(m: &DMatrix<f64>) -> Option<DMatrix<f64>> {
-    m.clone().cholesky().map(|c| c.inverse())
+/// The error-state transition (24 × 24) of `filter`'s propagation from `x` over
+/// `[t0_ns, t1_ns]`, central differences; also returns the propagated `x`.
+pub fn transition(
+    filter: &mut Filter,
+    x: &NavState,
+    t0_ns: u64,
+    t1_ns: u64,
+    inputs: &Inputs,
+) -> Result<(DMatrix<f64>, NavState), NavError> {
+    let grp = filter.config().grp;
+    let mut states = perturbed_states(x, &grp);
+    filter.propagate_states(&mut states, t0_ns, t1_ns, inputs)?;
+    Ok((columns(&states, &grp), states[0]))
 }
 
-/// The bounds along `truth` (frames in time order, the first at the filter's start time), with
-/// the run's `inputs` and the initial covariance `p0`. `filter` provides the model, the noise
-/// settings and a propagation workspace (its own estimate is not used).
+/// `x` and `x ⊞ ±ε eᵢ` for every error state i (centre first, then + and − of each).
+fn perturbed_states(x: &NavState, grp: &smsnav_geometry::Grp) -> Vec<NavState> {
+    let mut states = Vec::with_capacity(49);
+    states.push(*x);
+    for i in 0..24 {
+        for sign in [1.0, -1.0] {
+            let mut e = ErrorVec::zeros();
+            e[i] = sign * EPS;
+            states.push(x.perturbed(grp, &e));
+        }
+    }
+    states
+}
+
+/// The central-difference columns `(x₊ᵢ ⊟ x₀ − x₋ᵢ ⊟ x₀) / 2ε` of propagated perturbed states.
+fn columns(states: &[NavState], grp: &smsnav_geometry::Grp) -> DMatrix<f64> {
+    let centre = states[0];
+    let mut f = DMatrix::zeros(24, 24);
+    for i in 0..24 {
+        let ep = states[1 + 2 * i].error_from(&centre, grp);
+        let em = states[2 + 2 * i].error_from(&centre, grp);
+        f.set_column(i, &((ep - em) / (2.0 * EPS)));
+    }
+    f
+}
+
+fn r_diag(filter: &Filter, f: &[FeatureId]) -> DVector<f64> {
+    let sigma_px = filter.model().pixel_sigma_px;
+    DVector::from_iterator(
+        2 * f.len(),
+        f.iter()
+            .flat_map(|id| [sigma_px[id.camera as usize].powi(2); 2]),
+    )
+}
+
+fn to_dm(m: &Mat24) -> DMatrix<f64> {
+    DMatrix::from_fn(24, 24, |i, j| m[(i, j)])
+}
+
+fn symmetrized(m: &DMatrix<f64>) -> DMatrix<f64> {
+    (m + m.transpose()) * 0.5
+}
+
+/// The Kalman measurement update in Joseph form: `P⁺ = (I − KH) P (I − KH)ᵀ + K R Kᵀ`,
+/// `K = P Hᵀ (H P Hᵀ + R)⁻¹` (`r`: the diagonal of `R`). `None` when `H P Hᵀ + R` is not
+/// positive definite.
+pub fn joseph_update(p: &DMatrix<f64>, h: &DMatrix<f64>, r: &DVector<f64>) -> Option<DMatrix<f64>> {
+    if h.nrows() == 0 {
+        return Some(p.clone());
+    }
+    let ph = p * h.transpose();
+    let mut s = h * &ph;
+    for (i, ri) in r.iter().enumerate() {
+        s[(i, i)] += ri;
+    }
+    let ch = symmetrized(&s).cholesky()?;
+    let k = ch.solve(&ph.transpose()).transpose();
+    let ikh = DMatrix::identity(p.nrows(), p.nrows()) - &k * h;
+    let kr = &k * DMatrix::from_diagonal(r);
+    Some(symmetrized(
+        &(&ikh * p * ikh.transpose() + kr * k.transpose()),
+    ))
+}
+
+/// The bound of `setup` along `truth` (frames in time order, the first at the filter's start
+/// time), with the run's `inputs` and the initial covariance `p0` of the 24 error states.
 pub fn posterior_bound(
-    filter: &mut Filter,
+    setup: &mut BoundSetup,
     truth: &[TruthFrame],
     inputs: &Inputs,
     p0: &Mat24,
 ) -> Result<Vec<BoundRow>, NavError> {
-    let grp = filter.config().grp;
-    let psd = filter.config().psd;
-    let sigma_px = filter.model().pixel_sigma_px;
-    let r_inv = |f: &[FeatureId]| -> DMatrix<f64> {
-        DMatrix::from_diagonal(&nalgebra::DVector::from_iterator(
-            2 * f.len(),
-            f.iter()
-                .flat_map(|id| [1.0 / sigma_px[id.camera as usize].powi(2); 2]),
-        ))
-    };
-    let info = |filter: &Filter, fr: &TruthFrame| -> DMatrix<f64> {
-        if fr.features.is_empty() {
-            return DMatrix::zeros(24, 24);
+    let grp = setup.propagator.config().grp;
+    let m = setup.params.as_ref().map_or(0, |p| p.len());
+    let n = 24 + m;
+    let mut p = DMatrix::zeros(n, n);
+    p.view_mut((0, 0), (24, 24)).copy_from(&to_dm(p0));
+    if let Some(params) = &setup.params {
+        for (k, s) in params.prior_sigma.iter().enumerate() {
+            p[(24 + k, 24 + k)] = s * s;
         }
-        let h = pixel_jacobian(filter, &fr.state, fr.t_ns as f64 * 1e-9, &fr.features);
-        h.transpose() * r_inv(&fr.features) * h
-    };
-    let to_dm = |m: &Mat24| DMatrix::from_fn(24, 24, |i, j| m[(i, j)]);
-    let mut j = inverse(&to_dm(p0)).ok_or_else(|| NavError::Model("P0 not positive".into()))?;
+    }
     let mut rows = Vec::with_capacity(truth.len());
-    let mut offset = [Mat6::zeros(); 2];
     for (k, fr) in truth.iter().enumerate() {
-        let hrh = info(filter, fr);
-        if k == 0 {
-            j += &hrh;
-        } else {
+        if k > 0 {
             let prev = &truth[k - 1];
-            // F: central differences of the propagation of the previous true state
-            let mut states = Vec::with_capacity(49);
-            states.push(prev.state);
-            for i in 0..24 {
-                for sign in [1.0, -1.0] {
-                    let mut e = ErrorVec::zeros();
-                    e[i] = sign * EPS;
-                    states.push(prev.state.perturbed(&grp, &e));
+            let (f, centre) = transition(
+                &mut setup.propagator,
+                &prev.state,
+                prev.t_ns,
+                fr.t_ns,
+                inputs,
+            )?;
+            let mut fa = DMatrix::identity(n, n);
+            fa.view_mut((0, 0), (24, 24)).copy_from(&f);
+            if setup.independent_bodies {
+                fa.view_mut((12, 0), (12, 12)).fill(0.0);
+                fa.view_mut((0, 12), (12, 12)).fill(0.0);
+            }
+            if let Some(params) = &mut setup.params {
+                for (j, [plus, minus]) in params.moved.iter_mut().enumerate() {
+                    let mut sp = [prev.state];
+                    let mut sm = [prev.state];
+                    plus.propagate_states(&mut sp, prev.t_ns, fr.t_ns, inputs)?;
+                    minus.propagate_states(&mut sm, prev.t_ns, fr.t_ns, inputs)?;
+                    let col = (sp[0].error_from(&centre, &grp) - sm[0].error_from(&centre, &grp))
+                        / (2.0 * params.eps[j]);
+                    for i in 0..24 {
+                        fa[(i, 24 + j)] = col[i];
+                    }
                 }
             }
-            filter.propagate_states(&mut states, prev.t_ns, fr.t_ns, inputs)?;
-            let centre = states[0];
-            let mut f = DMatrix::zeros(24, 24);
-            for i in 0..24 {
-                let ep = states[1 + 2 * i].error_from(&centre, &grp);
-                let em = states[2 + 2 * i].error_from(&centre, &grp);
-                f.set_column(i, &((ep - em) / (2.0 * EPS)));
+            p = &fa * &p * fa.transpose();
+            if let Some(psd) = &setup.psd {
+                let dt = (fr.t_ns - prev.t_ns) as f64 * 1e-9;
+                let q = process_noise24(psd, dt, &grp);
+                for i in 0..24 {
+                    for j in 0..24 {
+                        p[(i, j)] += q[(i, j)];
+                    }
+                }
             }
-            let dt = (fr.t_ns - prev.t_ns) as f64 * 1e-9;
-            let q_inv = inverse(&to_dm(&process_noise24(&psd, dt)))
-                .ok_or_else(|| NavError::Model("process noise not positive definite".into()))?;
-            j = tichavsky_step(&j, &f, &q_inv, &hrh)
-                .ok_or_else(|| NavError::Model("information not positive".into()))?;
         }
-        let jsym = (&j + j.transpose()) * 0.5;
-        let pcrb = inverse(&jsym).ok_or_else(|| NavError::Model("information singular".into()))?;
-        let frame_info = [0usize, 1].map(|b| body_block(&hrh, b));
-        for (o, f) in offset.iter_mut().zip(&frame_info) {
-            *o += f;
+        if !fr.features.is_empty() {
+            let h24 = pixel_jacobian(
+                &setup.propagator,
+                &fr.state,
+                fr.t_ns as f64 * 1e-9,
+                &fr.features,
+            );
+            let mut h = DMatrix::zeros(h24.nrows(), n);
+            h.view_mut((0, 0), (h24.nrows(), 24)).copy_from(&h24);
+            p = joseph_update(&p, &h, &r_diag(&setup.propagator, &fr.features))
+                .ok_or_else(|| NavError::Model("innovation covariance not positive".into()))?;
+        }
+        if p.iter().any(|v| !v.is_finite()) {
+            return Err(NavError::Model(format!(
+                "bound non-finite at {} ns",
+                fr.t_ns
+            )));
         }
         rows.push(BoundRow {
             t_ns: fr.t_ns,
-            pcrb: Mat24::from_fn(|a, c| pcrb[(a, c)]),
-            offset_info: offset,
-            frame_info,
+            p: Mat24::from_fn(|a, c| p[(a, c)]),
+            param_sigma: (24..n).map(|i| p[(i, i)].max(0.0).sqrt()).collect(),
         });
     }
     Ok(rows)
 }
 
-/// One step of the information recursion: `J' = D22 − D21 (J + D11)⁻¹ D12` with
-/// `D11 = Fᵀ Q⁻¹ F`, `D12 = −Fᵀ Q⁻¹ = D21ᵀ`, `D22 = Q⁻¹ + Hᵀ R⁻¹ H` (`hrh`).
-pub fn tichavsky_step(
-    j: &DMatrix<f64>,
-    f: &DMatrix<f64>,
-    q_inv: &DMatrix<f64>,
-    hrh: &DMatrix<f64>,
-) -> Option<DMatrix<f64>> {
-    let d11 = f.transpose() * q_inv * f;
-    let d12 = -(f.transpose() * q_inv);
-    let d22 = q_inv + hrh;
-    let inner = inverse(&(j + d11))?;
-    Some(&d22 - d12.transpose() * inner * &d12)
+/// The zero-noise limit of `propagator`'s model along `truth` the batch way (module docs):
+/// the information of the initial state from every frame so far, mapped to each frame by the
+/// transition of one long propagation from the truth's first state. The same bound as
+/// [`posterior_bound`] with `psd: None` and no parameters, computed independently.
+pub fn batch_limit(
+    propagator: &mut Filter,
+    truth: &[TruthFrame],
+    inputs: &Inputs,
+    p0: &Mat24,
+) -> Result<Vec<BoundRow>, NavError> {
+    let grp = propagator.config().grp;
+    let Some(first) = truth.first() else {
+        return Ok(Vec::new());
+    };
+    let mut states = perturbed_states(&first.state, &grp);
+    let mut j = to_dm(p0)
+        .cholesky()
+        .ok_or_else(|| NavError::Model("P0 not positive".into()))?
+        .inverse();
+    let mut rows = Vec::with_capacity(truth.len());
+    let mut t = first.t_ns;
+    for fr in truth {
+        propagator.propagate_states(&mut states, t, fr.t_ns, inputs)?;
+        t = fr.t_ns;
+        let phi = columns(&states, &grp);
+        if !fr.features.is_empty() {
+            let h = pixel_jacobian(propagator, &fr.state, fr.t_ns as f64 * 1e-9, &fr.features);
+            let hphi = h * &phi;
+            let r_inv = r_diag(propagator, &fr.features).map(|r| 1.0 / r);
+            j += hphi.transpose() * DMatrix::from_diagonal(&r_inv) * &hphi;
+        }
+        // P_k = Φ J⁻¹ Φᵀ, with J scaled to unit diagonal for the factorization
+        let d = DVector::from_iterator(24, (0..24).map(|i| 1.0 / j[(i, i)].sqrt()));
+        let js = DMatrix::from_fn(24, 24, |a, b| d[a] * j[(a, b)] * d[b]);
+        let inv = symmetrized(&js)
+            .cholesky()
+            .ok_or_else(|| NavError::Model("batch information singular".into()))?
+            .inverse();
+        let jinv = DMatrix::from_fn(24, 24, |a, b| d[a] * inv[(a, b)] * d[b]);
+        let pk = symmetrized(&(&phi * jinv * phi.transpose()));
+        rows.push(BoundRow {
+            t_ns: fr.t_ns,
+            p: Mat24::from_fn(|a, c| pk[(a, c)]),
+            param_sigma: Vec::new(),
+        });
+    }
+    Ok(rows)
+}
+
+/// The three bounds of a run (module docs) and the constant-offset information.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Bounds {
+    /// (a) The information limit: the truth's own robot (its calibration known), zero process
+    /// noise, the filter's initial prior.
+    pub limit: Vec<BoundRow>,
+    /// (a) computed the second, independent way ([`batch_limit`]).
+    pub limit_batch: Vec<BoundRow>,
+    /// (a) with each body's error propagated on its own (the EE's dependence on the base
+    /// state cut): each body's initial pose and twist unknown, seen by its own camera only.
+    pub independent: Vec<BoundRow>,
+    /// (b) The limit of a filter that must learn its robot: as (a) with the arm's calibration
+    /// unknown constants with their scenario prior (the 24 error states of the paper's filter
+    /// plus 7 zero offsets and 21 joint-origin offsets).
+    pub learn: Vec<BoundRow>,
+    /// Names and prior 1σ of (b)'s parameters.
+    pub learn_params: Vec<(String, f64)>,
+    /// (c) The bound of the filter's assumed noise: its nominal model and its process-noise
+    /// PSDs (what the filter believes; not a lower bound on the scenario's errors).
+    pub filter_noise: Vec<BoundRow>,
+    /// The constant-pose-offset information.
+    pub offsets: Vec<OffsetRow>,
+}
+
+/// The truth's calibration, as the bounds of [`all_bounds`] need it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrueCalibration {
+    /// Joint zero offsets, rad (joint order).
+    pub zero_offsets_rad: Vec<f64>,
+    /// Joint-origin offsets, m, parent axes.
+    pub origin_offsets_m: Vec<Vector3<f64>>,
+    /// Prior 1σ of a zero offset, rad.
+    pub zero_sigma_rad: f64,
+    /// Prior 1σ of a joint-origin offset per axis, m.
+    pub origin_sigma_m: f64,
+}
+
+/// The bounds (a), (b), (c) of [`Bounds`] along `truth`. `filter` is the run's filter (its
+/// nominal model, settings and PSDs; its estimate is unused), `cal` the truth's calibration.
+pub fn all_bounds(
+    filter: &Filter,
+    cal: &TrueCalibration,
+    truth: &[TruthFrame],
+    inputs: &Inputs,
+    p0: &Mat24,
+) -> Result<Bounds, NavError> {
+    let cfg = filter.config().clone();
+    let nominal = filter.model();
+    let truth_model = Arc::new(nominal.calibrated(&cal.zero_offsets_rad, &cal.origin_offsets_m));
+    let propagator =
+        |m: &Arc<NavModel>| Filter::new(cfg.clone(), Arc::clone(m), 0, *filter.state(), p0);
+    let mut limit = BoundSetup {
+        propagator: propagator(&truth_model),
+        psd: None,
+        params: None,
+        independent_bodies: false,
+    };
+    let mut independent = BoundSetup {
+        propagator: propagator(&truth_model),
+        psd: None,
+        params: None,
+        independent_bodies: true,
+    };
+    let params = Parameters::calibration(
+        &cfg,
+        nominal,
+        &cal.zero_offsets_rad,
+        &cal.origin_offsets_m,
+        cal.zero_sigma_rad,
+        cal.origin_sigma_m,
+    );
+    let learn_params = params
+        .names
+        .iter()
+        .cloned()
+        .zip(params.prior_sigma.iter().copied())
+        .collect();
+    let mut learn = BoundSetup {
+        propagator: propagator(&truth_model),
+        psd: None,
+        params: Some(params),
+        independent_bodies: false,
+    };
+    let mut noise = BoundSetup {
+        propagator: propagator(nominal),
+        psd: Some(cfg.psd),
+        params: None,
+        independent_bodies: false,
+    };
+    Ok(Bounds {
+        limit: posterior_bound(&mut limit, truth, inputs, p0)?,
+        limit_batch: batch_limit(&mut propagator(&truth_model), truth, inputs, p0)?,
+        independent: posterior_bound(&mut independent, truth, inputs, p0)?,
+        learn: posterior_bound(&mut learn, truth, inputs, p0)?,
+        learn_params,
+        filter_noise: posterior_bound(&mut noise, truth, inputs, p0)?,
+        offsets: offset_bounds(filter, truth),
+    })
+}
+
+/// The constant-pose-offset information along `truth`: per frame, what that frame's features
+/// say about each body's pose (its own camera), and the sum over every frame so far.
+pub fn offset_bounds(filter: &Filter, truth: &[TruthFrame]) -> Vec<OffsetRow> {
+    let mut offset = [Mat6::zeros(); 2];
+    truth
+        .iter()
+        .map(|fr| {
+            let hrh = if fr.features.is_empty() {
+                DMatrix::zeros(24, 24)
+            } else {
+                let h = pixel_jacobian(filter, &fr.state, fr.t_ns as f64 * 1e-9, &fr.features);
+                let r_inv = r_diag(filter, &fr.features).map(|r| 1.0 / r);
+                h.transpose() * DMatrix::from_diagonal(&r_inv) * h
+            };
+            let frame_info = [0usize, 1].map(|b| body_block(&hrh, b));
+            for (o, f) in offset.iter_mut().zip(&frame_info) {
+                *o += f;
+            }
+            OffsetRow {
+                t_ns: fr.t_ns,
+                offset_info: offset,
+                frame_info,
+            }
+        })
+        .collect()
 }
 
 /// The pose block (attitude, position) of body `b` (0 base, 1 EE) of a 24 × 24 information.
@@ -195,17 +599,33 @@ pub fn body_sigma(p: &Mat24, b: usize) -> (f64, f64) {
     (tr(r), tr(a))
 }
 
+/// RMS over `rows` at or after `from_ns` of each body's `(√trace position m, √trace attitude
+/// rad)`: `[[base pos, base att], [EE pos, EE att]]` (attitudes from the GRP units of `grp`).
+pub fn window_rms(rows: &[BoundRow], from_ns: u64, grp: &smsnav_geometry::Grp) -> [[f64; 2]; 2] {
+    let sel: Vec<&BoundRow> = rows.iter().filter(|r| r.t_ns >= from_ns).collect();
+    let n = sel.len().max(1) as f64;
+    [0usize, 1].map(|b| {
+        let (mut p, mut a) = (0.0, 0.0);
+        for r in &sel {
+            let (x, y) = body_sigma(&r.p, b);
+            p += x * x;
+            a += y * y;
+        }
+        [(p / n).sqrt(), (a / n).sqrt() / grp.per_radian()]
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use approx::assert_relative_eq;
 
-    /// On a linear-Gaussian problem the posterior bound is the Kalman filter's covariance:
-    /// the information recursion equals the Riccati recursion `P⁻ = F P Fᵀ + Q`,
-    /// `P⁺ = (P⁻⁻¹ + Hᵀ R⁻¹ H)⁻¹` step by step.
-    #[test]
-    fn on_a_linear_gaussian_problem_the_bound_is_the_kalman_covariance() {
-        let n = 6;
+    fn inverse(m: &DMatrix<f64>) -> DMatrix<f64> {
+        m.clone().cholesky().unwrap().inverse()
+    }
+
+    /// A fixed transition, noise and measurement of a 6-state linear-Gaussian problem.
+    fn problem(n: usize) -> (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>, DVector<f64>) {
         let f = DMatrix::from_fn(n, n, |i, j| {
             if i == j {
                 1.0
@@ -221,21 +641,60 @@ mod tests {
             |i, j| if i == j { 0.01 * (1.0 + i as f64) } else { 0.0 },
         );
         let h = DMatrix::from_fn(2, n, |i, j| ((i * 3 + j) as f64 * 0.7).sin());
-        let r_inv = DMatrix::identity(2, 2) * 4.0;
+        (f, q, h, DVector::from_element(2, 0.25))
+    }
+
+    /// The Joseph-form covariance recursion equals the information recursion of Tichavský et
+    /// al. (`J' = D22 − D21 (J + D11)⁻¹ D12`, which needs `Q⁻¹`) step by step where `Q > 0`.
+    #[test]
+    fn with_process_noise_the_covariance_form_equals_the_information_recursion() {
+        let n = 6;
+        let (f, q, h, r) = problem(n);
+        let r_inv = DMatrix::from_diagonal(&r.map(|x| 1.0 / x));
         let hrh = h.transpose() * &r_inv * &h;
-        let q_inv = inverse(&q).unwrap();
+        let q_inv = inverse(&q);
         let mut p = DMatrix::identity(n, n);
-        let mut j = inverse(&p).unwrap();
+        let mut j = inverse(&p);
         for _ in 0..20 {
-            let pm = &f * &p * f.transpose() + &q;
-            p = inverse(&(inverse(&pm).unwrap() + &hrh)).unwrap();
-            j = tichavsky_step(&j, &f, &q_inv, &hrh).unwrap();
-            assert_relative_eq!(
-                inverse(&j).unwrap(),
-                p.clone(),
-                epsilon = 1e-10,
-                max_relative = 1e-9
-            );
+            p = joseph_update(&(&f * &p * f.transpose() + &q), &h, &r).unwrap();
+            let d11 = f.transpose() * &q_inv * &f;
+            let d12 = -(f.transpose() * &q_inv);
+            j = (&q_inv + &hrh) - d12.transpose() * inverse(&(&j + d11)) * &d12;
+            assert_relative_eq!(inverse(&j), p.clone(), epsilon = 1e-10, max_relative = 1e-9);
+        }
+    }
+
+    /// With zero process noise the recursion is the batch least-squares covariance: the
+    /// initial state's information `P₀⁻¹ + Σ Φᵢᵀ Hᵢᵀ R⁻¹ Hᵢ Φᵢ` (Φᵢ = Fⁱ) mapped to step k,
+    /// `Φ_k J⁻¹ Φ_kᵀ`, at every step (where the information form needs `Q⁻¹` and cannot run).
+    #[test]
+    fn without_process_noise_the_bound_is_the_batch_least_squares_covariance() {
+        let n = 6;
+        let (_, _, h, r) = problem(n);
+        // a transition that neither grows nor shrinks much (a double integrator per pair with
+        // a weak coupling), so the batch inverse stays well conditioned over 30 steps
+        let f = DMatrix::from_fn(n, n, |i, j| {
+            if i == j {
+                1.0
+            } else if j == i + 1 && i % 2 == 0 {
+                0.1
+            } else if j + 2 == i {
+                0.01
+            } else {
+                0.0
+            }
+        });
+        let r_inv = DMatrix::from_diagonal(&r.map(|x| 1.0 / x));
+        let p0 = DMatrix::identity(n, n) * 4.0;
+        let mut p = joseph_update(&p0, &h, &r).unwrap();
+        let mut phi = DMatrix::identity(n, n);
+        let mut j = inverse(&p0) + h.transpose() * &r_inv * &h;
+        for _ in 0..30 {
+            p = joseph_update(&(&f * &p * f.transpose()), &h, &r).unwrap();
+            phi = &f * phi;
+            j += phi.transpose() * h.transpose() * &r_inv * &h * &phi;
+            let batch = &phi * inverse(&j) * phi.transpose();
+            assert_relative_eq!(p.clone(), batch, epsilon = 1e-12, max_relative = 1e-8);
         }
     }
 }

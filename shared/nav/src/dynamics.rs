@@ -168,6 +168,7 @@ pub struct DynWorkspace {
 }
 
 /// Everything the filter knows: the nominal robot, the cameras, the target, the orbit.
+#[derive(Clone)]
 pub struct NavModel {
     /// The nominal (URDF) robot, floating base, no gravity of its own.
     pub robot: Model,
@@ -251,6 +252,21 @@ impl NavModel {
                 .collect(),
             robot,
         })
+    }
+
+    /// This model with the arm's joint calibration offsets applied to its robot (see
+    /// `multibody::Model::with_joint_offsets`): the truth's robot given its calibration, or a
+    /// model moved along a calibration parameter.
+    pub fn calibrated(
+        &self,
+        zero_offsets_rad: &[f64],
+        origin_offsets_m: &[Vector3<f64>],
+    ) -> NavModel {
+        let mut m = self.clone();
+        m.robot = self
+            .robot
+            .with_joint_offsets(zero_offsets_rad, origin_offsets_m);
+        m
     }
 
     /// Scratch buffers for this model.

@@ -178,7 +178,8 @@ impl Estimator {
                 return;
             }
         };
-        self.counters.features_rejected += (report.invalid_features + report.gated_features) as u64;
+        self.counters.features_rejected +=
+            (report.invalid_features + report.gated_features + report.refused_features) as u64;
         self.last_frame = Some((h.header.seq, t1));
         let published = std::mem::take(&mut self.published);
         for p in &published {

@@ -3,15 +3,17 @@
 //!
 //! One cycle, from the last update at `t0` to the next frame at `t1` (domain-notes §2):
 //!
-//! 1. sigma points `χ = x̂ ⊞ ±cols(L)`, `L` the **lower** Cholesky factor of `(n + λ)(P + Q̄)`,
-//!    `Q̄ = Q(t1 − t0)/2` (Crassidis & Markley add half the interval's process noise before the
-//!    sigma points and half after);
+//! 1. sigma points `χ = x̂ ⊞ ±cols(L)`, `L` the **lower** Cholesky factor of `(n + λ) P`;
 //! 2. USQUE: the attitude of each sigma point is `q̂ δq(δp)` per block (body-frame error, right
 //!    multiplication for Hamilton `q_lvlh_from_body`, GRP → quaternion eq. 34);
 //! 3. every sigma point is integrated with RK4 through the process model (`dynamics`);
 //! 4. errors of the propagated points **relative to propagated sigma point 0**, attitude as the
 //!    GRP of `q(0)⁻¹ q(i)` (with the `δq4 ≥ 0` flip);
-//! 5. weighted mean and covariance, plus `Q̄`;
+//! 5. weighted mean and covariance, plus `Q_d`, the exact discretization of the white
+//!    accelerations over the interval. Crassidis & Markley add a first-order `Q̄ = Δt G Q Gᵀ / 2`
+//!    before the sigma points and again after (together ≈ `Q_d`); adding half of the already
+//!    exact `Q_d` twice gave `½(Φ Q_d Φᵀ + Q_d)`, 4× the position/attitude variance and 2× the
+//!    cross term of the model, so it is added once, here;
 //! 6. predicted pixels of every propagated point; `P_yy`, `P_xy`, `P_vv = P_yy + R`;
 //! 7. per-feature χ²₂ gate on each 2-D innovation, then `K = P_xy P_vv⁻¹` by Cholesky solves on
 //!    the accepted features, `x̂⁺ = x̄ + K ν`, `P⁺ = P⁻ − K P_vv Kᵀ`;
@@ -37,7 +39,8 @@ use smsnav_config::{FilterVariant, ProcessModel, Scenario};
 use smsnav_geometry::Grp;
 use smsnav_msgs::{
     DEGRADED_AFTER_FRAMES, ERROR_STATE_DIM, EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_DEGRADED,
-    EST_FLAG_INCONSISTENT, EST_FLAG_REACQUIRED, EST_FLAG_UPDATED, Feature, error_state as es,
+    EST_FLAG_INCONSISTENT, EST_FLAG_REACQUIRED, EST_FLAG_UPDATE_REFUSED, EST_FLAG_UPDATED, Feature,
+    error_state as es,
 };
 use std::sync::Arc;
 
@@ -225,6 +228,9 @@ pub struct StepReport {
     pub invalid_features: u32,
     /// Features rejected by the gate.
     pub gated_features: u32,
+    /// Features that passed the gate in an update refused because their innovation
+    /// covariance was not positive definite (`EST_FLAG_UPDATE_REFUSED`).
+    pub refused_features: u32,
     /// NIS of the accepted features (0 without an update).
     pub nis: f64,
     /// Scalar measurements used.
@@ -289,7 +295,7 @@ impl Filter {
     ) -> Filter {
         let p = match cfg.variant {
             FilterVariant::Usque => DMatrix::from_fn(24, 24, |i, j| p24[(i, j)]),
-            FilterVariant::Ukf => ukf_cov_from_error(&x, p24),
+            FilterVariant::Ukf => ukf_cov_from_error(&x, p24, &cfg.grp),
         };
         Filter {
             dw: model.workspace(),
@@ -351,7 +357,7 @@ impl Filter {
     fn error_cov(&self, x: &NavState, p: &DMatrix<f64>) -> Mat24 {
         match self.cfg.variant {
             FilterVariant::Usque => Mat24::from_fn(|i, j| p[(i, j)]),
-            FilterVariant::Ukf => ukf_error_cov(x, p),
+            FilterVariant::Ukf => ukf_error_cov(x, p, &self.cfg.grp),
         }
     }
 
@@ -373,10 +379,10 @@ impl Filter {
 
     /// Discrete process noise over `dt_s` (white accelerations), filter parametrization.
     fn process_noise(&self, dt_s: f64) -> DMatrix<f64> {
-        let q24 = process_noise24(&self.cfg.psd, dt_s);
+        let q24 = process_noise24(&self.cfg.psd, dt_s, &self.cfg.grp);
         match self.cfg.variant {
             FilterVariant::Usque => DMatrix::from_fn(24, 24, |i, j| q24[(i, j)]),
-            FilterVariant::Ukf => ukf_cov_from_error(&self.x, &q24),
+            FilterVariant::Ukf => ukf_cov_from_error(&self.x, &q24, &self.cfg.grp),
         }
     }
 
@@ -401,9 +407,8 @@ impl Filter {
         let n = self.cfg.dim();
         let w = self.cfg.weights();
         let dt_total = (t1_ns - t0) as f64 * 1e-9;
-        let q_half = self.process_noise(dt_total) * 0.5;
-        // 1–2: sigma points
-        let mut pq = &self.p + &q_half;
+        // 1–2: sigma points (the process noise is added once, after the propagation)
+        let mut pq = self.p.clone();
         let l = match pq.clone().cholesky() {
             Some(c) => c.l(),
             None => {
@@ -452,8 +457,8 @@ impl Filter {
                         .collect();
                     &dense
                 };
-                let frac = (to - t0) as f64 / (t1_ns - t0) as f64;
-                let (mean, p) = self.moments(points, &mut errs, &w, &(&q_half * frac));
+                let q = self.process_noise((to - t0) as f64 * 1e-9);
+                let (mean, p) = self.moments(points, &mut errs, &w, &q);
                 let state = self.retract(&points[0], mean.as_slice());
                 out.push(Published {
                     t_ns: to,
@@ -473,7 +478,7 @@ impl Filter {
             t += h_ns;
         }
         // 4–5: mean and covariance about propagated point 0
-        let (mean, p_minus) = self.moments(&sigma, &mut errs, &w, &q_half);
+        let (mean, p_minus) = self.moments(&sigma, &mut errs, &w, &self.process_noise(dt_total));
         // 6–7: measurements
         let t1_s = t1_ns as f64 * 1e-9;
         let mut ids = Vec::with_capacity(features.len());
@@ -531,7 +536,14 @@ impl Filter {
                     accepted: u.accepted[k],
                 });
             }
-            report.gated_features += u.accepted.iter().filter(|a| !**a).count() as u32;
+            let not_accepted = u.accepted.iter().filter(|a| !**a).count() as u32;
+            if u.refused > 0 {
+                report.refused_features += u.refused;
+                report.gated_features += not_accepted - u.refused;
+                flags |= EST_FLAG_UPDATE_REFUSED;
+            } else {
+                report.gated_features += not_accepted;
+            }
             if let Some(dx) = &u.dx {
                 report.nis = u.nis;
                 report.n_measurements = u.n_measurements;
@@ -562,7 +574,8 @@ impl Filter {
                         t1_s,
                         &w,
                     ) {
-                        Some(next) => (dx, p) = next,
+                        // the published NIS is that of the update applied
+                        Some((d, pp, nis)) => (dx, p, report.nis) = (d, pp, nis),
                         None => break,
                     }
                 }
@@ -613,7 +626,7 @@ impl Filter {
             p: self.covariance24(),
             nis: report.nis,
             n_measurements: report.n_measurements,
-            n_rejected: report.invalid_features + report.gated_features,
+            n_rejected: report.invalid_features + report.gated_features + report.refused_features,
             flags,
         });
         Ok(report)
@@ -703,7 +716,7 @@ impl Filter {
         z: &[f64],
         t1_s: f64,
         w: &Weights,
-    ) -> Option<(DVector<f64>, DMatrix<f64>)> {
+    ) -> Option<(DVector<f64>, DMatrix<f64>, f64)> {
         let keep: Vec<usize> = (0..ids.len()).filter(|k| first.accepted[*k]).collect();
         let ids_a: Vec<FeatureId> = keep.iter().map(|k| ids[*k]).collect();
         let rows: Vec<usize> = keep.iter().flat_map(|k| [2 * k, 2 * k + 1]).collect();
@@ -872,21 +885,23 @@ impl Filter {
 }
 
 /// Discrete process noise of white accelerations over `dt_s`, error-state order: per axis
-/// `[q dt³/3, q dt²/2; q dt²/2, q dt]` for (attitude, rate) and (position, velocity).
-pub fn process_noise24(psd: &Psd, dt_s: f64) -> Mat24 {
+/// `[q dt³/3, q dt²/2; q dt²/2, q dt]` for (attitude, rate) and (position, velocity), the
+/// attitude rows and columns in GRP units (`grp.per_radian()`, 1 for `a = 1, f = 4`).
+pub fn process_noise24(psd: &Psd, dt_s: f64, grp: &Grp) -> Mat24 {
+    let g = grp.per_radian();
     let blocks = [
-        (es::BASE_ATTITUDE, es::BASE_RATE, psd.base_ang),
-        (es::BASE_POSITION, es::BASE_VELOCITY, psd.base_lin),
-        (es::EE_ATTITUDE, es::EE_RATE, psd.ee_ang),
-        (es::EE_POSITION, es::EE_VELOCITY, psd.ee_lin),
+        (es::BASE_ATTITUDE, es::BASE_RATE, psd.base_ang, g),
+        (es::BASE_POSITION, es::BASE_VELOCITY, psd.base_lin, 1.0),
+        (es::EE_ATTITUDE, es::EE_RATE, psd.ee_ang, g),
+        (es::EE_POSITION, es::EE_VELOCITY, psd.ee_lin, 1.0),
     ];
     let mut q24 = Mat24::zeros();
     let (d2, d3) = (dt_s * dt_s / 2.0, dt_s * dt_s * dt_s / 3.0);
-    for (a, b, s) in blocks {
+    for (a, b, s, g) in blocks {
         for k in 0..3 {
-            q24[(a + k, a + k)] = s * d3;
-            q24[(a + k, b + k)] = s * d2;
-            q24[(b + k, a + k)] = s * d2;
+            q24[(a + k, a + k)] = s * d3 * (g * g);
+            q24[(a + k, b + k)] = s * d2 * g;
+            q24[(b + k, a + k)] = s * d2 * g;
             q24[(b + k, b + k)] = s * dt_s;
         }
     }
@@ -910,8 +925,12 @@ fn symmetrize(p: &mut DMatrix<f64>) {
 }
 
 /// Eigenvalue clipping: the nearest (in spectrum) symmetric matrix with eigenvalues ≥ a floor
-/// relative to the largest.
+/// relative to the largest. A non-finite matrix is returned as it is (clipping would turn a
+/// NaN eigenvalue into the floor and hide it from the step's finite check).
 fn repair(p: &DMatrix<f64>) -> DMatrix<f64> {
+    if p.iter().any(|v| !v.is_finite()) {
+        return p.clone();
+    }
     let mut s = p.clone();
     symmetrize(&mut s);
     let eig = s.symmetric_eigen();
@@ -993,12 +1012,12 @@ fn xi(q: &UnitQuaternion<f64>) -> SMatrix<f64, 4, 3> {
 }
 
 /// Map between the 24 error states and the UKF's 26 components: `T` (26 × 24) with
-/// `δc = T δe` (attitude `δq = Ξ δθ`, GRP ≈ θ for a = 1, f = 4).
-fn ukf_map(x: &NavState) -> DMatrix<f64> {
+/// `δc = T δe` (attitude `δq = Ξ δθ`, `δθ = δp / grp.per_radian()` for small angles).
+fn ukf_map(x: &NavState, grp: &Grp) -> DMatrix<f64> {
     let mut t = DMatrix::<f64>::zeros(26, 24);
     for (k, b) in [&x.base, &x.ee].into_iter().enumerate() {
         let (r0, c0) = (13 * k, 12 * k);
-        let x = xi(&b.q);
+        let x = xi(&b.q) / grp.per_radian();
         for i in 0..4 {
             for j in 0..3 {
                 t[(r0 + i, c0 + j)] = x[(i, j)];
@@ -1011,8 +1030,8 @@ fn ukf_map(x: &NavState) -> DMatrix<f64> {
     t
 }
 
-fn ukf_cov_from_error(x: &NavState, p24: &Mat24) -> DMatrix<f64> {
-    let t = ukf_map(x);
+fn ukf_cov_from_error(x: &NavState, p24: &Mat24, grp: &Grp) -> DMatrix<f64> {
+    let t = ukf_map(x, grp);
     let p = DMatrix::from_fn(24, 24, |i, j| p24[(i, j)]);
     let mut c = &t * p * t.transpose();
     // a small variance along each quaternion's own direction keeps P positive definite
@@ -1026,9 +1045,9 @@ fn ukf_cov_from_error(x: &NavState, p24: &Mat24) -> DMatrix<f64> {
     c
 }
 
-fn ukf_error_cov(x: &NavState, p: &DMatrix<f64>) -> Mat24 {
+fn ukf_error_cov(x: &NavState, p: &DMatrix<f64>, grp: &Grp) -> Mat24 {
     // δe = T⁺ δc with T⁺ = (TᵀT)⁻¹Tᵀ (ΞᵀΞ = I/4)
-    let t = ukf_map(x);
+    let t = ukf_map(x, grp);
     let tt = t.transpose();
     let ata = &tt * &t;
     let pinv = ata
@@ -1069,9 +1088,9 @@ pub fn sigma_offsets(p: &DMatrix<f64>, scale: f64) -> Option<DMatrix<f64>> {
 /// linearized statistically over sigma points `errs` (columns, centre first; chart
 /// coordinates) drawn around `dx` with covariance `p`, their predictions `y`: slope
 /// `A = Ψᵀ p⁻¹`, residual `Ω = Φ − A p Aᵀ`, then `S = A P⁻ Aᵀ + Ω + R`, `K = P⁻ Aᵀ S⁻¹`, and
-/// the correction `K (z − ȳ + A dx)` with `P⁻ − K S Kᵀ` (one pass of the posterior
-/// linearization filter; with `dx = 0, p = P⁻` it is the unscented update). `None` when `p` or
-/// `S` is not positive definite.
+/// the correction `K (z − ȳ + A dx)` with `P⁻ − K S Kᵀ` and the NIS `νᵀ S⁻¹ ν` of that
+/// innovation (one pass of the posterior linearization filter; with `dx = 0, p = P⁻` it is the
+/// unscented update). `None` when `p` or `S` is not positive definite.
 #[allow(clippy::too_many_arguments)]
 pub fn linearized_update(
     errs: &DMatrix<f64>,
@@ -1082,7 +1101,7 @@ pub fn linearized_update(
     dx: &DVector<f64>,
     z: &[f64],
     r: &[f64],
-) -> Option<(DVector<f64>, DMatrix<f64>)> {
+) -> Option<(DVector<f64>, DMatrix<f64>, f64)> {
     let m = y.nrows();
     let mut e_mean = DVector::<f64>::zeros(errs.nrows());
     for i in 0..errs.ncols() {
@@ -1102,7 +1121,8 @@ pub fn linearized_update(
     let k = kt.transpose();
     let nu = DVector::from_fn(m, |i, _| z[i] - y_mean[i]) + &a * dx;
     let p_next = prior_p - &k * &s * &kt;
-    Some((&k * nu, p_next))
+    let nis = nu.dot(&ch.solve(&nu));
+    Some((&k * nu, p_next, nis))
 }
 
 /// The weighted mean `ȳ` of the predictions `y` (columns) of sigma points `errs` (columns,
@@ -1159,8 +1179,11 @@ pub struct Update {
     pub s_px2: Vec<[f64; 3]>,
     /// Per feature: the χ²₂ gate statistic.
     pub d2: Vec<f64>,
-    /// Per feature: passed the gate.
+    /// Per feature: passed the gate and entered the update.
     pub accepted: Vec<bool>,
+    /// Features that passed the gate but were not applied: the innovation covariance of the
+    /// accepted ones was not positive definite (0: the update ran, or nothing passed).
+    pub refused: u32,
 }
 
 /// The χ²₂ statistic `νᵀ S⁻¹ ν` of one 2-D feature, `S = [s_uu, s_uv, s_vv]`; infinite when
@@ -1222,6 +1245,7 @@ pub fn unscented_update(
         s_px2,
         d2: d2s,
         accepted,
+        refused: 0,
     };
     if rows.is_empty() {
         return out;
@@ -1231,6 +1255,7 @@ pub fn unscented_update(
     let pxy = DMatrix::from_fn(n, ma, |i, j| p_xy[(i, rows[j])]);
     let nu_a = DVector::from_fn(ma, |i, _| nu[rows[i]]);
     let Some(ch) = pvv.clone().cholesky() else {
+        out.refused = (ma / 2) as u32;
         out.accepted.iter_mut().for_each(|a| *a = false);
         return out;
     };
@@ -1329,11 +1354,15 @@ mod tests {
             (e, y)
         };
         let (e, y) = points(&|x| &h * x);
-        let (d, pp) = linearized_update(&e, &y, &w, &p, &prior, &dx, &z, &r).unwrap();
+        let (d, pp, nis) = linearized_update(&e, &y, &w, &p, &prior, &dx, &z, &r).unwrap();
         assert_relative_eq!(d, dx_kf, epsilon = 1e-10);
         assert_relative_eq!(pp, p_kf, epsilon = 1e-10);
+        // the NIS of the innovation it applied: the Kalman update's zᵀ S⁻¹ z
+        let zv = DVector::from_column_slice(&z);
+        let nis_kf = zv.dot(&(s.clone().try_inverse().unwrap() * &zv));
+        assert_relative_eq!(nis, nis_kf, max_relative = 1e-10);
         let (e, y) = points(&|x| &h * x + DVector::from_element(3, 0.5 * x[0] * x[0]));
-        let (d2, _) = linearized_update(&e, &y, &w, &p, &prior, &dx, &z, &r).unwrap();
+        let (d2, _, _) = linearized_update(&e, &y, &w, &p, &prior, &dx, &z, &r).unwrap();
         assert!((d2 - &dx_kf).norm() > 1e-3);
     }
 
@@ -1361,6 +1390,84 @@ mod tests {
         assert_eq!(u.n_measurements, 2);
         let dx = u.dx.unwrap();
         assert!(dx[2].abs() < 1e-12 && dx[0].abs() > 1e-3, "{dx}");
+    }
+
+    /// An innovation covariance that is not positive definite (here a negative noise variance)
+    /// refuses the update and says so: the features that passed the gate are counted refused,
+    /// not gated, and no correction is applied.
+    #[test]
+    fn a_non_positive_innovation_covariance_refuses_the_update_and_says_so() {
+        let n = 4;
+        let w = Weights::new(n, 1.0, 2.0, 1.0);
+        let p = DMatrix::identity(n, n) * 0.01;
+        let pts = chart_points(&DVector::zeros(n), &sigma_offsets(&p, w.scale).unwrap());
+        let (mean, p_minus) = weighted_moments(&pts, &w, &DMatrix::zeros(n, n));
+        // two features predicting the same pixels: each 2 × 2 `S = A − εI` is positive, the
+        // stacked `[[A − εI, A], [A, A − εI]]` has the eigenvalue −ε
+        let y = DMatrix::from_fn(4, 2 * n + 1, |i, j| pts[(i % 2, j)]);
+        let r = [-1e-3; 4];
+        let u = unscented_update(&pts, &mean, &p_minus, &y, &r, &[0.0; 4], &w, 0.0);
+        assert!(u.dx.is_none());
+        assert!(
+            u.d2.iter().all(|d| d.is_finite()),
+            "both pass the gate: {u:?}"
+        );
+        assert!(u.accepted.iter().all(|a| !a));
+        assert_eq!(u.refused, 2, "{u:?}");
+    }
+
+    /// Eigenvalue repair leaves a non-finite covariance visible (before: a NaN eigenvalue was
+    /// clipped to the floor).
+    #[test]
+    fn repair_does_not_hide_a_non_finite_covariance() {
+        let mut p = spd(5);
+        p[(2, 3)] = f64::NAN;
+        p[(3, 2)] = f64::NAN;
+        assert!(repair(&p).iter().any(|v| !v.is_finite()));
+        let mut q = spd(5);
+        q[(1, 1)] = -1.0;
+        let r = repair(&q);
+        assert!(r.iter().all(|v| v.is_finite()) && r.clone().cholesky().is_some());
+    }
+
+    /// The attitude error states are GRP units, `per_radian()` of them per radian: the same
+    /// physical process noise and the same physical covariance, expressed in modified Rodrigues
+    /// parameters (`a = 1, f = 1`, ¼ per radian), give the same UKF quaternion covariance and
+    /// scale the attitude blocks by ¼ and ⅟₁₆ (before: both ignored `f`).
+    #[test]
+    fn grp_units_scale_the_process_noise_and_the_ukf_map() {
+        let psd = Psd {
+            base_lin: 1e-6,
+            base_ang: 2e-8,
+            ee_lin: 3e-6,
+            ee_ang: 4e-8,
+        };
+        let mrp = Grp::new(1.0, 1.0).unwrap();
+        let g = mrp.per_radian();
+        assert_eq!(g, 0.25);
+        let q4 = process_noise24(&psd, 1.0, &Grp::A1_F4);
+        let q1 = process_noise24(&psd, 1.0, &mrp);
+        let d = Mat24::from_diagonal(&nalgebra::SVector::<f64, 24>::from_fn(|i, _| {
+            if i % 12 < 3 { g } else { 1.0 }
+        }));
+        assert_relative_eq!(q1, d * q4 * d, epsilon = 1e-20);
+        let x = NavState {
+            base: BodyEst {
+                q: UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1),
+                ..BodyEst::identity()
+            },
+            ee: BodyEst {
+                q: UnitQuaternion::from_euler_angles(-1.0, 0.4, 0.2),
+                ..BodyEst::identity()
+            },
+        };
+        let p_rad = Mat24::from_diagonal(&nalgebra::SVector::<f64, 24>::from_fn(|i, _| {
+            1e-4 * (1.0 + i as f64)
+        }));
+        let c4 = ukf_cov_from_error(&x, &p_rad, &Grp::A1_F4);
+        let c1 = ukf_cov_from_error(&x, &(d * p_rad * d), &mrp);
+        assert_relative_eq!(c1, c4, epsilon = 1e-15);
+        assert_relative_eq!(ukf_error_cov(&x, &c1, &mrp), d * p_rad * d, epsilon = 1e-12);
     }
 
     /// Wilson–Hilferty against tabulated χ² quantiles.

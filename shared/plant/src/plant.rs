@@ -260,18 +260,18 @@ fn joint_fields(scenario: &Scenario, n: usize) -> Result<Drives, PlantError> {
     Ok(d)
 }
 
-/// Applies seeded calibration errors to a copy of the nominal model.
-fn perturbed(nominal: &Model, scenario: &Scenario, on: bool) -> (Model, Calibration) {
+/// The seeded calibration errors of `scenario`'s truth robot (`n` joints), all zero when `on`
+/// is false: joint zero offsets and joint-origin offsets drawn from the `[joints]` σ, stream
+/// `Calibration` of the run seed (the draws are made either way, in the same order).
+pub fn calibration_draw(scenario: &Scenario, n: usize, on: bool) -> Calibration {
     let j = &scenario.file.joints;
     let mut rng = stream(scenario.file.run.seed, Stream::Calibration, 0);
-    let n = nominal.n_joints();
     let zero = Normal::new(0.0, j.zero_offset_sigma_deg.to_radians()).expect("σ ≥ 0 (validated)");
     let len = Normal::new(0.0, j.link_length_sigma_m).expect("σ ≥ 0 (validated)");
     let mut cal = Calibration {
         zero_offsets_rad: vec![0.0; n],
         origin_offsets_m: vec![Vector3::zeros(); n],
     };
-    let mut truth = nominal.clone();
     for i in 0..n {
         let (dz, dp) = (
             zero.sample(&mut rng),
@@ -281,19 +281,22 @@ fn perturbed(nominal: &Model, scenario: &Scenario, on: bool) -> (Model, Calibrat
                 len.sample(&mut rng),
             ),
         );
-        if !on {
-            continue;
+        if on {
+            cal.zero_offsets_rad[i] = dz;
+            cal.origin_offsets_m[i] = dp;
         }
-        cal.zero_offsets_rad[i] = dz;
-        cal.origin_offsets_m[i] = dp;
-        let b = &mut truth.bodies[i + 1];
-        let axis = b.joint.as_ref().expect("non-root bodies have joints").axis;
-        b.parent_from_joint = Isometry3::from_parts(
-            Translation3::from(b.parent_from_joint.translation.vector + dp),
-            b.parent_from_joint.rotation,
-        ) * UnitQuaternion::from_axis_angle(&axis, dz);
-        b.x_tree = smsnav_multibody::Transform::from_placement(&b.parent_from_joint);
     }
+    cal
+}
+
+/// Applies seeded calibration errors to a copy of the nominal model.
+fn perturbed(nominal: &Model, scenario: &Scenario, on: bool) -> (Model, Calibration) {
+    let cal = calibration_draw(scenario, nominal.n_joints(), on);
+    let truth = if on {
+        nominal.with_joint_offsets(&cal.zero_offsets_rad, &cal.origin_offsets_m)
+    } else {
+        nominal.clone()
+    };
     (truth, cal)
 }
 

@@ -7,8 +7,9 @@ use crate::journal::{self, Commit, Contents, Entry, Journal, segment_path};
 use crate::{CAMERAS, Recorder, RecordingError, SceneInfo};
 use smsnav_msgs::{
     Commands, EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_DEGRADED, EST_FLAG_INCONSISTENT,
-    EST_FLAG_REACQUIRED, EST_FLAG_RESUMED, Estimate, Feature, FeatureFrameHeader, Health,
-    HealthState, Innovation, InnovationHeader, JointReadings, Source, TruthState,
+    EST_FLAG_REACQUIRED, EST_FLAG_RESUMED, EST_FLAG_UPDATE_REFUSED, Estimate, Feature,
+    FeatureFrameHeader, Health, HealthState, Innovation, InnovationHeader, JointReadings, Source,
+    TruthState,
 };
 use smsnav_runner::evaluate::Evaluator;
 use smsnav_runner::{Row, RunOutput, Summary};
@@ -306,6 +307,15 @@ impl Session {
         if f & EST_FLAG_RESUMED != 0 {
             self.event(t, "WARN", "estimator resumed from its checkpoint".into())?;
         }
+        if f & EST_FLAG_UPDATE_REFUSED != 0 {
+            self.event(
+                t,
+                "WARN",
+                "update refused: the innovation covariance of the accepted features was not \
+                 positive definite; they were not applied"
+                    .into(),
+            )?;
+        }
         if f & EST_FLAG_REACQUIRED != 0 {
             self.event(
                 t,
@@ -500,7 +510,7 @@ impl Session {
             cycles: 0,
             max_cycle_s: 0.0,
             duration_s: self.duration_s,
-            bound: Vec::new(),
+            bounds: None,
             // the logger has only the published 3σ, not the full covariance
             nees: Vec::new(),
         };

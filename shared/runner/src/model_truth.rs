@@ -83,7 +83,7 @@ fn propagated(
     let cfg = FilterConfig::from_scenario(&ms).map_err(|e| nav(&e))?;
     let model = Arc::new(NavModel::new(&ms, step / 2).map_err(|e| nav(&e))?);
     let x0 = planned_initial_state(s)?;
-    let q = process_noise24(&cfg.psd, step as f64 * 1e-9);
+    let q = process_noise24(&cfg.psd, step as f64 * 1e-9, &cfg.grp);
     let grp = cfg.grp;
     let mut filter = Filter::new(cfg, Arc::clone(&model), 0, x0, &Mat24::zeros());
     let mut rng = stream(s.file.run.seed, Stream::ProcessNoise, 0);

@@ -26,8 +26,9 @@ pub struct RunOptions {
     pub run_index: u64,
     /// Process-noise PSDs (base lin, base ang, EE lin, EE ang) instead of the scenario's.
     pub psd: Option<[f64; 4]>,
-    /// Start from the planned state turned by these body-frame rotations (base, EE; rad)
-    /// instead of a random draw.
+    /// Start with these attitude errors: the planned attitudes turned by these body-frame
+    /// rotations (base, EE; rad) instead of the random draw's (positions, rates and velocities
+    /// keep the run's random draw).
     pub initial_rotation: Option<[nalgebra::Vector3<f64>; 2]>,
     /// Compute the posterior bound along the truth as well.
     pub bound: bool,
@@ -80,7 +81,7 @@ pub struct RunOutput {
     /// Simulated duration, s.
     pub duration_s: f64,
     /// The bounds at every frame (when asked for).
-    pub bound: Vec<smsnav_nav::bound::BoundRow>,
+    pub bounds: Option<smsnav_nav::bound::Bounds>,
     /// NEES of every row (`eᵀ P⁻¹ e`, the error in the filter's own coordinates, GRP for
     /// attitude, with the full published covariance; NaN where P is not positive definite).
     pub nees: Vec<f64>,
@@ -152,9 +153,10 @@ pub fn run_on(
     let mut encoders = EncoderStep::new(s);
     let mut filter = initial_filter(s, opts.run_index)?;
     if let Some([rb, re]) = opts.initial_rotation {
-        let mut x = crate::initial::planned_initial_state(s)?;
-        x.base.q *= nalgebra::UnitQuaternion::from_scaled_axis(rb);
-        x.ee.q *= nalgebra::UnitQuaternion::from_scaled_axis(re);
+        let planned = crate::initial::planned_initial_state(s)?;
+        let mut x = *filter.state();
+        x.base.q = planned.base.q * nalgebra::UnitQuaternion::from_scaled_axis(rb);
+        x.ee.q = planned.ee.q * nalgebra::UnitQuaternion::from_scaled_axis(re);
         filter = smsnav_nav::Filter::new(
             filter.config().clone(),
             filter.model().clone(),
@@ -179,7 +181,7 @@ pub fn run_on(
         cycles: 0,
         max_cycle_s: 0.0,
         duration_s: s.duration_ns as f64 * 1e-9,
-        bound: Vec::new(),
+        bounds: None,
         nees: Vec::new(),
     };
     let grp = smsnav_geometry::Grp::new(s.file.filter.grp_a, s.file.filter.grp_f)
@@ -256,9 +258,19 @@ pub fn run_on(
     nees_of_new_rows(&mut out, &mut covariances, &grp);
     out.counters = Some(estimator.counters);
     if opts.bound {
-        let mut f = initial_filter(s, opts.run_index)?;
-        out.bound = smsnav_nav::bound::posterior_bound(&mut f, &truth_frames, &all_inputs, &p0)
-            .map_err(|e| RunError::Nav(e.to_string()))?;
+        let f = initial_filter(s, opts.run_index)?;
+        let cal = smsnav_plant::plant::calibration_draw(s, s.n_joints, true);
+        let j = &s.file.joints;
+        let cal = smsnav_nav::bound::TrueCalibration {
+            zero_offsets_rad: cal.zero_offsets_rad,
+            origin_offsets_m: cal.origin_offsets_m,
+            zero_sigma_rad: j.zero_offset_sigma_deg.to_radians(),
+            origin_sigma_m: j.link_length_sigma_m,
+        };
+        out.bounds = Some(
+            smsnav_nav::bound::all_bounds(&f, &cal, &truth_frames, &all_inputs, &p0)
+                .map_err(|e| RunError::Nav(e.to_string()))?,
+        );
     }
     out.wall_s = wall0.elapsed().as_secs_f64();
     Ok(out)
@@ -319,29 +331,40 @@ pub fn write_innovations_csv(path: &std::path::Path, out: &RunOutput) -> Result<
     Ok(())
 }
 
-/// Writes `bound.csv`: per frame, the posterior bound and the constant-offset bounds of both
-/// bodies (√trace of the position block in m, of the attitude block in rad).
-pub fn write_bound_csv(path: &std::path::Path, out: &RunOutput) -> Result<(), RunError> {
+/// Writes `bound.csv`: per frame, √trace of the position (m) and attitude (rad) blocks of
+/// both bodies for the information limit, the learn-the-robot limit and the bound of the
+/// filter's assumed noise, then the constant-offset bounds.
+pub fn write_bound_csv(
+    path: &std::path::Path,
+    b: &smsnav_nav::bound::Bounds,
+) -> Result<(), RunError> {
     use smsnav_nav::bound::{body_sigma, pose_bound};
     let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    write!(w, "t_s")?;
+    for kind in ["limit", "learn", "noise"] {
+        for body in ["base", "ee"] {
+            write!(w, ",{body}_{kind}_pos_m,{body}_{kind}_att_rad")?;
+        }
+    }
     writeln!(
         w,
-        "t_s,base_pcrb_pos_m,base_pcrb_att_rad,ee_pcrb_pos_m,ee_pcrb_att_rad,base_offset_pos_m,base_offset_att_rad,ee_offset_pos_m,ee_offset_att_rad"
+        ",base_offset_pos_m,base_offset_att_rad,ee_offset_pos_m,ee_offset_att_rad"
     )?;
-    for r in &out.bound {
-        let (bp, ba) = body_sigma(&r.pcrb, 0);
-        let (ep, ea) = body_sigma(&r.pcrb, 1);
-        let ob = pose_bound(&r.offset_info[0]).unwrap_or((f64::NAN, f64::NAN));
-        let oe = pose_bound(&r.offset_info[1]).unwrap_or((f64::NAN, f64::NAN));
-        writeln!(
-            w,
-            "{},{bp:e},{ba:e},{ep:e},{ea:e},{:e},{:e},{:e},{:e}",
-            r.t_ns as f64 * 1e-9,
-            ob.0,
-            ob.1,
-            oe.0,
-            oe.1
-        )?;
+    for (k, o) in b.offsets.iter().enumerate() {
+        write!(w, "{}", o.t_ns as f64 * 1e-9)?;
+        for rows in [&b.limit, &b.learn, &b.filter_noise] {
+            for body in [0, 1] {
+                let (p, a) = rows
+                    .get(k)
+                    .map_or((f64::NAN, f64::NAN), |r| body_sigma(&r.p, body));
+                write!(w, ",{p:e},{a:e}")?;
+            }
+        }
+        for body in [0, 1] {
+            let (p, a) = pose_bound(&o.offset_info[body]).unwrap_or((f64::NAN, f64::NAN));
+            write!(w, ",{p:e},{a:e}")?;
+        }
+        writeln!(w)?;
     }
     Ok(())
 }

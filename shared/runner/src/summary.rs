@@ -5,7 +5,7 @@ use crate::run::{Row, RunOutput};
 use serde::Serialize;
 use smsnav_msgs::{
     EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_DEGRADED, EST_FLAG_INCONSISTENT, EST_FLAG_REACQUIRED,
-    EST_FLAG_UPDATED,
+    EST_FLAG_UPDATE_REFUSED, EST_FLAG_UPDATED,
 };
 use smsnav_nav::usque::{Z_975, chi2_quantile};
 use std::fmt::Write as _;
@@ -69,6 +69,8 @@ pub struct Summary {
     pub degraded_estimates: u64,
     /// Updates that re-acquired a camera locked out by the gate.
     pub reacquisitions: u64,
+    /// Updates refused (innovation covariance not positive definite).
+    pub refused_updates: u64,
     /// What happened during the run (faults, restarts, flags), one line each; empty in-process.
     pub events: Vec<String>,
     /// Wall time of the run, s.
@@ -134,15 +136,37 @@ pub fn innovation_whiteness(run: &RunOutput) -> (f64, f64, Vec<f64>) {
     (mean, std, rho)
 }
 
-/// What the measurements allow, and how close the filter comes.
+/// What the measurements allow, and how close the filter comes (RMS over the window of each
+/// body's √trace of its position and attitude blocks; `nav::bound` for what each assumes).
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct BoundFigures {
-    /// Posterior bound of the filter's model, RMS over the window: base (mm, deg).
-    pub pcrb_base: [f64; 2],
+    /// (a) The information limit (true robot, zero process noise): base (mm, deg).
+    pub limit_base: [f64; 2],
     /// Same, EE.
-    pub pcrb_ee: [f64; 2],
-    /// Filter RMS error / bound RMS: base position, base attitude, EE position, EE attitude.
+    pub limit_ee: [f64; 2],
+    /// (a) computed the batch way over the recursion: base position, base attitude, EE
+    /// position, EE attitude (1 where the two computations agree).
+    pub limit_batch_over_recursive: [f64; 4],
+    /// (a) with each body on its own (the EE's dependence on the base cut): base (mm, deg).
+    pub independent_base: [f64; 2],
+    /// Same, EE.
+    pub independent_ee: [f64; 2],
+    /// (b) The limit of a filter that must learn the arm's calibration: base (mm, deg).
+    pub learn_base: [f64; 2],
+    /// Same, EE.
+    pub learn_ee: [f64; 2],
+    /// (c) The bound of the filter's assumed noise (its nominal model and PSDs; an estimator
+    /// can beat it, it is no lower bound): base (mm, deg).
+    pub filter_noise_base: [f64; 2],
+    /// Same, EE.
+    pub filter_noise_ee: [f64; 2],
+    /// Filter RMS error / (b): base position, base attitude, EE position, EE attitude.
     pub efficiency: [f64; 4],
+    /// Filter RMS error / (a), same order.
+    pub efficiency_limit: [f64; 4],
+    /// (b) at the end: the calibration parameters' σ over their prior σ, median over the zero
+    /// offsets and over the joint-origin offsets, and the smallest of all.
+    pub learn_param_sigma_over_prior: [f64; 3],
     /// Constant pose offset from the window's frames: base (mm, deg).
     pub offset_window_base: [f64; 2],
     /// Same, EE.
@@ -157,45 +181,53 @@ pub struct BoundFigures {
     pub single_frame_ee: [f64; 2],
 }
 
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
 fn bound_figures(
     run: &RunOutput,
+    grp: &smsnav_geometry::Grp,
     window: [f64; 2],
     fb: &BodyFigures,
     fe: &BodyFigures,
 ) -> Option<BoundFigures> {
-    use smsnav_nav::bound::{body_sigma, pose_bound};
-    if run.bound.is_empty() {
-        return None;
-    }
-    let rows: Vec<_> = run
-        .bound
-        .iter()
-        .filter(|r| r.t_ns as f64 * 1e-9 >= window[0])
-        .collect();
-    let n = rows.len().max(1) as f64;
-    let rms = |b: usize| {
-        let (mut p, mut a) = (0.0, 0.0);
-        for r in &rows {
-            let (x, y) = body_sigma(&r.pcrb, b);
-            p += x * x;
-            a += y * y;
-        }
-        [(p / n).sqrt() * 1e3, (a / n).sqrt().to_degrees()]
+    use smsnav_nav::bound::{pose_bound, window_rms};
+    let b = run.bounds.as_ref()?;
+    let from_ns = (window[0] * 1e9).round() as u64;
+    let units = |rows| window_rms(rows, from_ns, grp).map(|[p, a]| [p * 1e3, a.to_degrees()]);
+    let [limit_base, limit_ee] = units(&b.limit);
+    let [batch_base, batch_ee] = units(&b.limit_batch);
+    let [independent_base, independent_ee] = units(&b.independent);
+    let [learn_base, learn_ee] = units(&b.learn);
+    let [filter_noise_base, filter_noise_ee] = units(&b.filter_noise);
+    let ratio = |base: &[f64; 2], ee: &[f64; 2]| {
+        [
+            fb.rms_position_mm / base[0],
+            fb.rms_attitude_deg / base[1],
+            fe.rms_position_mm / ee[0],
+            fe.rms_attitude_deg / ee[1],
+        ]
     };
-    let (pb, pe) = (rms(0), rms(1));
-    let fmt = |x: Option<(f64, f64)>| x.map_or([f64::NAN; 2], |(p, a)| [p * 1e3, a.to_degrees()]);
+    let g = grp.per_radian();
+    let fmt =
+        |x: Option<(f64, f64)>| x.map_or([f64::NAN; 2], |(p, a)| [p * 1e3, (a / g).to_degrees()]);
     let mut window_info = [smsnav_nav::bound::Mat6::zeros(); 2];
-    for r in &rows {
+    for r in b.offsets.iter().filter(|r| r.t_ns >= from_ns) {
         for (w, f) in window_info.iter_mut().zip(&r.frame_info) {
             *w += f;
         }
     }
-    let last = run.bound.last()?;
-    let median = |b: usize| {
-        let mut v: Vec<(f64, f64)> = run
-            .bound
+    let last = b.offsets.last()?;
+    let single = |body: usize| {
+        let mut v: Vec<(f64, f64)> = b
+            .offsets
             .iter()
-            .filter_map(|r| pose_bound(&r.frame_info[b]))
+            .filter_map(|r| pose_bound(&r.frame_info[body]))
             .filter(|(p, _)| p.is_finite() && *p < 10.0)
             .collect();
         if v.is_empty() {
@@ -203,23 +235,44 @@ fn bound_figures(
         }
         v.sort_by(|a, b| a.0.total_cmp(&b.0));
         let m = v[v.len() / 2];
-        [m.0 * 1e3, m.1.to_degrees()]
+        [m.0 * 1e3, (m.1 / g).to_degrees()]
     };
+    let ratios: Vec<(bool, f64)> = b.learn.last().map_or(Vec::new(), |r| {
+        b.learn_params
+            .iter()
+            .zip(&r.param_sigma)
+            .map(|((name, prior), s)| (name.starts_with("zero"), s / prior))
+            .collect()
+    });
+    let pick = |zero: bool| median(ratios.iter().filter(|r| r.0 == zero).map(|r| r.1).collect());
     Some(BoundFigures {
-        efficiency: [
-            fb.rms_position_mm / pb[0],
-            fb.rms_attitude_deg / pb[1],
-            fe.rms_position_mm / pe[0],
-            fe.rms_attitude_deg / pe[1],
+        efficiency: ratio(&learn_base, &learn_ee),
+        efficiency_limit: ratio(&limit_base, &limit_ee),
+        limit_batch_over_recursive: [
+            batch_base[0] / limit_base[0],
+            batch_base[1] / limit_base[1],
+            batch_ee[0] / limit_ee[0],
+            batch_ee[1] / limit_ee[1],
         ],
-        pcrb_base: pb,
-        pcrb_ee: pe,
+        learn_param_sigma_over_prior: [
+            pick(true),
+            pick(false),
+            ratios.iter().map(|r| r.1).fold(f64::NAN, f64::min),
+        ],
+        limit_base,
+        limit_ee,
+        independent_base,
+        independent_ee,
+        learn_base,
+        learn_ee,
+        filter_noise_base,
+        filter_noise_ee,
         offset_window_base: fmt(pose_bound(&window_info[0])),
         offset_window_ee: fmt(pose_bound(&window_info[1])),
         offset_run_base: fmt(pose_bound(&last.offset_info[0])),
         offset_run_ee: fmt(pose_bound(&last.offset_info[1])),
-        single_frame_base: median(0),
-        single_frame_ee: median(1),
+        single_frame_base: single(0),
+        single_frame_ee: single(1),
     })
 }
 
@@ -317,7 +370,7 @@ pub fn summarize(run: &RunOutput, grp: &smsnav_geometry::Grp) -> Summary {
     let count_flag = |f: u32| run.rows.iter().filter(|r| r.flags & f != 0).count() as u64;
     let (fb, fe) = (figures(&base), figures(&ee));
     let fk = figures(&kin);
-    let bound = bound_figures(run, window, &fb, &fe);
+    let bound = bound_figures(run, grp, window, &fb, &fe);
     let (innovation_mean_normalized, innovation_std_normalized, innovation_autocorrelation) =
         innovation_whiteness(run);
     Summary {
@@ -351,6 +404,7 @@ pub fn summarize(run: &RunOutput, grp: &smsnav_geometry::Grp) -> Summary {
         inconsistent_estimates: count_flag(EST_FLAG_INCONSISTENT),
         degraded_estimates: count_flag(EST_FLAG_DEGRADED),
         reacquisitions: count_flag(EST_FLAG_REACQUIRED),
+        refused_updates: count_flag(EST_FLAG_UPDATE_REFUSED),
         events: Vec::new(),
         wall_s: run.wall_s,
         real_time_factor: run.duration_s / run.wall_s.max(1e-9),
@@ -412,21 +466,53 @@ pub fn text_table(s: &Summary) -> String {
         .map_or("not known".to_string(), |n| n.to_string());
     let _ = writeln!(
         t,
-        "failed steps {failed}; covariance repairs {}; inconsistent estimates {}; degraded estimates {}; camera re-acquisitions {}",
-        s.covariance_repairs, s.inconsistent_estimates, s.degraded_estimates, s.reacquisitions
+        "failed steps {failed}; covariance repairs {}; inconsistent estimates {}; degraded estimates {}; camera re-acquisitions {}; refused updates {}",
+        s.covariance_repairs,
+        s.inconsistent_estimates,
+        s.degraded_estimates,
+        s.reacquisitions,
+        s.refused_updates
     );
     if let Some(b) = &s.bound {
         let _ = writeln!(
             t,
-            "posterior bound (RMS, same window): base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°; efficiency (RMS / bound) base {:.2} {:.2}, EE {:.2} {:.2}",
-            b.pcrb_base[0],
-            b.pcrb_base[1],
-            b.pcrb_ee[0],
-            b.pcrb_ee[1],
+            "information limit (true robot, no process noise; RMS, same window): base {:.2} mm {:.4}°, EE {:.2} mm {:.4}° (batch computation / recursion: {:.3} {:.3} {:.3} {:.3})",
+            b.limit_base[0],
+            b.limit_base[1],
+            b.limit_ee[0],
+            b.limit_ee[1],
+            b.limit_batch_over_recursive[0],
+            b.limit_batch_over_recursive[1],
+            b.limit_batch_over_recursive[2],
+            b.limit_batch_over_recursive[3],
+        );
+        let _ = writeln!(
+            t,
+            "  each body on its own (the EE's dependence on the base state cut): base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°",
+            b.independent_base[0], b.independent_base[1], b.independent_ee[0], b.independent_ee[1],
+        );
+        let _ = writeln!(
+            t,
+            "limit with the arm's calibration unknown: base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°; calibration σ / prior at the end: zero offsets {:.2}, origin offsets {:.2} (median), smallest {:.2}",
+            b.learn_base[0],
+            b.learn_base[1],
+            b.learn_ee[0],
+            b.learn_ee[1],
+            b.learn_param_sigma_over_prior[0],
+            b.learn_param_sigma_over_prior[1],
+            b.learn_param_sigma_over_prior[2],
+        );
+        let _ = writeln!(
+            t,
+            "efficiency (RMS / that limit): base {:.2} {:.2}, EE {:.2} {:.2}; bound of the filter's assumed noise (not a lower bound): base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°",
             b.efficiency[0],
             b.efficiency[1],
             b.efficiency[2],
-            b.efficiency[3]
+            b.efficiency[3],
+            b.filter_noise_base[0],
+            b.filter_noise_base[1],
+            b.filter_noise_ee[0],
+            b.filter_noise_ee[1],
         );
         let _ = writeln!(
             t,

@@ -114,8 +114,9 @@ fn a_50_px_outlier_and_a_nan_feature_are_gated_and_counted() {
     );
 }
 
-/// Setup: base and EE start 30° off in attitude (about different axes), the initial attitude
-/// σ raised to 10° per axis (30° is 3σ), 300 s. Expected: the filter converges: attitude
+/// Setup: base and EE start 30° off in attitude (about different axes), their positions,
+/// rates and velocities off by the run's random draw of the prior, the initial attitude σ
+/// raised to 10° per axis (30° is 3σ), 300 s. Expected: the filter converges: attitude
 /// errors after 200 s below 0.2°, positions below 5 cm, no failed step.
 #[test]
 fn a_30_degree_initial_attitude_error_still_converges() {

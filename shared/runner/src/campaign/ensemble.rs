@@ -10,8 +10,22 @@ use smsnav_nav::usque::{Z_975, chi2_quantile};
 const SCALE: f64 = (1u64 << 60) as f64;
 
 /// Values beyond this are clamped before the fixed-point conversion (a diverged run's NEES can
-/// be huge; 2^60 · 1e15 still leaves i128 room for 10^6 runs).
+/// be huge). One clamped value is 2^60 · 1e15 ≈ 1.15e33, so an i128 sum (max ≈ 1.7e38) holds
+/// at least ≈ 147 000 runs of clamped values; the sums are checked, and a sum that would
+/// overflow is an error, not a wrapped figure.
 const CLAMP: f64 = 1e15;
+
+/// Adds `b` to `a`, noting an overflow in `overflow` (`a` then stays as it was).
+fn acc(a: &mut i128, b: i128, overflow: &mut bool) {
+    match a.checked_add(b) {
+        Some(v) => *a = v,
+        None => *overflow = true,
+    }
+}
+
+fn overflowed() -> RunError {
+    RunError::Nav("an ensemble sum would overflow its 128-bit fixed point".into())
+}
 
 fn fixed(x: f64) -> i128 {
     (x.clamp(-CLAMP, CLAMP) * SCALE).round() as i128
@@ -129,26 +143,30 @@ impl Ensemble {
                 "a run's estimate times differ from the ensemble's".into(),
             ));
         }
+        let mut over = false;
         for (j, r) in out.rows.iter().enumerate() {
             let e = crate::summary::error_state(r, grp);
             self.n[j] += 1;
             for (i, (e, s3)) in e.iter().zip(&r.sigma3).enumerate() {
                 let sigma = s3 / 3.0;
-                self.sum_e[j][i] += fixed(*e);
-                self.sum_e2[j][i] += fixed(e * e);
-                self.sum_var[j][i] += fixed(sigma * sigma);
+                acc(&mut self.sum_e[j][i], fixed(*e), &mut over);
+                acc(&mut self.sum_e2[j][i], fixed(e * e), &mut over);
+                acc(&mut self.sum_var[j][i], fixed(sigma * sigma), &mut over);
                 self.inside[j][i] += u64::from(e.abs() <= *s3);
             }
             if let Some(nees) = out.nees.get(j).filter(|x| x.is_finite()) {
-                self.sum_nees[j] += fixed(*nees);
+                acc(&mut self.sum_nees[j], fixed(*nees), &mut over);
                 self.n_nees[j] += 1;
             }
             if r.flags & EST_FLAG_UPDATED != 0 && r.n_measurements > 0 {
-                self.sum_nis[j] += fixed(r.nis);
+                acc(&mut self.sum_nis[j], fixed(r.nis), &mut over);
                 self.nis_dof[j] += u64::from(r.n_measurements);
                 self.n_nis[j] += 1;
             }
             self.inconsistent[j] += u64::from(r.flags & EST_FLAG_INCONSISTENT != 0);
+        }
+        if over {
+            return Err(overflowed());
         }
         Ok(())
     }
@@ -168,30 +186,35 @@ impl Ensemble {
             self.resize(times);
             self.add_steps(&mine);
         }
-        self.add_steps(other);
+        if self.add_steps(other) {
+            return Err(overflowed());
+        }
         Ok(())
     }
 
-    /// Adds every step of `other` to the step of the same time here (which must exist).
-    fn add_steps(&mut self, other: &Ensemble) {
+    /// Adds every step of `other` to the step of the same time here (which must exist);
+    /// returns whether a sum would have overflowed.
+    fn add_steps(&mut self, other: &Ensemble) -> bool {
+        let mut over = false;
         for (k, t) in other.t_ns.iter().enumerate() {
             let Ok(j) = self.t_ns.binary_search(t) else {
                 unreachable!("merge builds the union of the times first")
             };
             self.n[j] += other.n[k];
             for i in 0..DIM {
-                self.sum_e[j][i] += other.sum_e[k][i];
-                self.sum_e2[j][i] += other.sum_e2[k][i];
-                self.sum_var[j][i] += other.sum_var[k][i];
+                acc(&mut self.sum_e[j][i], other.sum_e[k][i], &mut over);
+                acc(&mut self.sum_e2[j][i], other.sum_e2[k][i], &mut over);
+                acc(&mut self.sum_var[j][i], other.sum_var[k][i], &mut over);
                 self.inside[j][i] += other.inside[k][i];
             }
-            self.sum_nees[j] += other.sum_nees[k];
+            acc(&mut self.sum_nees[j], other.sum_nees[k], &mut over);
             self.n_nees[j] += other.n_nees[k];
-            self.sum_nis[j] += other.sum_nis[k];
+            acc(&mut self.sum_nis[j], other.sum_nis[k], &mut over);
             self.nis_dof[j] += other.nis_dof[k];
             self.n_nis[j] += other.n_nis[k];
             self.inconsistent[j] += other.inconsistent[k];
         }
+        over
     }
 
     /// The statistics per time.
@@ -252,6 +275,22 @@ mod tests {
             e.n_nees[j] = 1;
         }
         e
+    }
+
+    /// Clamped NEES sums overflow after ≈ 147 000 runs: merging past that is an error (before:
+    /// release builds wrapped silently to a negative sum).
+    #[test]
+    fn a_sum_that_would_overflow_is_an_error() {
+        let mut big = one_run(&[0, 10], CLAMP);
+        let per_run = fixed(CLAMP);
+        big.sum_nees[0] = i128::MAX - per_run / 2;
+        let err = big.merge(&one_run(&[0, 10], CLAMP));
+        assert!(err.is_err(), "{:?}", big.sum_nees);
+        let mut fine = one_run(&[0, 10], CLAMP);
+        for _ in 0..100 {
+            fine.merge(&one_run(&[0, 10], CLAMP)).unwrap();
+        }
+        assert_eq!(fine.sum_nees[0], 101 * per_run);
     }
 
     /// A run that misses a time (a discarded filter step) merges into the union of the

@@ -565,6 +565,7 @@ pub fn same_bits<T: serde::Serialize>(a: &T, b: &T) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use smsnav_nav::usque::{Z_975, chi2_quantile};
 
     fn spec(duration_s: f64, runs: u64, dispersions: Dispersions) -> CampaignSpec {
         let path =
@@ -676,11 +677,22 @@ mod tests {
             "{:?}",
             steps[0]
         );
-        assert!(
-            steps
-                .iter()
-                .all(|st| st.nees.is_finite() && st.nees_band[0] < st.nees_band[1])
-        );
+        // each step's NEES is the mean of the four runs' own NEES at that time, its band that
+        // of χ²(24·4)/4
+        let runs: Vec<RunOutput> = (0..4).map(|k| c.execute(k).unwrap().0).collect();
+        let want_band = [
+            chi2_quantile(96.0, -Z_975) / 4.0,
+            chi2_quantile(96.0, Z_975) / 4.0,
+        ];
+        for (j, st) in steps.iter().enumerate() {
+            let mean = runs.iter().map(|r| r.nees[j]).sum::<f64>() / 4.0;
+            assert!(
+                (st.nees - mean).abs() <= 1e-9 * mean,
+                "step {j}: {} vs {mean}",
+                st.nees
+            );
+            assert_eq!(st.nees_band, want_band);
+        }
         assert!(
             steps
                 .iter()

@@ -1,0 +1,197 @@
+//! The bounds of `nav::bound` on the default scenario and their building blocks against
+//! analytic values.
+
+use nalgebra::{DMatrix, Matrix3, Rotation3, UnitQuaternion, Vector3};
+use smsnav_config::{ProcessModel, Scenario};
+use smsnav_nav::bound::{pixel_jacobian, transition};
+use smsnav_nav::inputs::Inputs;
+use smsnav_nav::measurement::FeatureId;
+use smsnav_nav::{BodyEst, NavState};
+use smsnav_runner::{RunOptions, initial_filter, run, summarize};
+
+fn scenario() -> Scenario {
+    let path =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/default.toml");
+    Scenario::load(&path).unwrap()
+}
+
+fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
+    v.cross_matrix()
+}
+
+/// A state with fast rates (0.2–0.3 rad/s), so that a transposed rotation or a rate error in
+/// the wrong frame shows in the transition.
+fn fast_state() -> NavState {
+    let b = BodyEst {
+        q: UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1),
+        r: Vector3::new(-15.0, 2.0, 4.0),
+        w: Vector3::new(0.2, -0.1, 0.15),
+        v: Vector3::new(0.01, 0.0, -0.02),
+    };
+    let e = BodyEst {
+        q: UnitQuaternion::from_euler_angles(-1.0, 0.4, 0.2),
+        r: Vector3::new(-12.0, 2.5, 3.0),
+        w: Vector3::new(-0.1, 0.25, 0.05),
+        v: Vector3::new(-0.02, 0.01, 0.0),
+    };
+    NavState { base: b, ee: e }
+}
+
+/// Setup: the constant-velocity process model (rates constant in body axes, velocities
+/// constant in LVLH), whose transition is known in closed form: per body, position
+/// `δr' = δr + t δv` (LVLH), attitude `δθ' = R(ωt)ᵀ δθ + t J_r(ωt) δω` (body-frame error, `J_r`
+/// the right Jacobian of SO(3)), rates and velocities unchanged. Expected: the bound's
+/// numerical `F` over one 1 s step equals it to 1e-5 (RK4's error at ωh = 0.3); a
+/// transposed rotation would miss by ≈ 0.3.
+#[test]
+fn the_numerical_transition_matches_the_constant_velocity_model_in_closed_form() {
+    let mut s = scenario();
+    s.file.filter.process_model = ProcessModel::ConstantVelocity;
+    let mut f = initial_filter(&s, 0).unwrap();
+    let x = fast_state();
+    let dt = 1.0;
+    let (phi, _) = transition(&mut f, &x, 0, 1_000_000_000, &Inputs::new(s.n_joints)).unwrap();
+    let mut want = DMatrix::<f64>::identity(24, 24);
+    for (k, b) in [x.base, x.ee].iter().enumerate() {
+        let o = 12 * k;
+        let phi_v = b.w * dt;
+        let a = phi_v.norm();
+        let sk = skew(&phi_v);
+        let jr = Matrix3::identity() - sk * ((1.0 - a.cos()) / (a * a))
+            + sk * sk * ((a - a.sin()) / (a * a * a));
+        let rt = Rotation3::new(phi_v).matrix().transpose();
+        let jt = jr * dt;
+        for i in 0..3 {
+            for j in 0..3 {
+                want[(o + i, o + j)] = rt[(i, j)];
+                want[(o + i, o + 6 + j)] = jt[(i, j)];
+            }
+            want[(o + 3 + i, o + 9 + i)] = dt;
+        }
+    }
+    let err = (&phi - &want).abs().max();
+    assert!(err < 1e-5, "F differs by {err:e}:\n{phi}\nwant\n{want}");
+}
+
+/// Setup: the pixel Jacobian of one marker in each camera at the planned initial state.
+/// Expected: the bound's numerical `H` equals the analytic chain `∂(u,v)/∂p_cam ·
+/// ∂p_cam/∂(δθ, δr)` with `∂p_cam/∂δθ = R_cam←body [p_body×]` (body-frame attitude error) and
+/// `∂p_cam/∂δr = −R_cam←lvlh` (LVLH position error), zero for rates, velocities and the other
+/// body, to 1e-6 relative.
+#[test]
+fn the_numerical_pixel_jacobian_matches_the_analytic_chain() {
+    let s = scenario();
+    let f = initial_filter(&s, 0).unwrap();
+    let x = smsnav_runner::planned_initial_state(&s).unwrap();
+    let model = f.model();
+    let t_s = 10.0;
+    // a marker in front of each camera (the one with the largest depth)
+    for c in 0..2usize {
+        let cam = model.camera_pose(&x, c);
+        let id = (0..model.markers.len() as u32)
+            .filter(|id| model.markers[*id as usize].is_some())
+            .max_by(|a, b| {
+                let z = |id: u32| {
+                    (cam.inverse() * nalgebra::Point3::from(model.marker_lvlh(id, t_s).unwrap())).z
+                };
+                z(*a).total_cmp(&z(*b))
+            })
+            .unwrap();
+        let feature = [FeatureId {
+            camera: c as u32,
+            marker: id,
+        }];
+        let h = pixel_jacobian(&f, &x, t_s, &feature);
+        let body = if c == 0 { &x.base } else { &x.ee };
+        let m = model.marker_lvlh(id, t_s).unwrap();
+        let p_body = body.q.inverse() * (m - body.r);
+        let mount = model.cam_mounts[c];
+        let r_cb = mount.rotation.inverse().to_rotation_matrix().into_inner();
+        let p_cam = mount.inverse() * nalgebra::Point3::from(p_body);
+        assert!(p_cam.z > 1.0, "marker {id} in front of camera {c}");
+        let r_cl = r_cb * body.q.inverse().to_rotation_matrix().into_inner();
+        let jp = model.intrinsics[c].jacobian(&p_cam.coords);
+        let d_att = jp * r_cb * skew(&p_body);
+        let d_pos = -jp * r_cl;
+        let mut want = DMatrix::<f64>::zeros(2, 24);
+        let o = 12 * c;
+        for i in 0..2 {
+            for j in 0..3 {
+                want[(i, o + j)] = d_att[(i, j)];
+                want[(i, o + 3 + j)] = d_pos[(i, j)];
+            }
+        }
+        let err = (&h - &want).abs().max() / want.abs().max();
+        assert!(
+            err < 1e-6,
+            "camera {c}: H differs by {err:e}:\n{h}\nwant\n{want}"
+        );
+    }
+}
+
+/// Setup: the default scenario with the bounds. Expected:
+/// - with each body's error propagated on its own (each body's initial pose and twist
+///   unknown, seen by its own camera), the zero-noise limit reproduces the reviewer's
+///   independent computation (last-200 s RMS base 6.4 mm / 0.031°, EE 2.1 mm / 0.014°) within
+///   10 %;
+/// - (a), the same limit with the filter's own coupling of the bodies (the EE's acceleration is
+///   computed from the base's state and the joints, so the EE camera informs the base and the
+///   base's uncertainty enters the EE's motion), is lower for the base and higher for the EE;
+///   computed the batch way (one long propagation, initial-state information) it agrees with
+///   the recursion to 5 %;
+/// - (b), with the arm's 28 calibration parameters unknown, is no lower than (a), and (c), the
+///   bound of the filter's assumed noise, lies above both;
+/// - the filter is above (b) (a bound it beat would be none).
+#[test]
+fn the_information_limit_reproduces_the_independent_figure_two_ways() {
+    let s = scenario();
+    let out = run(
+        &s,
+        &RunOptions {
+            bound: true,
+            ..RunOptions::default()
+        },
+    )
+    .unwrap();
+    let grp = smsnav_geometry::Grp::new(s.file.filter.grp_a, s.file.filter.grp_f).unwrap();
+    let m = summarize(&out, &grp);
+    let b = m.bound.clone().expect("bounds");
+    eprintln!("{}", serde_json::to_string_pretty(&b).unwrap());
+    let near = |x: f64, want: f64| (x / want - 1.0).abs() <= 0.10;
+    assert!(
+        near(b.independent_base[0], 6.4),
+        "base {:?}",
+        b.independent_base
+    );
+    assert!(
+        near(b.independent_base[1], 0.031),
+        "base {:?}",
+        b.independent_base
+    );
+    assert!(near(b.independent_ee[0], 2.1), "EE {:?}", b.independent_ee);
+    assert!(
+        near(b.independent_ee[1], 0.014),
+        "EE {:?}",
+        b.independent_ee
+    );
+    for k in 0..2 {
+        assert!(b.limit_base[k] < 0.9 * b.independent_base[k], "{b:?}");
+        assert!(b.limit_ee[k] > 1.1 * b.independent_ee[k], "{b:?}");
+    }
+    for r in b.limit_batch_over_recursive {
+        assert!((r - 1.0).abs() < 0.05, "{:?}", b.limit_batch_over_recursive);
+    }
+    let pairs = [
+        (b.limit_base, b.learn_base, b.filter_noise_base),
+        (b.limit_ee, b.learn_ee, b.filter_noise_ee),
+    ];
+    for (a, l, c) in pairs {
+        for k in 0..2 {
+            assert!(l[k] >= a[k] * 0.999, "(b) {l:?} below (a) {a:?}");
+            assert!(c[k] > l[k], "(c) {c:?} not above (b) {l:?}");
+        }
+    }
+    for e in b.efficiency {
+        assert!(e > 1.0, "efficiency against (b) {:?}", b.efficiency);
+    }
+}
