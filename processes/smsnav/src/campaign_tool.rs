@@ -154,6 +154,35 @@ fn failed(e: impl std::fmt::Display) -> ProcessError {
     ProcessError::Runtime(anyhow::anyhow!("{e}"))
 }
 
+/// The information limit with the arm's calibration unknown (bound (b)) along the campaign
+/// scenario's nominal truth, RMS over the last 200 s: base position mm, base attitude deg, EE
+/// position mm, EE attitude deg (one run with the bounds; the visible features and the truth
+/// are the same in every run of a shared-truth campaign).
+fn information_limit(spec: &CampaignSpec) -> Result<[f64; 4], ProcessError> {
+    let scenario = smsnav_config::Scenario::from_toml(&spec.scenario_toml, &spec.scenario_path)
+        .map_err(bad)?;
+    eprintln!("computing the information limit along the nominal truth…");
+    let out = smsnav_runner::run(
+        &scenario,
+        &smsnav_runner::RunOptions {
+            bound: true,
+            ..Default::default()
+        },
+    )
+    .map_err(failed)?;
+    let grp = smsnav_geometry::Grp::new(scenario.file.filter.grp_a, scenario.file.filter.grp_f)
+        .map_err(bad)?;
+    let b = smsnav_runner::summarize(&out, &grp)
+        .bound
+        .ok_or_else(|| failed("the run computed no bound"))?;
+    Ok([
+        b.learn_base[0],
+        b.learn_base[1],
+        b.learn_ee[0],
+        b.learn_ee[1],
+    ])
+}
+
 /// report.md and campaign.rrd of a whole campaign; whether every check passed.
 fn write_report(
     part: &CampaignPart,
@@ -161,7 +190,8 @@ fn write_report(
     out: &Path,
 ) -> Result<bool, ProcessError> {
     let k = part.spec.rad_per_grp().map_err(bad)?;
-    let (md, ok) = report_markdown(part, compare, k);
+    let limit = information_limit(&part.spec)?;
+    let (md, ok) = report_markdown(part, compare, k, Some(limit));
     std::fs::write(out.join("report.md"), md).map_err(failed)?;
     smsnav_recording::campaign::write(&out.join("campaign.rrd"), &part.ensemble.steps(), k)
         .map_err(failed)?;

@@ -88,6 +88,17 @@ fn the_ukf_variant_runs_and_converges() {
         m.base.rms_position_mm <= 20.0 && m.ee.rms_position_mm <= 20.0,
         "{m:?}"
     );
+    assert!(
+        m.base.rms_attitude_deg <= 0.1 && m.ee.rms_attitude_deg <= 0.1,
+        "{m:?}"
+    );
+    assert!(m.inside_3sigma_min >= 0.95, "{:?}", m.inside_3sigma);
+    assert!(
+        m.mean_nis >= m.mean_nis_band[0] && m.mean_nis <= m.mean_nis_band[1],
+        "NIS {} band {:?}",
+        m.mean_nis,
+        m.mean_nis_band
+    );
     assert_eq!(m.failed_steps, Some(0));
 }
 

@@ -99,6 +99,11 @@ fn one_second_errors(s: &smsnav_config::Scenario, seconds: u64) -> [f64; 6] {
     worst
 }
 
+/// Setup: the first 20 s, the filter's model propagated 1 s from the true state each second.
+/// Expected: the worst 1 s errors below 3× what was measured (base 1.8e-6 m / 6.0e-6 rad, EE
+/// 2.0e-5 m / 1.8e-5 rad, EE rate 1.8e-5 rad/s, EE velocity 9.4e-6 m/s; RMS 4e-7 m / 1.4e-6 rad
+/// and 4.6e-6 m / 4.2e-6 rad): a dropped rotor armature (0.2 rad/s² on the wrist) or a wrong
+/// frame in the EE's acceleration misses by orders of magnitude.
 #[test]
 fn the_process_model_follows_the_truth_over_one_second() {
     let mut s = scenario();
@@ -111,7 +116,10 @@ fn the_process_model_follows_the_truth_over_one_second() {
         "worst 1 s propagation errors: base {:.2e} m {:.2e} rad, EE {:.2e} m {:.2e} rad, EE rate {:.2e} rad/s, EE vel {:.2e} m/s",
         w[0], w[1], w[2], w[3], w[4], w[5]
     );
-    assert!(w[0] < 1e-3 && w[2] < 1e-3, "{w:?}");
+    let limit = [5.4e-6, 1.8e-5, 6e-5, 5.4e-5, 5.4e-5, 2.8e-5];
+    for (k, (e, l)) in w.iter().zip(limit).enumerate() {
+        assert!(*e < l, "quantity {k}: {e:e} ≥ {l:e} ({w:?})");
+    }
 }
 
 /// Where the campaign's common-mode errors come from, term by term: the 1 s propagation

@@ -414,13 +414,19 @@ fn fmt(x: f64, digits: usize) -> String {
     }
 }
 
+/// How far above the information limit (b) the campaign's end errors may lie (issue 22's
+/// efficiency target).
+pub const END_OVER_LIMIT: f64 = 1.3;
+
 /// The markdown report of a whole campaign, with `compare` (other campaigns of the same
-/// scenario, e.g. the UKF) in the steady-state table. Returns the text and whether every
-/// acceptance check passed.
+/// scenario, e.g. the UKF) in the steady-state table and `limit` (the end window's RMS of
+/// bound (b) — base position mm, base attitude deg, EE position mm, EE attitude deg — along
+/// the nominal truth). Returns the text and whether every acceptance check passed.
 pub fn report_markdown(
     part: &CampaignPart,
     compare: &[CampaignPart],
     rad_per_grp: f64,
+    limit: Option<[f64; 4]>,
 ) -> (String, bool) {
     let steps = part.ensemble.steps();
     let f = Figures::new(part, &steps, rad_per_grp);
@@ -535,7 +541,11 @@ pub fn report_markdown(
     );
     let _ = writeln!(
         t,
-        "| | start | peak | last {:.0} s | drop from start | from peak |\n|---|---|---|---|---|---|",
+        "The limit is the information limit with the arm's calibration unknown (`smsnav bound`, bound (b): the truth's robot, zero process noise, the 28 calibration parameters unknown constants with their prior) along the scenario's nominal truth, RMS over the same window: below it no start can drop further, so the end value is judged against it.\n"
+    );
+    let _ = writeln!(
+        t,
+        "| | start | peak | last {:.0} s | drop from start | from peak | limit (b) | end / limit |\n|---|---|---|---|---|---|---|---|",
         f.window_s
     );
     for (i, name) in [
@@ -547,14 +557,17 @@ pub fn report_markdown(
     .iter()
     .enumerate()
     {
+        let l = limit.map_or(f64::NAN, |l| l[i]);
         let _ = writeln!(
             t,
-            "| {name} | {} | {} | {} | {}× | {}× |",
+            "| {name} | {} | {} | {} | {}× | {}× | {} | {} |",
             fmt(f.rms_start[i], 3),
             fmt(f.rms_peak[i], 3),
             fmt(f.rms_end[i], 3),
             fmt(f.rms_start[i] / f.rms_end[i], 1),
-            fmt(f.rms_peak[i] / f.rms_end[i], 1)
+            fmt(f.rms_peak[i] / f.rms_end[i], 1),
+            fmt(l, 3),
+            fmt(f.rms_end[i] / l, 2)
         );
     }
     let _ = writeln!(t, "\n## Steady-state accuracy\n");
@@ -665,13 +678,27 @@ pub fn report_markdown(
                 f.settle_s
             ),
         ),
-        (
-            f.rms_start
-                .iter()
-                .zip(&f.rms_end)
-                .all(|(a, b)| a / b >= 10.0),
-            "errors drop by an order of magnitude from start to end (every pose quantity)".into(),
-        ),
+        match limit {
+            Some(l) => (
+                f.rms_end
+                    .iter()
+                    .zip(&l)
+                    .all(|(e, l)| e / l <= END_OVER_LIMIT),
+                format!(
+                    "the end errors lie within {END_OVER_LIMIT}× the information limit with the calibration unknown (every pose quantity; measured {})",
+                    f.rms_end
+                        .iter()
+                        .zip(&l)
+                        .map(|(e, l)| format!("{}×", fmt(e / l, 2)))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            ),
+            None => (
+                false,
+                "the end errors against the information limit: not computed".into(),
+            ),
+        },
     ];
     let _ = writeln!(t, "\n## Verdict\n");
     for (ok, text) in &checks {
