@@ -25,6 +25,28 @@
 //!
 //! Covariance hygiene: symmetrized after every step and checked by a Cholesky factorization;
 //! if that fails, eigenvalues are clipped to a floor, counted and flagged.
+//!
+//! The parts, one concern each: [`Filter`] (an immutable model — settings, navigation model,
+//! error chart — and its [`FilterState`], which a checkpoint serializes) runs the cycle over
+//! the error chart (`chart`: USQUE's GRP chart, the UKF's quaternion components), the
+//! unscented transform (`ut`), the process noise (`noise`), the update and its gate
+//! (`update`), the health monitors (`monitors`) and the covariance repair (`repair`).
+
+mod chart;
+mod monitors;
+mod noise;
+mod repair;
+mod update;
+mod ut;
+
+pub use chart::{ErrorChart, GrpChart, QuaternionChart, chart_of};
+pub use monitors::{DIVERGENCE_STREAK, Monitors, Z_975, Z_999, chi2_quantile};
+pub use noise::{Psd, process_noise24};
+pub use update::{
+    MAX_LOCKOUT_INFLATION, REACQUIRE_MIN_FEATURES, Update, linearized_update, lockout_inflation,
+    unscented_update,
+};
+pub use ut::{Weights, chart_points, sigma_offsets, weighted_moments};
 
 use crate::NavError;
 use crate::dynamics::{
@@ -33,14 +55,14 @@ use crate::dynamics::{
 };
 use crate::inputs::Inputs;
 use crate::measurement::FeatureId;
-use crate::state::{BodyEst, ErrorVec, NavState};
-use nalgebra::{DMatrix, DVector, Quaternion, SMatrix, UnitQuaternion, Vector3};
+use crate::state::NavState;
+use nalgebra::{DMatrix, DVector, Quaternion, SMatrix, Vector3};
+use repair::{repair, symmetrize};
 use smsnav_config::{FilterVariant, ProcessModel, Scenario};
 use smsnav_geometry::Grp;
 use smsnav_msgs::{
-    DEGRADED_AFTER_FRAMES, ERROR_STATE_DIM, EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_DEGRADED,
-    EST_FLAG_INCONSISTENT, EST_FLAG_REACQUIRED, EST_FLAG_UPDATE_REFUSED, EST_FLAG_UPDATED, Feature,
-    error_state as es,
+    ERROR_STATE_DIM, EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_DEGRADED, EST_FLAG_REACQUIRED,
+    EST_FLAG_UPDATE_REFUSED, EST_FLAG_UPDATED, Feature,
 };
 use std::sync::Arc;
 
@@ -67,55 +89,6 @@ pub enum FilterError {
         /// Requested time.
         to_ns: u64,
     },
-}
-
-/// Weights of the scaled unscented transform (2n + 1 points).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Weights {
-    /// (n + λ): the sigma points sit at ±√(n + λ) standard deviations.
-    pub scale: f64,
-    /// Mean weight of the centre point.
-    pub wm0: f64,
-    /// Covariance weight of the centre point.
-    pub wc0: f64,
-    /// Weight of every other point.
-    pub wi: f64,
-}
-
-impl Weights {
-    /// Weights for dimension `n` and UT parameters α, β, κ.
-    pub fn new(n: usize, alpha: f64, beta: f64, kappa: f64) -> Weights {
-        let n = n as f64;
-        let lambda = alpha * alpha * (n + kappa) - n;
-        let scale = n + lambda;
-        Weights {
-            scale,
-            wm0: lambda / scale,
-            wc0: lambda / scale + (1.0 - alpha * alpha + beta),
-            wi: 0.5 / scale,
-        }
-    }
-
-    fn m(&self, i: usize) -> f64 {
-        if i == 0 { self.wm0 } else { self.wi }
-    }
-
-    fn c(&self, i: usize) -> f64 {
-        if i == 0 { self.wc0 } else { self.wi }
-    }
-}
-
-/// Process-noise PSDs per block.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Psd {
-    /// Base linear acceleration, m²/s³.
-    pub base_lin: f64,
-    /// Base angular acceleration, rad²/s³.
-    pub base_ang: f64,
-    /// EE linear acceleration, m²/s³.
-    pub ee_lin: f64,
-    /// EE angular acceleration, rad²/s³.
-    pub ee_ang: f64,
 }
 
 /// The filter's settings, from the scenario.
@@ -244,27 +217,31 @@ pub struct StepReport {
     pub reacquired: [f64; 2],
 }
 
-/// The filter: state, covariance, time.
+/// The filter's state: what a checkpoint carries.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FilterState {
+    /// Current estimate (after the last update).
+    pub x: NavState,
+    /// Covariance in the chart's coordinates (dim × dim).
+    pub p: DMatrix<f64>,
+    /// Time of the estimate, ns.
+    pub t_ns: u64,
+    /// The monitors' streaks.
+    pub monitors: Monitors,
+}
+
+/// The filter: an immutable model (settings, navigation model, error chart) and its state.
 pub struct Filter {
     cfg: FilterConfig,
     model: Arc<NavModel>,
-    /// Current estimate (after the last update).
-    x: NavState,
-    /// Covariance of the filter's own parametrization (dim × dim).
-    p: DMatrix<f64>,
-    t_ns: u64,
+    chart: Box<dyn ErrorChart>,
+    s: FilterState,
     dw: DynWorkspace,
     /// The RK4 stages of every sigma point in the last step (kept for outputs inside it).
     stages: Vec<[NavDot; 4]>,
-    nis_streak: u32,
-    /// Per camera, updates in a row without an accepted feature of it.
-    starved: [u32; 2],
     /// Covariance repairs so far.
     pub repairs: u64,
 }
-
-/// Updates in a row with NIS above its 99.9 % bound before the filter flags divergence.
-pub const DIVERGENCE_STREAK: u32 = 5;
 
 /// Posterior-linearization passes after the unscented update (see `Filter::relinearized`).
 pub const POSTERIOR_ITERATIONS: usize = 2;
@@ -274,14 +251,6 @@ pub const POSTERIOR_ITERATIONS: usize = 2;
 /// curvature matters: early, with degrees of attitude uncertainty, it is hundreds; in the
 /// steady state of the default scenario ≈ 1–3, where the passes would change nothing).
 pub const RELINEARIZE_SPREAD: f64 = 10.0;
-
-/// Largest growth of a body's covariance block on re-acquiring a locked-out camera (σ × 100).
-pub const MAX_LOCKOUT_INFLATION: f64 = 1e4;
-
-/// Features of one camera in a frame needed to re-acquire it: three markers fix a pose up to
-/// a few discrete solutions (one or two admit a continuum, and an update that inflated the
-/// covariance would lock onto a wrong pose that fits them: measured with a 30° initial error).
-pub const REACQUIRE_MIN_FEATURES: usize = 3;
 
 impl Filter {
     /// A filter at `t_ns` with estimate `x` and error-state covariance `p24` (USQUE order;
@@ -293,20 +262,20 @@ impl Filter {
         x: NavState,
         p24: &Mat24,
     ) -> Filter {
-        let p = match cfg.variant {
-            FilterVariant::Usque => DMatrix::from_fn(24, 24, |i, j| p24[(i, j)]),
-            FilterVariant::Ukf => ukf_cov_from_error(&x, p24, &cfg.grp),
-        };
+        let chart = chart_of(cfg.variant, cfg.grp);
+        let p = chart.cov_from_error(&x, p24);
         Filter {
             dw: model.workspace(),
             stages: Vec::new(),
             cfg,
             model,
-            x,
-            p,
-            t_ns,
-            nis_streak: 0,
-            starved: [0; 2],
+            chart,
+            s: FilterState {
+                x,
+                p,
+                t_ns,
+                monitors: Monitors::default(),
+            },
             repairs: 0,
         }
     }
@@ -315,18 +284,25 @@ impl Filter {
     /// its bound, and per camera updates in a row without an accepted feature (a checkpoint
     /// carries them, so a resumed filter flags exactly as the uninterrupted one).
     pub fn streaks(&self) -> (u32, [u32; 2]) {
-        (self.nis_streak, self.starved)
+        (self.s.monitors.nis_streak, self.s.monitors.starved)
     }
 
-    /// Whether a camera has given no accepted feature for [`DEGRADED_AFTER_FRAMES`] updates.
+    /// Whether a camera has given no accepted feature for `DEGRADED_AFTER_FRAMES` updates.
     pub fn degraded(&self) -> bool {
-        self.starved.iter().any(|s| *s >= DEGRADED_AFTER_FRAMES)
+        self.s.monitors.degraded()
     }
 
     /// Restores [`Filter::streaks`].
     pub fn set_streaks(&mut self, nis_streak: u32, starved: [u32; 2]) {
-        self.nis_streak = nis_streak;
-        self.starved = starved;
+        self.s.monitors = Monitors {
+            nis_streak,
+            starved,
+        };
+    }
+
+    /// The filter's state (what a checkpoint carries).
+    pub fn filter_state(&self) -> &FilterState {
+        &self.s
     }
 
     /// The settings.
@@ -341,49 +317,35 @@ impl Filter {
 
     /// Current time, ns.
     pub fn t_ns(&self) -> u64 {
-        self.t_ns
+        self.s.t_ns
     }
 
     /// Current estimate.
     pub fn state(&self) -> &NavState {
-        &self.x
+        &self.s.x
     }
 
     /// Current covariance in error-state (USQUE) form.
     pub fn covariance24(&self) -> Mat24 {
-        self.error_cov(&self.x, &self.p)
+        self.error_cov(&self.s.x, &self.s.p)
     }
 
     fn error_cov(&self, x: &NavState, p: &DMatrix<f64>) -> Mat24 {
-        match self.cfg.variant {
-            FilterVariant::Usque => Mat24::from_fn(|i, j| p[(i, j)]),
-            FilterVariant::Ukf => ukf_error_cov(x, p, &self.cfg.grp),
-        }
+        self.chart.cov_to_error(x, p)
     }
 
     fn retract(&self, x: &NavState, e: &[f64]) -> NavState {
-        match self.cfg.variant {
-            FilterVariant::Usque => x.perturbed(&self.cfg.grp, &ErrorVec::from_column_slice(e)),
-            FilterVariant::Ukf => ukf_retract(x, e),
-        }
+        self.chart.retract(x, e)
     }
 
     fn local(&self, x: &NavState, reference: &NavState, out: &mut [f64]) {
-        match self.cfg.variant {
-            FilterVariant::Usque => {
-                out.copy_from_slice(x.error_from(reference, &self.cfg.grp).as_slice())
-            }
-            FilterVariant::Ukf => ukf_local(x, reference, out),
-        }
+        self.chart.local(x, reference, out)
     }
 
     /// Discrete process noise over `dt_s` (white accelerations), filter parametrization.
     fn process_noise(&self, dt_s: f64) -> DMatrix<f64> {
         let q24 = process_noise24(&self.cfg.psd, dt_s, &self.cfg.grp);
-        match self.cfg.variant {
-            FilterVariant::Usque => DMatrix::from_fn(24, 24, |i, j| q24[(i, j)]),
-            FilterVariant::Ukf => ukf_cov_from_error(&self.x, &q24, &self.cfg.grp),
-        }
+        self.chart.cov_from_error(&self.s.x, &q24)
     }
 
     /// Propagates to `t1_ns` and updates with `features` (empty: propagation only), appending
@@ -396,7 +358,7 @@ impl Filter {
         features: &[Feature],
         out: &mut Vec<Published>,
     ) -> Result<StepReport, FilterError> {
-        let t0 = self.t_ns;
+        let t0 = self.s.t_ns;
         if t1_ns < t0 {
             return Err(FilterError::Backwards {
                 from_ns: t0,
@@ -408,7 +370,7 @@ impl Filter {
         let w = self.cfg.weights();
         let dt_total = (t1_ns - t0) as f64 * 1e-9;
         // 1–2: sigma points (the process noise is added once, after the propagation)
-        let mut pq = self.p.clone();
+        let mut pq = self.s.p.clone();
         let l = match pq.clone().cholesky() {
             Some(c) => c.l(),
             None => {
@@ -421,7 +383,7 @@ impl Filter {
                     .ok_or(FilterError::NonFinite { t_ns: t0 })?
             }
         } * w.scale.sqrt();
-        let mut sigma = self.sigma_points(&self.x, &l);
+        let mut sigma = self.sigma_points(&self.s.x, &l);
         // 3: propagation, with propagated outputs on the way: at the output period, strictly
         // inside the interval; one inside an RK4 step from the step's own stages
         // (`rk4_weights`), so the output rate does not set the integration step
@@ -508,7 +470,14 @@ impl Filter {
                 self.unscented_update_at(&sigma, &errs, &mean, &p_minus, &ids, &r, &z, t1_s, &w);
             let mut reference = (sigma[0], mean.clone());
             // 7b: re-acquisition of a locked-out camera (see `lockout_inflation`)
-            let inflation = self.lockout_inflation(&ids, &u, &r, &z);
+            let inflation = lockout_inflation(
+                self.cfg.gate_chi2,
+                &self.s.monitors.starved,
+                &ids,
+                &u,
+                &r,
+                &z,
+            );
             if inflation.iter().any(|s| *s > 1.0) {
                 let p_infl = self.inflated(&p_minus, &inflation);
                 if let Some(l) = sigma_offsets(&p_infl, w.scale) {
@@ -597,32 +566,22 @@ impl Filter {
         if !state.is_finite() || p_plus.iter().any(|v| !v.is_finite()) {
             return Err(FilterError::NonFinite { t_ns: t1_ns });
         }
-        if report.n_measurements > 0 {
-            if report.nis > chi2_quantile(report.n_measurements as f64, Z_999) {
-                self.nis_streak += 1;
-            } else {
-                self.nis_streak = 0;
-            }
-        }
-        if self.nis_streak >= DIVERGENCE_STREAK {
-            flags |= EST_FLAG_INCONSISTENT;
-        }
-        for (c, starved) in self.starved.iter_mut().enumerate() {
-            let seen = report
+        let seen = [0usize, 1].map(|c| {
+            report
                 .innovations
                 .iter()
-                .any(|i| i.accepted && i.id.camera as usize == c);
-            *starved = if seen { 0 } else { starved.saturating_add(1) };
-        }
-        if self.degraded() {
-            flags |= EST_FLAG_DEGRADED;
-        }
-        self.x = state;
-        self.p = p_plus;
-        self.t_ns = t1_ns;
+                .any(|i| i.accepted && i.id.camera as usize == c)
+        });
+        flags |= self
+            .s
+            .monitors
+            .record(report.nis, report.n_measurements, seen);
+        self.s.x = state;
+        self.s.p = p_plus;
+        self.s.t_ns = t1_ns;
         out.push(Published {
             t_ns: t1_ns,
-            state: self.x,
+            state: self.s.x,
             p: self.covariance24(),
             nis: report.nis,
             n_measurements: report.n_measurements,
@@ -734,66 +693,6 @@ impl Filter {
         linearized_update(&errs, &y, w, p, prior_p, dx, &z_a, &r_a)
     }
 
-    /// Gating lockout: a camera that has given no accepted feature for
-    /// [`DEGRADED_AFTER_FRAMES`] updates and whose every feature of this frame (at least
-    /// [`REACQUIRE_MIN_FEATURES`]) fails the gate is not seeing outliers (those are single
-    /// features, at random frames): the prediction of
-    /// the body it observes is over-confident, and per-feature gating would keep the
-    /// correcting measurements out for good. Per locked-out camera, the factor `s` by which its
-    /// body's block of `P⁻` (pose, rates and their correlations) must grow for the frame's
-    /// features of that camera to be consistent on average: `Σ νₖᵀ (s Mₖ + Rₖ)⁻¹ νₖ = 2K` over its
-    /// K features, `Mₖ` the state part of feature k's innovation covariance (a fading factor of
-    /// the strong-tracking filters, applied only on lockout). 0 for a camera that is not locked
-    /// out.
-    fn lockout_inflation(&self, ids: &[FeatureId], u: &Update, r: &[f64], z: &[f64]) -> [f64; 2] {
-        let mut out = [0.0; 2];
-        if self.cfg.gate_chi2 == 0.0 {
-            return out;
-        }
-        for (c, s_out) in out.iter_mut().enumerate() {
-            let feats: Vec<usize> = (0..ids.len())
-                .filter(|k| ids[*k].camera as usize == c)
-                .collect();
-            if self.starved[c] < DEGRADED_AFTER_FRAMES
-                || feats.len() < REACQUIRE_MIN_FEATURES
-                || feats.iter().any(|k| u.accepted[*k])
-            {
-                continue;
-            }
-            let d2 = |s: f64| -> f64 {
-                feats
-                    .iter()
-                    .map(|&k| {
-                        let [a, b, cc] = u.s_px2[k];
-                        let (ru, rv) = (r[2 * k], r[2 * k + 1]);
-                        let (a, b, cc) = (s * (a - ru) + ru, s * b, s * (cc - rv) + rv);
-                        let nu = [
-                            z[2 * k] - u.y_mean[2 * k],
-                            z[2 * k + 1] - u.y_mean[2 * k + 1],
-                        ];
-                        feature_d2([a, b, cc], nu)
-                    })
-                    .sum()
-            };
-            let target = 2.0 * feats.len() as f64;
-            let (mut lo, mut hi) = (0.0f64, MAX_LOCKOUT_INFLATION.ln());
-            if d2(MAX_LOCKOUT_INFLATION) > target {
-                lo = hi;
-            } else {
-                for _ in 0..60 {
-                    let mid = 0.5 * (lo + hi);
-                    if d2(mid.exp()) > target {
-                        lo = mid;
-                    } else {
-                        hi = mid;
-                    }
-                }
-            }
-            *s_out = hi.max(lo).exp().max(1.0);
-        }
-        out
-    }
-
     /// `D P D` with `D` = √s on the block of the body camera c observes (base for camera 0,
     /// EE for camera 1), 1 elsewhere; `s ≤ 1` leaves a block as it is.
     fn inflated(&self, p: &DMatrix<f64>, inflation: &[f64; 2]) -> DMatrix<f64> {
@@ -884,30 +783,6 @@ impl Filter {
     }
 }
 
-/// Discrete process noise of white accelerations over `dt_s`, error-state order: per axis
-/// `[q dt³/3, q dt²/2; q dt²/2, q dt]` for (attitude, rate) and (position, velocity), the
-/// attitude rows and columns in GRP units (`grp.per_radian()`, 1 for `a = 1, f = 4`).
-pub fn process_noise24(psd: &Psd, dt_s: f64, grp: &Grp) -> Mat24 {
-    let g = grp.per_radian();
-    let blocks = [
-        (es::BASE_ATTITUDE, es::BASE_RATE, psd.base_ang, g),
-        (es::BASE_POSITION, es::BASE_VELOCITY, psd.base_lin, 1.0),
-        (es::EE_ATTITUDE, es::EE_RATE, psd.ee_ang, g),
-        (es::EE_POSITION, es::EE_VELOCITY, psd.ee_lin, 1.0),
-    ];
-    let mut q24 = Mat24::zeros();
-    let (d2, d3) = (dt_s * dt_s / 2.0, dt_s * dt_s * dt_s / 3.0);
-    for (a, b, s, g) in blocks {
-        for k in 0..3 {
-            q24[(a + k, a + k)] = s * d3 * (g * g);
-            q24[(a + k, b + k)] = s * d2 * g;
-            q24[(b + k, a + k)] = s * d2 * g;
-            q24[(b + k, b + k)] = s * dt_s;
-        }
-    }
-    q24
-}
-
 fn zero_dot() -> NavDot {
     let b = crate::dynamics::BodyDot {
         q: Quaternion::new(0.0, 0.0, 0.0, 0.0),
@@ -918,361 +793,14 @@ fn zero_dot() -> NavDot {
     NavDot { base: b, ee: b }
 }
 
-fn symmetrize(p: &mut DMatrix<f64>) {
-    let t = p.transpose();
-    *p += t;
-    *p *= 0.5;
-}
-
-/// Eigenvalue clipping: the nearest (in spectrum) symmetric matrix with eigenvalues ≥ a floor
-/// relative to the largest. A non-finite matrix is returned as it is (clipping would turn a
-/// NaN eigenvalue into the floor and hide it from the step's finite check).
-fn repair(p: &DMatrix<f64>) -> DMatrix<f64> {
-    if p.iter().any(|v| !v.is_finite()) {
-        return p.clone();
-    }
-    let mut s = p.clone();
-    symmetrize(&mut s);
-    let eig = s.symmetric_eigen();
-    let floor = eig.eigenvalues.amax().max(1e-300) * 1e-14;
-    let d = DMatrix::from_diagonal(&eig.eigenvalues.map(|l| l.max(floor)));
-    let mut r = &eig.eigenvectors * d * eig.eigenvectors.transpose();
-    symmetrize(&mut r);
-    r
-}
-
-/// z of the 99.9 % one-sided normal quantile.
-pub const Z_999: f64 = 3.090_232_306_167_813;
-/// z of the 97.5 % quantile.
-pub const Z_975: f64 = 1.959_963_984_540_054;
-
-/// χ² quantile for `k` degrees of freedom at the normal quantile `z` (Wilson–Hilferty: within
-/// 3 % for k ≥ 2 in the tails used here, 0.1 % for k ≥ 100; the mean-NIS bands of a run have
-/// thousands of degrees of freedom).
-pub fn chi2_quantile(k: f64, z: f64) -> f64 {
-    let a = 2.0 / (9.0 * k);
-    k * (1.0 - a + z * a.sqrt()).powi(3)
-}
-
-// --- the UKF's additive quaternion parametrization (per body: q xyzw, r, ω, v) ---
-
-fn ukf_body_components(b: &BodyEst, reference_q: &UnitQuaternion<f64>) -> [f64; 13] {
-    let mut q = b.q.coords;
-    if q.dot(&reference_q.coords) < 0.0 {
-        q = -q;
-    }
-    let mut c = [0.0; 13];
-    c[..4].copy_from_slice(q.as_slice());
-    c[4..7].copy_from_slice(b.r.as_slice());
-    c[7..10].copy_from_slice(b.w.as_slice());
-    c[10..13].copy_from_slice(b.v.as_slice());
-    c
-}
-
-fn ukf_local(x: &NavState, reference: &NavState, out: &mut [f64]) {
-    for (k, (b, r)) in [(&x.base, &reference.base), (&x.ee, &reference.ee)]
-        .into_iter()
-        .enumerate()
-    {
-        let cb = ukf_body_components(b, &r.q);
-        let cr = ukf_body_components(r, &r.q);
-        for i in 0..13 {
-            out[13 * k + i] = cb[i] - cr[i];
-        }
-    }
-}
-
-fn ukf_retract(x: &NavState, e: &[f64]) -> NavState {
-    let body = |b: &BodyEst, e: &[f64]| {
-        let q = Quaternion::new(b.q.w + e[3], b.q.i + e[0], b.q.j + e[1], b.q.k + e[2]);
-        BodyEst {
-            q: UnitQuaternion::new_normalize(q),
-            r: b.r + Vector3::new(e[4], e[5], e[6]),
-            w: b.w + Vector3::new(e[7], e[8], e[9]),
-            v: b.v + Vector3::new(e[10], e[11], e[12]),
-        }
-    };
-    NavState {
-        base: body(&x.base, &e[..13]),
-        ee: body(&x.ee, &e[13..26]),
-    }
-}
-
-/// `Ξ(q)`: `δq = Ξ δθ` for a small body-frame rotation δθ (`q δq(δθ)` to first order), 4 × 3
-/// in xyzw order.
-fn xi(q: &UnitQuaternion<f64>) -> SMatrix<f64, 4, 3> {
-    let mut m = SMatrix::<f64, 4, 3>::zeros();
-    for k in 0..3 {
-        let mut e = Vector3::zeros();
-        e[k] = 0.5;
-        let d = q.into_inner() * Quaternion::from_imag(e);
-        m.set_column(k, &d.coords);
-    }
-    m
-}
-
-/// Map between the 24 error states and the UKF's 26 components: `T` (26 × 24) with
-/// `δc = T δe` (attitude `δq = Ξ δθ`, `δθ = δp / grp.per_radian()` for small angles).
-fn ukf_map(x: &NavState, grp: &Grp) -> DMatrix<f64> {
-    let mut t = DMatrix::<f64>::zeros(26, 24);
-    for (k, b) in [&x.base, &x.ee].into_iter().enumerate() {
-        let (r0, c0) = (13 * k, 12 * k);
-        let x = xi(&b.q) / grp.per_radian();
-        for i in 0..4 {
-            for j in 0..3 {
-                t[(r0 + i, c0 + j)] = x[(i, j)];
-            }
-        }
-        for i in 0..9 {
-            t[(r0 + 4 + i, c0 + 3 + i)] = 1.0;
-        }
-    }
-    t
-}
-
-fn ukf_cov_from_error(x: &NavState, p24: &Mat24, grp: &Grp) -> DMatrix<f64> {
-    let t = ukf_map(x, grp);
-    let p = DMatrix::from_fn(24, 24, |i, j| p24[(i, j)]);
-    let mut c = &t * p * t.transpose();
-    // a small variance along each quaternion's own direction keeps P positive definite
-    for (k, b) in [&x.base, &x.ee].into_iter().enumerate() {
-        for i in 0..4 {
-            for j in 0..4 {
-                c[(13 * k + i, 13 * k + j)] += 1e-12 * b.q.coords[i] * b.q.coords[j];
-            }
-        }
-    }
-    c
-}
-
-fn ukf_error_cov(x: &NavState, p: &DMatrix<f64>, grp: &Grp) -> Mat24 {
-    // δe = T⁺ δc with T⁺ = (TᵀT)⁻¹Tᵀ (ΞᵀΞ = I/4)
-    let t = ukf_map(x, grp);
-    let tt = t.transpose();
-    let ata = &tt * &t;
-    let pinv = ata
-        .try_inverse()
-        .unwrap_or_else(|| DMatrix::identity(24, 24))
-        * tt;
-    let e = &pinv * p * pinv.transpose();
-    Mat24::from_fn(|i, j| e[(i, j)])
-}
-
-/// Weighted mean and covariance (plus `q_add`) of the columns of `errs` (one per sigma point,
-/// centre first): steps 4–5 of the cycle.
-pub fn weighted_moments(
-    errs: &DMatrix<f64>,
-    w: &Weights,
-    q_add: &DMatrix<f64>,
-) -> (DVector<f64>, DMatrix<f64>) {
-    let mut mean = DVector::<f64>::zeros(errs.nrows());
-    for i in 0..errs.ncols() {
-        mean.axpy(w.m(i), &errs.column(i), 1.0);
-    }
-    let mut p = q_add.clone();
-    for i in 0..errs.ncols() {
-        let d = errs.column(i) - &mean;
-        p.ger(w.c(i), &d, &d, 1.0);
-    }
-    symmetrize(&mut p);
-    (mean, p)
-}
-
-/// The sigma-point offsets `±cols(L)`, `L` the lower Cholesky factor of `scale · p` (step 1);
-/// `None` when `p` is not positive definite.
-pub fn sigma_offsets(p: &DMatrix<f64>, scale: f64) -> Option<DMatrix<f64>> {
-    p.clone().cholesky().map(|c| c.l() * scale.sqrt())
-}
-
-/// The update of the prior (mean 0 in its chart, covariance `prior_p`) with the measurement
-/// linearized statistically over sigma points `errs` (columns, centre first; chart
-/// coordinates) drawn around `dx` with covariance `p`, their predictions `y`: slope
-/// `A = Ψᵀ p⁻¹`, residual `Ω = Φ − A p Aᵀ`, then `S = A P⁻ Aᵀ + Ω + R`, `K = P⁻ Aᵀ S⁻¹`, and
-/// the correction `K (z − ȳ + A dx)` with `P⁻ − K S Kᵀ` and the NIS `νᵀ S⁻¹ ν` of that
-/// innovation (one pass of the posterior linearization filter; with `dx = 0, p = P⁻` it is the
-/// unscented update). `None` when `p` or `S` is not positive definite.
-#[allow(clippy::too_many_arguments)]
-pub fn linearized_update(
-    errs: &DMatrix<f64>,
-    y: &DMatrix<f64>,
-    w: &Weights,
-    p: &DMatrix<f64>,
-    prior_p: &DMatrix<f64>,
-    dx: &DVector<f64>,
-    z: &[f64],
-    r: &[f64],
-) -> Option<(DVector<f64>, DMatrix<f64>, f64)> {
-    let m = y.nrows();
-    let mut e_mean = DVector::<f64>::zeros(errs.nrows());
-    for i in 0..errs.ncols() {
-        e_mean.axpy(w.m(i), &errs.column(i), 1.0);
-    }
-    let (y_mean, phi, psi) = measurement_moments(errs, &e_mean, y, w);
-    // Aᵀ = p⁻¹ Ψ
-    let at = p.clone().cholesky()?.solve(&psi);
-    let a = at.transpose();
-    let mut s = &a * (prior_p - p) * &at + phi;
-    for (i, ri) in r.iter().enumerate() {
-        s[(i, i)] += ri;
-    }
-    symmetrize(&mut s);
-    let ch = s.clone().cholesky()?;
-    let kt = ch.solve(&(prior_p * &at).transpose());
-    let k = kt.transpose();
-    let nu = DVector::from_fn(m, |i, _| z[i] - y_mean[i]) + &a * dx;
-    let p_next = prior_p - &k * &s * &kt;
-    let nis = nu.dot(&ch.solve(&nu));
-    Some((&k * nu, p_next, nis))
-}
-
-/// The weighted mean `ȳ` of the predictions `y` (columns) of sigma points `errs` (columns,
-/// mean `e_mean`), their covariance `P_yy` and the cross-covariance `P_xy` (no noise added).
-fn measurement_moments(
-    errs: &DMatrix<f64>,
-    e_mean: &DVector<f64>,
-    y: &DMatrix<f64>,
-    w: &Weights,
-) -> (DVector<f64>, DMatrix<f64>, DMatrix<f64>) {
-    let (n, m) = (errs.nrows(), y.nrows());
-    let mut y_mean = DVector::<f64>::zeros(m);
-    for i in 0..y.ncols() {
-        y_mean.axpy(w.m(i), &y.column(i), 1.0);
-    }
-    let mut p_yy = DMatrix::<f64>::zeros(m, m);
-    let mut p_xy = DMatrix::<f64>::zeros(n, m);
-    for i in 0..y.ncols() {
-        let dy = y.column(i) - &y_mean;
-        let dx = errs.column(i) - e_mean;
-        p_yy.ger(w.c(i), &dy, &dy, 1.0);
-        p_xy.ger(w.c(i), &dx, &dy, 1.0);
-    }
-    (y_mean, p_yy, p_xy)
-}
-
-/// Sigma points in chart coordinates: `centre` and `centre ± cols(l)` as columns (centre
-/// first, then the + and the − offsets, as [`Filter::sigma_points`] orders its states).
-pub fn chart_points(centre: &DVector<f64>, l: &DMatrix<f64>) -> DMatrix<f64> {
-    let n = l.ncols();
-    let mut e = DMatrix::<f64>::zeros(centre.len(), 2 * n + 1);
-    e.column_mut(0).copy_from(centre);
-    for k in 0..n {
-        e.column_mut(1 + k).copy_from(&(centre + l.column(k)));
-        e.column_mut(1 + n + k).copy_from(&(centre - l.column(k)));
-    }
-    e
-}
-
-/// What the unscented measurement update gives.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Update {
-    /// State correction `K ν` (`None`: no accepted measurement, or `P_vv` not positive).
-    pub dx: Option<DVector<f64>>,
-    /// `P⁺` (equal to `P⁻` without an update).
-    pub p_plus: DMatrix<f64>,
-    /// NIS of the accepted measurements.
-    pub nis: f64,
-    /// Scalar measurements used.
-    pub n_measurements: u32,
-    /// Predicted measurement (sigma-point mean).
-    pub y_mean: DVector<f64>,
-    /// Per 2-D feature: `[s_uu, s_uv, s_vv]` of `P_vv`.
-    pub s_px2: Vec<[f64; 3]>,
-    /// Per feature: the χ²₂ gate statistic.
-    pub d2: Vec<f64>,
-    /// Per feature: passed the gate and entered the update.
-    pub accepted: Vec<bool>,
-    /// Features that passed the gate but were not applied: the innovation covariance of the
-    /// accepted ones was not positive definite (0: the update ran, or nothing passed).
-    pub refused: u32,
-}
-
-/// The χ²₂ statistic `νᵀ S⁻¹ ν` of one 2-D feature, `S = [s_uu, s_uv, s_vv]`; infinite when
-/// `S` is not positive definite.
-fn feature_d2([a, b, c]: [f64; 3], [nu, nv]: [f64; 2]) -> f64 {
-    let det = a * c - b * b;
-    if det > 0.0 {
-        (c * nu * nu - 2.0 * b * nu * nv + a * nv * nv) / det
-    } else {
-        f64::INFINITY
-    }
-}
-
-/// Steps 6–7: the unscented update with measurements in 2-D features (`z` and the rows of `y`
-/// pair up as `[u0, v0, u1, v1, …]`), per-feature gate `gate` (0: off), measurement noise
-/// variances `r` (one per scalar).
-#[allow(clippy::too_many_arguments)]
-pub fn unscented_update(
-    errs: &DMatrix<f64>,
-    mean: &DVector<f64>,
-    p_minus: &DMatrix<f64>,
-    y: &DMatrix<f64>,
-    r: &[f64],
-    z: &[f64],
-    w: &Weights,
-    gate: f64,
-) -> Update {
-    let (n, m) = (errs.nrows(), y.nrows());
-    let (y_mean, mut p_yy, p_xy) = measurement_moments(errs, mean, y, w);
-    for (k, rk) in r.iter().enumerate() {
-        p_yy[(k, k)] += rk;
-    }
-    let nu = DVector::from_column_slice(z) - &y_mean;
-    let nf = m / 2;
-    let (mut s_px2, mut d2s, mut accepted) = (Vec::new(), Vec::new(), Vec::new());
-    let mut rows = Vec::with_capacity(m);
-    for k in 0..nf {
-        let (a, b, c) = (
-            p_yy[(2 * k, 2 * k)],
-            p_yy[(2 * k, 2 * k + 1)],
-            p_yy[(2 * k + 1, 2 * k + 1)],
-        );
-        let d2 = feature_d2([a, b, c], [nu[2 * k], nu[2 * k + 1]]);
-        let ok = d2.is_finite() && (gate == 0.0 || d2 <= gate);
-        if ok {
-            rows.push(2 * k);
-            rows.push(2 * k + 1);
-        }
-        s_px2.push([a, b, c]);
-        d2s.push(d2);
-        accepted.push(ok);
-    }
-    let mut out = Update {
-        dx: None,
-        p_plus: p_minus.clone(),
-        nis: 0.0,
-        n_measurements: 0,
-        y_mean,
-        s_px2,
-        d2: d2s,
-        accepted,
-        refused: 0,
-    };
-    if rows.is_empty() {
-        return out;
-    }
-    let ma = rows.len();
-    let pvv = DMatrix::from_fn(ma, ma, |i, j| p_yy[(rows[i], rows[j])]);
-    let pxy = DMatrix::from_fn(n, ma, |i, j| p_xy[(i, rows[j])]);
-    let nu_a = DVector::from_fn(ma, |i, _| nu[rows[i]]);
-    let Some(ch) = pvv.clone().cholesky() else {
-        out.refused = (ma / 2) as u32;
-        out.accepted.iter_mut().for_each(|a| *a = false);
-        return out;
-    };
-    // K = P_xy P_vv⁻¹ through Kᵀ = P_vv⁻¹ P_xyᵀ (Cholesky solves, no inverse)
-    let kt = ch.solve(&pxy.transpose());
-    let k = kt.transpose();
-    out.nis = nu_a.dot(&ch.solve(&nu_a));
-    out.n_measurements = ma as u32;
-    out.p_plus = p_minus - &k * &pvv * &kt;
-    out.dx = Some(&k * &nu_a);
-    out
-}
-
 #[cfg(test)]
 mod tests {
+    use super::chart::{ukf_cov_from_error, ukf_error_cov};
+    use super::repair::repair;
     use super::*;
+    use crate::state::BodyEst;
     use approx::assert_relative_eq;
+    use nalgebra::UnitQuaternion;
 
     /// A fixed SPD matrix and linear maps for the linear-Gaussian checks.
     fn spd(n: usize) -> DMatrix<f64> {

@@ -1,0 +1,195 @@
+//! The filter's error chart: how a state is moved by an error vector (`⊞`), how the error of
+//! one state relative to another is read (`⊟`), and the conversion of its covariance to and
+//! from the 24 error states of `msgs::error_state`. USQUE's GRP chart (the paper's filter) and
+//! the plain UKF's additive quaternion components (the textbook filter it is compared with)
+//! are its two implementations; the filter's cycle is written once over the trait.
+
+use super::Mat24;
+use crate::state::{BodyEst, ErrorVec, NavState};
+use nalgebra::{DMatrix, Quaternion, SMatrix, UnitQuaternion, Vector3};
+use smsnav_config::FilterVariant;
+use smsnav_geometry::Grp;
+
+/// An error chart of the navigation state.
+pub trait ErrorChart: Send + Sync {
+    /// Dimension of the chart's error vector.
+    fn dim(&self) -> usize;
+    /// `x ⊞ e`.
+    fn retract(&self, x: &NavState, e: &[f64]) -> NavState;
+    /// `x ⊟ reference`, written into `out` (`dim()` values).
+    fn local(&self, x: &NavState, reference: &NavState, out: &mut [f64]);
+    /// A covariance of the 24 error states at `x` in the chart's coordinates.
+    fn cov_from_error(&self, x: &NavState, p24: &Mat24) -> DMatrix<f64>;
+    /// A covariance `p` in the chart's coordinates at `x` as one of the 24 error states.
+    fn cov_to_error(&self, x: &NavState, p: &DMatrix<f64>) -> Mat24;
+}
+
+/// The chart of a filter variant.
+pub fn chart_of(variant: FilterVariant, grp: Grp) -> Box<dyn ErrorChart> {
+    match variant {
+        FilterVariant::Usque => Box::new(GrpChart { grp }),
+        FilterVariant::Ukf => Box::new(QuaternionChart { grp }),
+    }
+}
+
+/// USQUE: the 24 error states themselves, attitude as the GRP of the body-frame error
+/// `q̂⁻¹ q` (multiplicative: a sigma point's attitude is `q̂ δq(δp)`).
+pub struct GrpChart {
+    /// GRP parameters.
+    pub grp: Grp,
+}
+
+impl ErrorChart for GrpChart {
+    fn dim(&self) -> usize {
+        24
+    }
+
+    fn retract(&self, x: &NavState, e: &[f64]) -> NavState {
+        x.perturbed(&self.grp, &ErrorVec::from_column_slice(e))
+    }
+
+    fn local(&self, x: &NavState, reference: &NavState, out: &mut [f64]) {
+        out.copy_from_slice(x.error_from(reference, &self.grp).as_slice())
+    }
+
+    fn cov_from_error(&self, _x: &NavState, p24: &Mat24) -> DMatrix<f64> {
+        DMatrix::from_fn(24, 24, |i, j| p24[(i, j)])
+    }
+
+    fn cov_to_error(&self, _x: &NavState, p: &DMatrix<f64>) -> Mat24 {
+        Mat24::from_fn(|i, j| p[(i, j)])
+    }
+}
+
+/// The plain UKF: per body the quaternion's four components, position, rate and velocity as
+/// 13 additive components (26 in all), averaged and updated as vectors and normalized. Its
+/// covariance maps to the 24 error states through `δq = Ξ δθ` (`grp` gives the error states'
+/// attitude units).
+pub struct QuaternionChart {
+    /// GRP parameters of the 24 error states it reports in.
+    pub grp: Grp,
+}
+
+impl ErrorChart for QuaternionChart {
+    fn dim(&self) -> usize {
+        26
+    }
+
+    fn retract(&self, x: &NavState, e: &[f64]) -> NavState {
+        ukf_retract(x, e)
+    }
+
+    fn local(&self, x: &NavState, reference: &NavState, out: &mut [f64]) {
+        ukf_local(x, reference, out)
+    }
+
+    fn cov_from_error(&self, x: &NavState, p24: &Mat24) -> DMatrix<f64> {
+        ukf_cov_from_error(x, p24, &self.grp)
+    }
+
+    fn cov_to_error(&self, x: &NavState, p: &DMatrix<f64>) -> Mat24 {
+        ukf_error_cov(x, p, &self.grp)
+    }
+}
+
+fn ukf_body_components(b: &BodyEst, reference_q: &UnitQuaternion<f64>) -> [f64; 13] {
+    let mut q = b.q.coords;
+    if q.dot(&reference_q.coords) < 0.0 {
+        q = -q;
+    }
+    let mut c = [0.0; 13];
+    c[..4].copy_from_slice(q.as_slice());
+    c[4..7].copy_from_slice(b.r.as_slice());
+    c[7..10].copy_from_slice(b.w.as_slice());
+    c[10..13].copy_from_slice(b.v.as_slice());
+    c
+}
+
+fn ukf_local(x: &NavState, reference: &NavState, out: &mut [f64]) {
+    for (k, (b, r)) in [(&x.base, &reference.base), (&x.ee, &reference.ee)]
+        .into_iter()
+        .enumerate()
+    {
+        let cb = ukf_body_components(b, &r.q);
+        let cr = ukf_body_components(r, &r.q);
+        for i in 0..13 {
+            out[13 * k + i] = cb[i] - cr[i];
+        }
+    }
+}
+
+fn ukf_retract(x: &NavState, e: &[f64]) -> NavState {
+    let body = |b: &BodyEst, e: &[f64]| {
+        let q = Quaternion::new(b.q.w + e[3], b.q.i + e[0], b.q.j + e[1], b.q.k + e[2]);
+        BodyEst {
+            q: UnitQuaternion::new_normalize(q),
+            r: b.r + Vector3::new(e[4], e[5], e[6]),
+            w: b.w + Vector3::new(e[7], e[8], e[9]),
+            v: b.v + Vector3::new(e[10], e[11], e[12]),
+        }
+    };
+    NavState {
+        base: body(&x.base, &e[..13]),
+        ee: body(&x.ee, &e[13..26]),
+    }
+}
+
+/// `Ξ(q)`: `δq = Ξ δθ` for a small body-frame rotation δθ (`q δq(δθ)` to first order), 4 × 3
+/// in xyzw order.
+fn xi(q: &UnitQuaternion<f64>) -> SMatrix<f64, 4, 3> {
+    let mut m = SMatrix::<f64, 4, 3>::zeros();
+    for k in 0..3 {
+        let mut e = Vector3::zeros();
+        e[k] = 0.5;
+        let d = q.into_inner() * Quaternion::from_imag(e);
+        m.set_column(k, &d.coords);
+    }
+    m
+}
+
+/// Map between the 24 error states and the UKF's 26 components: `T` (26 × 24) with
+/// `δc = T δe` (attitude `δq = Ξ δθ`, `δθ = δp / grp.per_radian()` for small angles).
+fn ukf_map(x: &NavState, grp: &Grp) -> DMatrix<f64> {
+    let mut t = DMatrix::<f64>::zeros(26, 24);
+    for (k, b) in [&x.base, &x.ee].into_iter().enumerate() {
+        let (r0, c0) = (13 * k, 12 * k);
+        let x = xi(&b.q) / grp.per_radian();
+        for i in 0..4 {
+            for j in 0..3 {
+                t[(r0 + i, c0 + j)] = x[(i, j)];
+            }
+        }
+        for i in 0..9 {
+            t[(r0 + 4 + i, c0 + 3 + i)] = 1.0;
+        }
+    }
+    t
+}
+
+pub(crate) fn ukf_cov_from_error(x: &NavState, p24: &Mat24, grp: &Grp) -> DMatrix<f64> {
+    let t = ukf_map(x, grp);
+    let p = DMatrix::from_fn(24, 24, |i, j| p24[(i, j)]);
+    let mut c = &t * p * t.transpose();
+    // a small variance along each quaternion's own direction keeps P positive definite
+    for (k, b) in [&x.base, &x.ee].into_iter().enumerate() {
+        for i in 0..4 {
+            for j in 0..4 {
+                c[(13 * k + i, 13 * k + j)] += 1e-12 * b.q.coords[i] * b.q.coords[j];
+            }
+        }
+    }
+    c
+}
+
+pub(crate) fn ukf_error_cov(x: &NavState, p: &DMatrix<f64>, grp: &Grp) -> Mat24 {
+    // δe = T⁺ δc with T⁺ = (TᵀT)⁻¹Tᵀ (ΞᵀΞ = I/4)
+    let t = ukf_map(x, grp);
+    let tt = t.transpose();
+    let ata = &tt * &t;
+    let pinv = ata
+        .try_inverse()
+        .unwrap_or_else(|| DMatrix::identity(24, 24))
+        * tt;
+    let e = &pinv * p * pinv.transpose();
+    Mat24::from_fn(|i, j| e[(i, j)])
+}
