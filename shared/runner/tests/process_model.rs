@@ -226,3 +226,96 @@ fn per_second_errors(
         })
         .collect()
 }
+
+/// The default scenario's text with `edit` applied, resolved again.
+fn scenario_text(edit: impl FnOnce(String) -> String) -> smsnav_config::Scenario {
+    let path =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/default.toml");
+    let text = edit(std::fs::read_to_string(&path).unwrap());
+    smsnav_config::Scenario::from_toml(&text, &path).unwrap()
+}
+
+/// RMS over `seconds` of the 1 s propagation errors of the EE (position m, attitude rad, rate
+/// rad/s, velocity m/s) and the base (position, attitude).
+fn one_second_rms(s: &smsnav_config::Scenario, seconds: u64, calibration: bool) -> [f64; 6] {
+    let opts = smsnav_plant::Options {
+        calibration,
+        ..Default::default()
+    };
+    let mut sq = [0.0f64; 6];
+    let pairs = one_second_propagations(s, seconds, opts);
+    for (p, tr) in &pairs {
+        let e = [
+            (p.ee.r - tr.ee.r).norm(),
+            p.ee.q.angle_to(&tr.ee.q),
+            (p.ee.w - tr.ee.w).norm(),
+            (p.ee.v - tr.ee.v).norm(),
+            (p.base.r - tr.base.r).norm(),
+            p.base.q.angle_to(&tr.base.q),
+        ];
+        for i in 0..6 {
+            sq[i] += e[i] * e[i];
+        }
+    }
+    sq.map(|x| (x / pairs.len() as f64).sqrt())
+}
+
+/// Where the EE's 1 s model mismatch comes from, term by term (issue 22 point 3): the filter's
+/// model propagated 1 s from the true state over the first 120 s, with the truth as is, without
+/// its calibration errors, then also with joints 16× stiffer (the flexibility's deflection ÷16;
+/// plant step 0.5 ms for the faster modes), or with encoders 64× finer (the quantization and
+/// linear interpolation of the readings). Measured (RMS, EE rate / velocity): as is 2.16e-6
+/// rad/s / 2.33e-6 m/s; without calibration errors 1.96e-6 / 1.04e-6; stiffer 2.51e-6 /
+/// 3.02e-6; finer encoders 1.83e-6 / 0.99e-6. Expected: the calibration errors are most of the
+/// EE velocity mismatch but a tenth of the rate mismatch; neither less deflection nor finer
+/// encoders removes what is left of the rate mismatch (stiffer joints make it larger): it is
+/// not the flexibility's deflection nor the encoders' interpolation. The candidate that
+/// remains is the drives' position-loop torques, which act on the joints and are not in the
+/// published commands (stiffer joints pass more of them to the links).
+#[test]
+fn the_ee_model_mismatch_term_by_term() {
+    let seconds = std::env::var("NAV_SECONDS").map_or(120, |v| v.parse().unwrap());
+    let base = scenario();
+    let stiff = scenario_text(|t| {
+        t.replacen(
+            "stiffness_nm_rad = [1.2e5, 1.2e5, 8.0e4, 8.0e4, 2.0e4, 4.0e4, 5.0e3]",
+            "stiffness_nm_rad = [1.92e6, 1.92e6, 1.28e6, 1.28e6, 3.2e5, 6.4e5, 8.0e4]",
+            1,
+        )
+        .replacen(
+            "integration_step_s = 0.002",
+            "integration_step_s = 0.0005",
+            1,
+        )
+    });
+    let fine =
+        scenario_text(|t| t.replacen("counts_per_rev = 65536", "counts_per_rev = 4194304", 1));
+    let rows = [
+        ("truth as is", one_second_rms(&base, seconds, true)),
+        (
+            "no calibration errors",
+            one_second_rms(&base, seconds, false),
+        ),
+        (
+            "  and joints 16x stiffer",
+            one_second_rms(&stiff, seconds, false),
+        ),
+        (
+            "  and encoders 64x finer",
+            one_second_rms(&fine, seconds, false),
+        ),
+    ];
+    eprintln!(
+        "RMS 1 s mismatch: EE position m, attitude rad, rate rad/s, velocity m/s; base position m, attitude rad"
+    );
+    for (name, r) in &rows {
+        eprintln!("  {name:26} {:?}", r.map(|x| format!("{x:.2e}")));
+    }
+    let [asis, nocal, stiffer, finer] = rows.map(|r| r.1);
+    // EE velocity: the calibration errors are most of it; EE rate: a small part
+    assert!(asis[3] > 1.5 * nocal[3], "{asis:?} vs {nocal:?}");
+    assert!(asis[2] < 1.3 * nocal[2], "{asis:?} vs {nocal:?}");
+    // what is left of the rate mismatch is neither the deflection nor the encoders
+    assert!(stiffer[2] > 0.8 * nocal[2], "{stiffer:?} vs {nocal:?}");
+    assert!(finer[2] > 0.8 * nocal[2], "{finer:?} vs {nocal:?}");
+}
