@@ -190,8 +190,13 @@ fn write_report(
     out: &Path,
 ) -> Result<bool, ProcessError> {
     let k = part.spec.rad_per_grp().map_err(bad)?;
-    let limit = information_limit(&part.spec)?;
-    let (md, ok) = report_markdown(part, compare, k, Some(limit));
+    // a model truth is not the plant's: the plant's limit says nothing about it
+    let limit = if part.spec.dispersions.model_truth {
+        None
+    } else {
+        Some(information_limit(&part.spec)?)
+    };
+    let (md, ok) = report_markdown(part, compare, k, limit);
     std::fs::write(out.join("report.md"), md).map_err(failed)?;
     smsnav_recording::campaign::write(&out.join("campaign.rrd"), &part.ensemble.steps(), k)
         .map_err(failed)?;

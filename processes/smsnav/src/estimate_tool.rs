@@ -97,11 +97,11 @@ pub fn run_tool(a: &EstimateArgs) -> Result<(), ProcessError> {
     let io = |e: smsnav_runner::RunError| anyhow::anyhow!("{e}");
     smsnav_runner::run::write_csv(&a.out.join("estimates.csv"), &out.rows).map_err(io)?;
     smsnav_runner::run::write_innovations_csv(&a.out.join("innovations.csv"), &out).map_err(io)?;
-    if let Some(b) = &out.bounds {
-        smsnav_runner::run::write_bound_csv(&a.out.join("bound.csv"), b).map_err(io)?;
-    }
     let grp = smsnav_geometry::Grp::new(scenario.file.filter.grp_a, scenario.file.filter.grp_f)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
+    if let Some(b) = &out.bounds {
+        smsnav_runner::run::write_bound_csv(&a.out.join("bound.csv"), b, &grp).map_err(io)?;
+    }
     let summary = summarize(&out, &grp);
     let json = serde_json::to_string_pretty(&summary).context("summary")?;
     std::fs::write(a.out.join("summary.json"), &json).context("writing summary.json")?;

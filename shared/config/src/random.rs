@@ -21,6 +21,8 @@ pub enum Stream {
     Dispersion = 5,
     /// White accelerations of a model truth (`runner::model_truth`; index 0, drawn in order).
     ProcessNoise = 6,
+    /// Camera mount errors of the truth (index: camera).
+    CameraMount = 7,
 }
 
 /// The generator of `stream` at `index` for the scenario `seed`.

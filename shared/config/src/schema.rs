@@ -309,6 +309,13 @@ pub struct Camera {
     pub rate_hz: f64,
     /// Whether the arm's links can hide markers from this camera.
     pub occlusion_by_arm: bool,
+    /// Truth only: 1σ per axis of the camera's mount attitude error, deg (a constant of the
+    /// run, drawn from the run seed; the filter assumes the nominal mount). 0: exact.
+    #[serde(default)]
+    pub mount_attitude_sigma_deg: f64,
+    /// Truth only: 1σ per axis of the camera's mount position error, m. 0: exact.
+    #[serde(default)]
+    pub mount_position_sigma_m: f64,
 }
 
 /// The two cameras.

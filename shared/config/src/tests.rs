@@ -272,3 +272,31 @@ fn unreachable_ee_keypoints_are_rejected_with_the_arm_reach() {
     );
     assert!(text.contains("[1.050, 0.000, 0.000]"), "{text}");
 }
+
+/// The realistic scenario validates, differs from the default only by its camera mount errors,
+/// and a mount σ out of range is named with its allowed range (the keys default to 0 when
+/// absent, as in the default scenario).
+#[test]
+fn the_realistic_scenario_adds_camera_mount_errors_and_their_range_is_checked() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/realistic.toml");
+    let r = Scenario::load(&path).unwrap();
+    let d = Scenario::load(&default_path()).unwrap();
+    let c = &r.file.sensors.cameras;
+    assert_eq!(c.base.mount_attitude_sigma_deg, 0.05);
+    assert_eq!(c.ee.mount_position_sigma_m, 0.002);
+    let mut same = r.file.clone();
+    for cam in [&mut same.sensors.cameras.base, &mut same.sensors.cameras.ee] {
+        cam.mount_attitude_sigma_deg = 0.0;
+        cam.mount_position_sigma_m = 0.0;
+    }
+    assert_eq!(same, d.file);
+    let bad = issues(load_edited(|t| {
+        set(
+            t,
+            "sensors.cameras.ee.mount_attitude_sigma_deg",
+            toml::Value::Float(7.0),
+        )
+    }));
+    assert_eq!(bad.len(), 1, "{bad:?}");
+    assert_eq!(bad[0].field, "sensors.cameras.ee.mount_attitude_sigma_deg");
+}

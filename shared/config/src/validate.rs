@@ -674,6 +674,22 @@ fn check_camera(
         true,
         false,
     );
+    c.range(
+        &f("mount_attitude_sigma_deg"),
+        cam.mount_attitude_sigma_deg,
+        0.0,
+        5.0,
+        true,
+        true,
+    );
+    c.range(
+        &f("mount_position_sigma_m"),
+        cam.mount_position_sigma_m,
+        0.0,
+        0.1,
+        true,
+        true,
+    );
     if !c.range(&f("rate_hz"), cam.rate_hz, 0.0, 1.0, false, true) {
         return None;
     }

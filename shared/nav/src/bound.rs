@@ -418,6 +418,10 @@ pub fn batch_limit(
         t = fr.t_ns;
         let phi = columns(&states, &grp);
         if !fr.features.is_empty() {
+            // `H` at the truth, as in the recursion, so that the two differ only in the
+            // transition (along the model's trajectory from the truth's first state, 600 s of
+            // open-loop drift from the truth, vs re-linearized at the truth every frame); with
+            // `H` along the model's trajectory too they differ by up to 6 % (EE attitude)
             let h = pixel_jacobian(propagator, &fr.state, fr.t_ns as f64 * 1e-9, &fr.features);
             let hphi = h * &phi;
             let r_inv = r_diag(propagator, &fr.features).map(|r| 1.0 / r);

@@ -289,6 +289,35 @@ pub fn calibration_draw(scenario: &Scenario, n: usize, on: bool) -> Calibration 
     cal
 }
 
+/// The truth's camera mount errors (base camera, EE camera): per camera a rotation of
+/// N(0, σ²) per axis (a rotation vector) and a translation of N(0, σ²) per axis, in the camera
+/// frame, from `[sensors.cameras.*] mount_*_sigma` (stream `CameraMount`, index: camera). The
+/// true camera frame is the nominal one composed with it; identity where both σ are 0.
+pub fn camera_mount_errors(scenario: &Scenario) -> [Isometry3<f64>; 2] {
+    let cams = &scenario.file.sensors.cameras;
+    [&cams.base, &cams.ee]
+        .into_iter()
+        .enumerate()
+        .map(|(c, cam)| {
+            if cam.mount_attitude_sigma_deg == 0.0 && cam.mount_position_sigma_m == 0.0 {
+                return Isometry3::identity();
+            }
+            let mut rng = stream(scenario.file.run.seed, Stream::CameraMount, c as u64);
+            let att = Normal::new(0.0, cam.mount_attitude_sigma_deg.to_radians())
+                .expect("σ ≥ 0 (validated)");
+            let pos = Normal::new(0.0, cam.mount_position_sigma_m).expect("σ ≥ 0 (validated)");
+            let mut draw = |d: &Normal<f64>| {
+                Vector3::new(d.sample(&mut rng), d.sample(&mut rng), d.sample(&mut rng))
+            };
+            let rot = draw(&att);
+            let t = draw(&pos);
+            Isometry3::from_parts(Translation3::from(t), UnitQuaternion::from_scaled_axis(rot))
+        })
+        .collect::<Vec<_>>()
+        .try_into()
+        .expect("two cameras")
+}
+
 /// Applies seeded calibration errors to a copy of the nominal model.
 fn perturbed(nominal: &Model, scenario: &Scenario, on: bool) -> (Model, Calibration) {
     let cal = calibration_draw(scenario, nominal.n_joints(), on);
@@ -317,10 +346,16 @@ impl Plant {
             Ok::<_, PlantError>((nominal.frames[k].body, nominal.frames[k].body_from_frame))
         };
         let tool = frame(&scenario.file.chaser.ee_link)?;
-        let cam_frames = [
+        let mut cam_frames = [
             frame(&scenario.file.chaser.base_camera_link)?,
             frame(&scenario.file.chaser.ee_camera_link)?,
         ];
+        let mount_errors = camera_mount_errors(scenario);
+        for ((_, f), e) in cam_frames.iter_mut().zip(&mount_errors) {
+            if *e != Isometry3::identity() {
+                *f *= e;
+            }
+        }
         let c = &scenario.file.control;
         let layout = Layout { n };
         let dim = layout.dim();

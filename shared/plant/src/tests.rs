@@ -2,6 +2,7 @@
 //! determinism and momentum/energy bookkeeping.
 
 use super::*;
+use crate::plant::camera_mount_errors;
 use nalgebra::{Isometry3, Vector3, Vector6};
 use smsnav_multibody::{State, Workspace};
 
@@ -320,4 +321,46 @@ fn energy_loss_of_violent_joint_oscillations_is_integration_error_that_shrinks_w
         "violent oscillations, 3 s: energy drift {de_1ms:.1e} at 1 ms, {de_quarter:.1e} at 0.25 ms"
     );
     assert!(de_quarter < de_1ms / 10.0, "{de_1ms:e} vs {de_quarter:e}");
+}
+
+/// Setup: the realistic scenario's camera mount errors (0.05° and 2 mm per axis, 1σ) against the
+/// default scenario (exact mounts), same seed. Expected: the base, EE and every other truth
+/// output identical; each true camera pose is the nominal one composed with the drawn mount
+/// error exactly (`camera_mount_errors`), the errors of plausible size (under 4σ) and different
+/// per camera; with zero σ the errors are the identity.
+#[test]
+fn camera_mount_errors_move_only_the_true_cameras() {
+    let s = scenario();
+    let path =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/realistic.toml");
+    let r = smsnav_config::Scenario::load(&path).unwrap();
+    assert_eq!(camera_mount_errors(&s), [Isometry3::identity(); 2]);
+    let errors = camera_mount_errors(&r);
+    assert_ne!(errors[0], errors[1]);
+    for e in &errors {
+        let (deg, mm) = (
+            e.rotation.angle().to_degrees(),
+            e.translation.vector.norm() * 1e3,
+        );
+        assert!(deg > 1e-4 && deg < 4.0 * 0.05 * 3f64.sqrt(), "{deg}°");
+        assert!(mm > 1e-3 && mm < 4.0 * 2.0 * 3f64.sqrt(), "{mm} mm");
+    }
+    let out = |s: &smsnav_config::Scenario| {
+        let mut p = Plant::new(s, Options::default()).unwrap();
+        for _ in 0..50 {
+            p.advance_sample().unwrap();
+        }
+        p.output()
+    };
+    let (a, b) = (out(&s), out(&r));
+    assert_eq!((a.base, a.ee), (b.base, b.ee));
+    for (c, ((ca, cb), e)) in a.cameras.iter().zip(&b.cameras).zip(&errors).enumerate() {
+        let want = ca * e;
+        assert!(
+            (want.translation.vector - cb.translation.vector).norm() < 1e-12
+                && want.rotation.angle_to(&cb.rotation) < 1e-12,
+            "camera {c}"
+        );
+        assert!((ca.translation.vector - cb.translation.vector).norm() > 1e-6);
+    }
 }

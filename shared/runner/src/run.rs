@@ -337,7 +337,9 @@ pub fn write_innovations_csv(path: &std::path::Path, out: &RunOutput) -> Result<
 pub fn write_bound_csv(
     path: &std::path::Path,
     b: &smsnav_nav::bound::Bounds,
+    grp: &smsnav_geometry::Grp,
 ) -> Result<(), RunError> {
+    let g = grp.per_radian();
     use smsnav_nav::bound::{body_sigma, pose_bound};
     let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
     write!(w, "t_s")?;
@@ -362,7 +364,7 @@ pub fn write_bound_csv(
         }
         for body in [0, 1] {
             let (p, a) = pose_bound(&o.offset_info[body]).unwrap_or((f64::NAN, f64::NAN));
-            write!(w, ",{p:e},{a:e}")?;
+            write!(w, ",{p:e},{:e}", a / g)?;
         }
         writeln!(w)?;
     }

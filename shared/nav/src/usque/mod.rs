@@ -14,7 +14,9 @@
 //!    before the sigma points and again after (together ≈ `Q_d`); adding half of the already
 //!    exact `Q_d` twice gave `½(Φ Q_d Φᵀ + Q_d)`, 4× the position/attitude variance and 2× the
 //!    cross term of the model, so it is added once, here;
-//! 6. predicted pixels of every propagated point; `P_yy`, `P_xy`, `P_vv = P_yy + R`;
+//! 6. sigma points drawn again from `(x̄, P⁻)` (so that the measurement's moments carry the
+//!    process noise, which the propagated points do not) and their predicted pixels; `P_yy`,
+//!    `P_xy`, `P_vv = P_yy + R`;
 //! 7. per-feature χ²₂ gate on each 2-D innovation, then `K = P_xy P_vv⁻¹` by Cholesky solves on
 //!    the accepted features, `x̂⁺ = x̄ + K ν`, `P⁺ = P⁻ − K P_vv Kᵀ`;
 //! 8. the multiplicative reset per block: `q̂⁺ = q(0) δq(δp̂⁺)`, `δp̂⁺ = 0` (the Euclidean parts
@@ -179,7 +181,7 @@ pub struct Published {
     pub nis: f64,
     /// Scalar measurements in the update.
     pub n_measurements: u32,
-    /// Features rejected (invalid or gated).
+    /// Features rejected (invalid, gated, or in a refused update).
     pub n_rejected: u32,
     /// `EST_FLAG_*`.
     pub flags: u32,
@@ -342,10 +344,27 @@ impl Filter {
         self.chart.local(x, reference, out)
     }
 
-    /// Discrete process noise over `dt_s` (white accelerations), filter parametrization.
-    fn process_noise(&self, dt_s: f64) -> DMatrix<f64> {
+    /// Discrete process noise over `dt_s` (white accelerations) in the chart's coordinates at
+    /// `at` (the propagated state it is added at).
+    fn process_noise(&self, dt_s: f64, at: &NavState) -> DMatrix<f64> {
         let q24 = process_noise24(&self.cfg.psd, dt_s, &self.cfg.grp);
-        self.chart.cov_from_error(&self.s.x, &q24)
+        self.chart.cov_from_error(at, &q24)
+    }
+
+    /// Sigma points about `x` with covariance `p`, their errors about the centre (columns) and
+    /// the mean of those (≈ 0; `None` when `p` is not positive definite).
+    fn points_about(
+        &self,
+        x: &NavState,
+        p: &DMatrix<f64>,
+        w: &Weights,
+    ) -> Option<(Vec<NavState>, DMatrix<f64>, DVector<f64>)> {
+        let n = self.cfg.dim();
+        let l = sigma_offsets(p, w.scale)?;
+        let points = self.sigma_points(x, &l);
+        let mut errs = DMatrix::<f64>::zeros(n, points.len());
+        let (mean, _) = self.moments(&points, &mut errs, w, &DMatrix::zeros(n, n));
+        Some((points, errs, mean))
     }
 
     /// Propagates to `t1_ns` and updates with `features` (empty: propagation only), appending
@@ -419,7 +438,7 @@ impl Filter {
                         .collect();
                     &dense
                 };
-                let q = self.process_noise((to - t0) as f64 * 1e-9);
+                let q = self.process_noise((to - t0) as f64 * 1e-9, &points[0]);
                 let (mean, p) = self.moments(points, &mut errs, &w, &q);
                 let state = self.retract(&points[0], mean.as_slice());
                 out.push(Published {
@@ -440,7 +459,8 @@ impl Filter {
             t += h_ns;
         }
         // 4–5: mean and covariance about propagated point 0
-        let (mean, p_minus) = self.moments(&sigma, &mut errs, &w, &self.process_noise(dt_total));
+        let q = self.process_noise(dt_total, &sigma[0]);
+        let (mean, p_minus) = self.moments(&sigma, &mut errs, &w, &q);
         // 6–7: measurements
         let t1_s = t1_ns as f64 * 1e-9;
         let mut ids = Vec::with_capacity(features.len());
@@ -466,9 +486,22 @@ impl Filter {
                 .iter()
                 .flat_map(|id| [self.model.pixel_sigma_px[id.camera as usize].powi(2); 2])
                 .collect();
-            let mut u =
-                self.unscented_update_at(&sigma, &errs, &mean, &p_minus, &ids, &r, &z, t1_s, &w);
-            let mut reference = (sigma[0], mean.clone());
+            // the update's sigma points are drawn from (x̄, P⁻): the propagated ones carry
+            // F P Fᵀ only, and the predicted measurements' covariance must carry Q as well
+            let (mut u, mut reference) = match self.points_about(&state, &p_minus, &w) {
+                Some((points, errs_u, mean_u)) => (
+                    self.unscented_update_at(
+                        &points, &errs_u, &mean_u, &p_minus, &ids, &r, &z, t1_s, &w,
+                    ),
+                    (state, mean_u),
+                ),
+                None => (
+                    self.unscented_update_at(
+                        &sigma, &errs, &mean, &p_minus, &ids, &r, &z, t1_s, &w,
+                    ),
+                    (sigma[0], mean.clone()),
+                ),
+            };
             // 7b: re-acquisition of a locked-out camera (see `lockout_inflation`)
             let inflation = lockout_inflation(
                 self.cfg.gate_chi2,
@@ -480,10 +513,7 @@ impl Filter {
             );
             if inflation.iter().any(|s| *s > 1.0) {
                 let p_infl = self.inflated(&p_minus, &inflation);
-                if let Some(l) = sigma_offsets(&p_infl, w.scale) {
-                    let points = self.sigma_points(&state, &l);
-                    let mut errs2 = DMatrix::<f64>::zeros(n, points.len());
-                    let (mean2, _) = self.moments(&points, &mut errs2, &w, &DMatrix::zeros(n, n));
+                if let Some((points, errs2, mean2)) = self.points_about(&state, &p_infl, &w) {
                     u = self.unscented_update_at(
                         &points, &errs2, &mean2, &p_infl, &ids, &r, &z, t1_s, &w,
                     );

@@ -183,7 +183,8 @@ pub fn lockout_inflation(
     z: &[f64],
 ) -> [f64; 2] {
     let mut out = [0.0; 2];
-    if gate_chi2 == 0.0 {
+    // a refused update cleared `accepted` without gating anything: no lockout to read
+    if gate_chi2 == 0.0 || u.refused > 0 {
         return out;
     }
     for (c, s_out) in out.iter_mut().enumerate() {
