@@ -101,10 +101,10 @@ impl Parameters {
         origin_sigma_m: f64,
     ) -> Parameters {
         let n = nominal.n_joints();
-        let nominal_zero: Vec<f64> = (0..n)
+        let centre_zero: Vec<f64> = (0..n)
             .map(|i| zero_offsets_rad.get(i).copied().unwrap_or(0.0))
             .collect();
-        let nominal_origin: Vec<Vector3<f64>> = (0..n)
+        let centre_origin: Vec<Vector3<f64>> = (0..n)
             .map(|i| {
                 origin_offsets_m
                     .get(i)
@@ -147,7 +147,7 @@ impl Parameters {
         const EPS_M: f64 = 1e-6;
         for i in 0..n {
             let mv = |s: f64| {
-                let mut z = nominal_zero.clone();
+                let mut z = centre_zero.clone();
                 z[i] += s * EPS_RAD;
                 z
             };
@@ -156,13 +156,13 @@ impl Parameters {
                 zero_sigma_rad,
                 EPS_RAD,
                 [mv(1.0), mv(-1.0)],
-                [nominal_origin.clone(), nominal_origin.clone()],
+                [centre_origin.clone(), centre_origin.clone()],
             );
         }
         for i in 0..n {
             for (a, axis) in ["x", "y", "z"].into_iter().enumerate() {
                 let mv = |s: f64| {
-                    let mut o = nominal_origin.clone();
+                    let mut o = centre_origin.clone();
                     o[i][a] += s * EPS_M;
                     o
                 };
@@ -170,7 +170,7 @@ impl Parameters {
                     format!("origin_offset_{i}_{axis}_m"),
                     origin_sigma_m,
                     EPS_M,
-                    [nominal_zero.clone(), nominal_zero.clone()],
+                    [centre_zero.clone(), centre_zero.clone()],
                     [mv(1.0), mv(-1.0)],
                 );
             }
