@@ -13,7 +13,7 @@ use smsnav_msgs::Feature;
 use smsnav_nav::dynamics::NavModel;
 use smsnav_nav::inputs::Inputs;
 use smsnav_nav::state::ErrorVec;
-use smsnav_nav::usque::{FilterConfig, Mat24, Psd, Z_975, chi2_quantile};
+use smsnav_nav::usque::{FilterConfig, Mat24, Psd, Z_975, chi2_quantile, process_noise24};
 use smsnav_nav::{BodyEst, Filter, NavState};
 use std::sync::Arc;
 
@@ -71,15 +71,18 @@ fn features(model: &NavModel, x: &NavState, t_s: f64, rng: &mut impl rand::Rng) 
 
 /// Per update time, the NEES averaged over `runs` runs whose initial error is drawn with
 /// `truth_scale` × the filter's prior σ (1: the filter's prior is right).
-fn average_nees(runs: usize, seconds: u64, truth_scale: f64) -> (Vec<f64>, usize) {
+/// `truth_psd`: white accelerations driving the truth (`None`: none), drawn per second from
+/// their exact discretization and added with `⊞`; `filter_psd`: what the filter assumes.
+fn average_nees(
+    runs: usize,
+    seconds: u64,
+    truth_scale: f64,
+    truth_psd: Option<Psd>,
+    filter_psd: Psd,
+) -> (Vec<f64>, usize) {
     let s = scenario();
     let mut cfg = FilterConfig::from_scenario(&s).unwrap();
-    cfg.psd = Psd {
-        base_lin: 1e-14,
-        base_ang: 1e-16,
-        ee_lin: 1e-14,
-        ee_ang: 1e-16,
-    };
+    cfg.psd = filter_psd;
     cfg.gate_chi2 = 0.0;
     let grp = cfg.grp;
     let model = Arc::new(NavModel::new(&s, cfg.step_ns / 2).unwrap());
@@ -124,6 +127,11 @@ fn average_nees(runs: usize, seconds: u64, truth_scale: f64) -> (Vec<f64>, usize
             propagator
                 .propagate_states(&mut truth, t0, t1, &inputs)
                 .unwrap();
+            if let Some(q) = &truth_psd {
+                let l = process_noise24(q, 1.0, &grp).cholesky().unwrap().l();
+                let w = l * ErrorVec::from_fn(|_, _| n01.sample(&mut rng));
+                truth[0] = truth[0].perturbed(&grp, &w);
+            }
             let f = features(&model, &truth[0], t1 as f64 * 1e-9, &mut rng);
             out.clear();
             let report = filter.step(t1, &inputs, &f, &mut out).unwrap();
@@ -136,6 +144,14 @@ fn average_nees(runs: usize, seconds: u64, truth_scale: f64) -> (Vec<f64>, usize
     (sums.iter().map(|x| x / runs as f64).collect(), repairs)
 }
 
+/// Process noise small enough to change nothing (the truth has none).
+const TINY: Psd = Psd {
+    base_lin: 1e-14,
+    base_ang: 1e-16,
+    ee_lin: 1e-14,
+    ee_ang: 1e-16,
+};
+
 /// Setup: 40 runs of 60 s, initial attitude errors of 5° per axis drawn from the filter's own
 /// prior, the exact model. Expected: the run-averaged NEES inside its 95 % χ² band
 /// (χ²(24·40)/40) on ≥ 85 % of the updates, no covariance repair; with the initial errors drawn
@@ -147,7 +163,7 @@ fn the_filter_is_consistent_on_an_exact_model_with_degrees_of_attitude_error() {
         chi2_quantile(24.0 * runs as f64, -Z_975) / runs as f64,
         chi2_quantile(24.0 * runs as f64, Z_975) / runs as f64,
     ];
-    let (nees, repairs) = average_nees(runs, 60, 1.0);
+    let (nees, repairs) = average_nees(runs, 60, 1.0, None, TINY);
     let inside = nees
         .iter()
         .filter(|x| **x >= band[0] && **x <= band[1])
@@ -158,7 +174,57 @@ fn the_filter_is_consistent_on_an_exact_model_with_degrees_of_attitude_error() {
         inside as f64 >= 0.85 * nees.len() as f64,
         "{nees:?} band {band:?}"
     );
-    let (wide, _) = average_nees(runs, 5, 3.0);
+    let (wide, _) = average_nees(runs, 5, 3.0, None, TINY);
     eprintln!("initial errors 3× the prior: {wide:.1?}");
     assert!(wide.iter().all(|x| *x > band[1]), "{wide:?} band {band:?}");
+}
+
+/// Setup: as above, the truth driven by white accelerations (1e-6 m²/s³, 1e-8 rad²/s³: 1 mm/s
+/// and 0.006°/s of velocity and rate noise per second, comparable to the filter's own
+/// uncertainty), the filter told the same PSDs. Expected: the run-averaged NEES inside its band
+/// on ≥ 85 % of the updates (measured 58 of 60); a filter told a tenth of them lies above the
+/// band on most updates (59 of 60). Not a sharp check of where Q enters the update: with the
+/// update on the propagated points (no Q in the measurement's moments) 54 of 60 are inside,
+/// and 100× more noise walks the cameras off the target before it tells them apart.
+#[test]
+fn the_filter_is_consistent_when_the_truth_is_driven_by_its_process_noise() {
+    let runs = 40;
+    let band = [
+        chi2_quantile(24.0 * runs as f64, -Z_975) / runs as f64,
+        chi2_quantile(24.0 * runs as f64, Z_975) / runs as f64,
+    ];
+    let q = Psd {
+        base_lin: 1e-6,
+        base_ang: 1e-8,
+        ee_lin: 1e-6,
+        ee_ang: 1e-8,
+    };
+    let inside = |v: &[f64]| {
+        v.iter()
+            .filter(|x| **x >= band[0] && **x <= band[1])
+            .count()
+    };
+    let (nees, repairs) = average_nees(runs, 60, 1.0, Some(q), q);
+    eprintln!(
+        "driven truth: average NEES {nees:.2?}, band {band:.2?}, inside {}/60",
+        inside(&nees)
+    );
+    assert_eq!(repairs, 0);
+    assert!(
+        inside(&nees) as f64 >= 0.85 * nees.len() as f64,
+        "{nees:?} band {band:?}"
+    );
+    let tenth = Psd {
+        base_lin: q.base_lin / 10.0,
+        base_ang: q.base_ang / 10.0,
+        ee_lin: q.ee_lin / 10.0,
+        ee_ang: q.ee_ang / 10.0,
+    };
+    let (low, _) = average_nees(runs, 60, 1.0, Some(q), tenth);
+    let above = low.iter().filter(|x| **x > band[1]).count();
+    eprintln!("filter told a tenth: {low:.1?}, above the band {above}/60");
+    assert!(
+        above as f64 >= 0.8 * low.len() as f64,
+        "{low:?} band {band:?}"
+    );
 }
