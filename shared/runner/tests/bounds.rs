@@ -194,4 +194,43 @@ fn the_information_limit_reproduces_the_independent_figure_two_ways() {
     for e in b.efficiency {
         assert!(e > 1.0, "efficiency against (b) {:?}", b.efficiency);
     }
+    // the calibration is learned: zero offsets and joint origins end below their prior σ
+    let [zero, origin, _] = b.learn_param_sigma_over_prior;
+    assert!(
+        zero < 0.5 && origin < 0.5,
+        "{:?}",
+        b.learn_param_sigma_over_prior
+    );
+}
+
+/// Setup: the bounds with the constant-velocity process model, in which the arm's calibration
+/// moves nothing (its columns of `F` are zero). Expected: the limit with the calibration unknown
+/// equals the information limit to 1e-9, and every calibration parameter keeps its prior σ;
+/// with the dynamics model (the default run of the test above) they are learned (σ below the
+/// prior), so the augmentation is neither dropped nor inert.
+#[test]
+fn calibration_parameters_that_move_nothing_change_no_bound() {
+    let s = scenario();
+    let out = run(
+        &s,
+        &RunOptions {
+            bound: true,
+            process_model: Some(ProcessModel::ConstantVelocity),
+            psd: Some([1e-6, 1e-8, 1e-6, 1e-8]),
+            ..RunOptions::default()
+        },
+    )
+    .unwrap();
+    let b = out.bounds.as_ref().expect("bounds");
+    for (a, l) in b.limit.iter().zip(&b.learn) {
+        let d = (a.p - l.p).abs().max() / a.p.abs().max();
+        assert!(d < 1e-9, "t {} ns: (b) differs from (a) by {d:e}", a.t_ns);
+    }
+    let last = b.learn.last().unwrap();
+    for ((name, prior), s) in b.learn_params.iter().zip(&last.param_sigma) {
+        assert!(
+            (s / prior - 1.0).abs() < 1e-9,
+            "{name}: {s} vs prior {prior}"
+        );
+    }
 }
