@@ -105,7 +105,7 @@ fn read_checkpoint(path: &Path) -> Option<EstimatorCheckpoint> {
 fn run(args: &Args) -> Result<(), ProcessError> {
     init_logging(&args.common.log_level)?;
     let scenario = load_scenario(&args.common)?;
-    let filter = smsnav_runner::initial_filter(&scenario, 0).map_err(|e| anyhow!("{e}"))?;
+    let filter = smsnav_nav::initial::initial_filter(&scenario, 0).map_err(|e| anyhow!("{e}"))?;
     let ctx = Context::start("estimator", &args.common)?;
     let cp_path = checkpoint_path(&ctx);
     let mut estimator = match (args.fresh, read_checkpoint(&cp_path)) {

@@ -13,6 +13,7 @@ pub mod bound;
 pub mod dynamics;
 pub mod estimator;
 pub mod frames;
+pub mod initial;
 pub mod inputs;
 pub mod measurement;
 pub mod state;

@@ -6,13 +6,14 @@
 
 pub mod campaign;
 pub mod evaluate;
-pub mod initial;
 pub mod model_truth;
 pub mod run;
 pub mod summary;
 
-pub use initial::{initial_filter, planned_initial_state};
 pub use run::{Row, RunOptions, RunOutput, run};
+/// The initial estimate (`nav::initial`; re-exported for the runner's callers).
+pub use smsnav_nav::initial;
+pub use smsnav_nav::initial::{initial_filter, planned_initial_state};
 pub use summary::{Summary, summarize};
 
 /// Why a run failed.
@@ -30,4 +31,10 @@ pub enum RunError {
     /// Writing outputs failed.
     #[error("output: {0}")]
     Io(#[from] std::io::Error),
+}
+
+impl From<smsnav_nav::NavError> for RunError {
+    fn from(e: smsnav_nav::NavError) -> RunError {
+        RunError::Nav(e.to_string())
+    }
 }

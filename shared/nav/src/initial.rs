@@ -4,16 +4,16 @@
 //! Nothing of the truth: the true base starts on the plan, the true EE off it by the arm's
 //! calibration errors (≈ 6 mm), which the initial covariance covers.
 
-use crate::RunError;
+use crate::NavError;
+use crate::dynamics::NavModel;
+use crate::usque::{FilterConfig, Mat24};
+use crate::{BodyEst, Filter, NavState};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use rand_distr::{Distribution, StandardNormal};
 use smsnav_config::Scenario;
 use smsnav_config::random::{Stream, stream};
+use smsnav_gnc::Guidance;
 use smsnav_multibody::{BaseKind, Model};
-use smsnav_nav::dynamics::NavModel;
-use smsnav_nav::usque::{FilterConfig, Mat24};
-use smsnav_nav::{BodyEst, Filter, NavState};
-use smsnav_plant::Guidance;
 use std::sync::Arc;
 
 /// The planned state at `t_s` (guidance reference; rates by central differences over ±5 ms).
@@ -45,10 +45,10 @@ pub fn planned_state(guidance: &Guidance, t_s: f64) -> NavState {
 }
 
 /// The planned initial state of `scenario`.
-pub fn planned_initial_state(scenario: &Scenario) -> Result<NavState, RunError> {
+pub fn planned_initial_state(scenario: &Scenario) -> Result<NavState, NavError> {
     let robot = Model::from_urdf_file(&scenario.urdf_path, BaseKind::Floating)
-        .map_err(|e| RunError::Nav(e.to_string()))?;
-    let guidance = Guidance::new(scenario, &robot).map_err(|e| RunError::Nav(e.to_string()))?;
+        .map_err(|e| NavError::Model(e.to_string()))?;
+    let guidance = Guidance::new(scenario, &robot).map_err(|e| NavError::Model(e.to_string()))?;
     Ok(planned_state(&guidance, 0.0))
 }
 
@@ -96,10 +96,9 @@ pub fn dispersed(scenario: &Scenario, center: &NavState, index: u64) -> NavState
 
 /// The filter every run starts with: the dispersed planned state (run `index`) at t = 0 with
 /// the initial covariance.
-pub fn initial_filter(scenario: &Scenario, index: u64) -> Result<Filter, RunError> {
-    let cfg = FilterConfig::from_scenario(scenario).map_err(|e| RunError::Nav(e.to_string()))?;
-    let model =
-        NavModel::new(scenario, cfg.step_ns / 2).map_err(|e| RunError::Nav(e.to_string()))?;
+pub fn initial_filter(scenario: &Scenario, index: u64) -> Result<Filter, NavError> {
+    let cfg = FilterConfig::from_scenario(scenario)?;
+    let model = NavModel::new(scenario, cfg.step_ns / 2)?;
     let x0 = dispersed(scenario, &planned_initial_state(scenario)?, index);
     let sigma = initial_sigma(scenario);
     let p0 = Mat24::from_diagonal(&nalgebra::SVector::<f64, 24>::from_fn(|i, _| {

@@ -1,0 +1,78 @@
+//! DESIGN invariant 7: flight software links no simulation. The estimator process's workspace
+//! dependencies, followed transitively through the manifests (`cargo metadata --no-deps`,
+//! normal dependencies only), reach neither the truth plant nor the runner, the pipeline's
+//! truth steps or the recording.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+/// Workspace package → its normal (non-dev, non-build) dependencies that are workspace packages.
+fn workspace_graph() -> BTreeMap<String, Vec<String>> {
+    let out = std::process::Command::new(env!("CARGO"))
+        .args([
+            "metadata",
+            "--format-version",
+            "1",
+            "--no-deps",
+            "--offline",
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("cargo metadata runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let packages = meta["packages"].as_array().unwrap();
+    let names: BTreeSet<String> = packages
+        .iter()
+        .map(|p| p["name"].as_str().unwrap().to_string())
+        .collect();
+    packages
+        .iter()
+        .map(|p| {
+            let deps = p["dependencies"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|d| d["kind"].is_null())
+                .map(|d| d["name"].as_str().unwrap().to_string())
+                .filter(|d| names.contains(d))
+                .collect();
+            (p["name"].as_str().unwrap().to_string(), deps)
+        })
+        .collect()
+}
+
+fn reach(graph: &BTreeMap<String, Vec<String>>, from: &str) -> BTreeSet<String> {
+    let mut seen = BTreeSet::new();
+    let mut todo = vec![from.to_string()];
+    while let Some(p) = todo.pop() {
+        for d in graph.get(&p).into_iter().flatten() {
+            if seen.insert(d.clone()) {
+                todo.push(d.clone());
+            }
+        }
+    }
+    seen
+}
+
+/// Setup: the workspace's manifests. Expected: `smsnav-estimator` reaches `smsnav-nav` (its
+/// filter) but none of the simulation crates; the truth process does reach the plant (the
+/// check sees transitive dependencies).
+#[test]
+fn the_estimator_links_no_simulation_crate() {
+    let g = workspace_graph();
+    let est = reach(&g, "smsnav-estimator");
+    assert!(est.contains("smsnav-nav"), "{est:?}");
+    for sim in [
+        "smsnav-plant",
+        "smsnav-runner",
+        "smsnav-pipeline",
+        "smsnav-recording",
+    ] {
+        assert!(!est.contains(sim), "smsnav-estimator links {sim}: {est:?}");
+    }
+    assert!(reach(&g, "smsnav-truth").contains("smsnav-plant"));
+}
