@@ -144,6 +144,12 @@ fn average_nees(
     (sums.iter().map(|x| x / runs as f64).collect(), repairs)
 }
 
+/// The 95 % band of the NEES of 24 states averaged over `runs` runs: χ²(24·runs)/runs.
+fn nees_band(runs: usize) -> [f64; 2] {
+    let dof = 24.0 * runs as f64;
+    [-Z_975, Z_975].map(|z| chi2_quantile(dof, z) / runs as f64)
+}
+
 /// Process noise small enough to change nothing (the truth has none).
 const TINY: Psd = Psd {
     base_lin: 1e-14,
@@ -159,10 +165,7 @@ const TINY: Psd = Psd {
 #[test]
 fn the_filter_is_consistent_on_an_exact_model_with_degrees_of_attitude_error() {
     let runs = 40;
-    let band = [
-        chi2_quantile(24.0 * runs as f64, -Z_975) / runs as f64,
-        chi2_quantile(24.0 * runs as f64, Z_975) / runs as f64,
-    ];
+    let band = nees_band(runs);
     let (nees, repairs) = average_nees(runs, 60, 1.0, None, TINY);
     let inside = nees
         .iter()
@@ -189,10 +192,7 @@ fn the_filter_is_consistent_on_an_exact_model_with_degrees_of_attitude_error() {
 #[test]
 fn the_filter_is_consistent_when_the_truth_is_driven_by_its_process_noise() {
     let runs = 40;
-    let band = [
-        chi2_quantile(24.0 * runs as f64, -Z_975) / runs as f64,
-        chi2_quantile(24.0 * runs as f64, Z_975) / runs as f64,
-    ];
+    let band = nees_band(runs);
     let q = Psd {
         base_lin: 1e-6,
         base_ang: 1e-8,
