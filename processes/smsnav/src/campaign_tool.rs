@@ -2,7 +2,7 @@
 
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
-use smsnav_config::FilterVariant;
+use smsnav_config::{CalibrationMode, FilterVariant};
 use smsnav_runner::campaign::report::{report_markdown, write_part};
 use smsnav_runner::campaign::{
     Campaign, CampaignPart, CampaignSpec, Dispersions, merge_parts, read_part, same_bits,
@@ -56,6 +56,10 @@ pub struct RunArgs {
     /// Filter variant (default: the scenario's).
     #[arg(long, value_parser = parse_variant)]
     pub variant: Option<FilterVariant>,
+    /// The arm's calibration in the filter (default: the scenario's filter.calibration):
+    /// none (the paper's filter), consider (Schmidt consider parameters), estimate (states).
+    #[arg(long, value_parser = crate::estimate_tool::parse_calibration)]
+    pub calibration: Option<CalibrationMode>,
     /// 1σ dispersion of the target spin rate, deg/s, in [0, 10] (0: none). Truth and filter
     /// use the run's rate.
     #[arg(long, default_value_t = 0.0)]
@@ -190,8 +194,13 @@ fn write_report(
     out: &Path,
 ) -> Result<bool, ProcessError> {
     let k = part.spec.rad_per_grp().map_err(bad)?;
-    // a model truth is not the plant's: the plant's limit says nothing about it
-    let limit = if part.spec.dispersions.model_truth {
+    // a model truth is not the plant's: the plant's limit says nothing about it; and bound (b)
+    // is that of the paper's structure (the EE a state of its own): a calibrated filter, whose
+    // encoders tie the EE to the base, beats it (a 200-run campaign: 0.76–0.97×), so it bounds
+    // nothing there until it is computed for that structure
+    let limit = if part.spec.dispersions.model_truth
+        || part.spec.calibration != smsnav_config::CalibrationMode::None
+    {
         None
     } else {
         Some(information_limit(&part.spec)?)
@@ -310,6 +319,7 @@ pub fn run(cmd: &CampaignCommand) -> Result<(), ProcessError> {
                 a.seed,
                 a.runs,
                 a.variant,
+                a.calibration,
                 Dispersions {
                     spin_rate_sigma_deg_s: a.spin_sigma_deg_s,
                     calibration: a.disperse_calibration,

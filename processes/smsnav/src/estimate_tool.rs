@@ -2,7 +2,7 @@
 //! pipeline processes run), with `estimates.csv` and `summary.json` written to `--out`.
 
 use anyhow::Context as _;
-use smsnav_config::{FilterVariant, ProcessModel};
+use smsnav_config::{CalibrationMode, FilterVariant, ProcessModel};
 use smsnav_runner::{RunOptions, run, summarize};
 use smsnav_runtime::ProcessError;
 use std::path::PathBuf;
@@ -24,6 +24,9 @@ estimates.csv: one row per published estimate (updates and propagated ones), wit
 innovations.csv: per update and feature: t_s, camera, marker_id, nu_u_px, nu_v_px (measured minus
   predicted), s_uu_px2, s_uv_px2, s_vv_px2 (innovation covariance), d2 (χ²₂ gate statistic),
   accepted.
+calibration.csv (with --calibration consider | estimate): per update, for each of the arm's
+  calibration parameters (zero_offset_J_rad, then origin_offset_J_{x,y,z}_m), its error against
+  the truth's (NAME_err) and the filter's 1σ (NAME_sigma).
 bound.csv: per frame, for base and EE, √trace of the position (m) and attitude (rad) blocks of
   three posterior Cramér–Rao bounds along the truth: B_limit_* the information limit (the
   truth's own robot, zero process noise, the filter's initial prior), B_learn_* the limit of a
@@ -49,6 +52,12 @@ pub struct EstimateArgs {
     /// Process model (default: the scenario's filter.process_model).
     #[arg(long, value_parser = ["dynamics", "constant_velocity"])]
     pub process_model: Option<String>,
+    /// The arm's calibration in the filter (default: the scenario's filter.calibration):
+    /// none (the paper's 24-state filter), consider (its 28 parameters carried in the
+    /// covariance, never updated), estimate (estimated states); with either of the last two
+    /// the EE is the kinematic output of base, encoders and calibration.
+    #[arg(long, value_parser = parse_calibration)]
+    pub calibration: Option<CalibrationMode>,
     /// Process-noise PSDs instead of the scenario's: base linear (m²/s³), base angular
     /// (rad²/s³), EE linear, EE angular, comma-separated.
     #[arg(long, value_delimiter = ',')]
@@ -56,6 +65,16 @@ pub struct EstimateArgs {
     /// Skip the posterior bound (bound.csv and the efficiency figures).
     #[arg(long)]
     pub no_bound: bool,
+}
+
+/// `--calibration`'s values.
+pub fn parse_calibration(s: &str) -> Result<CalibrationMode, String> {
+    match s {
+        "none" => Ok(CalibrationMode::None),
+        "consider" => Ok(CalibrationMode::Consider),
+        "estimate" => Ok(CalibrationMode::Estimate),
+        _ => Err(format!("{s}: allowed none, consider, estimate")),
+    }
 }
 
 pub fn run_tool(a: &EstimateArgs) -> Result<(), ProcessError> {
@@ -72,6 +91,7 @@ pub fn run_tool(a: &EstimateArgs) -> Result<(), ProcessError> {
             "constant_velocity" => ProcessModel::ConstantVelocity,
             _ => ProcessModel::Dynamics,
         }),
+        calibration: a.calibration,
         run_index: 0,
         psd: match &a.psd {
             None => None,
@@ -86,6 +106,7 @@ pub fn run_tool(a: &EstimateArgs) -> Result<(), ProcessError> {
         },
         initial_rotation: None,
         bound: !a.no_bound,
+        calibration_seed: None,
     };
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     eprintln!(
@@ -99,6 +120,14 @@ pub fn run_tool(a: &EstimateArgs) -> Result<(), ProcessError> {
     smsnav_runner::run::write_innovations_csv(&a.out.join("innovations.csv"), &out).map_err(io)?;
     let grp = smsnav_geometry::Grp::new(scenario.file.filter.grp_a, scenario.file.filter.grp_f)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
+    if let Some(c) = &out.calibration {
+        smsnav_runner::run::write_calibration_csv(
+            &a.out.join("calibration.csv"),
+            c,
+            scenario.n_joints,
+        )
+        .map_err(io)?;
+    }
     if let Some(b) = &out.bounds {
         smsnav_runner::run::write_bound_csv(&a.out.join("bound.csv"), b, &grp).map_err(io)?;
     }
@@ -132,6 +161,7 @@ pub fn run_bound(a: &BoundArgs) -> Result<(), ProcessError> {
         out: a.out.clone(),
         variant: None,
         process_model: None,
+        calibration: None,
         psd: None,
         no_bound: false,
     })

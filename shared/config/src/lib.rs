@@ -111,7 +111,7 @@ impl Scenario {
         check_joints(&mut c, &file.joints, urdf.as_ref());
         check_control(&mut c, &file.control);
         let (cam_b, cam_e, enc) = check_sensors(&mut c, &file.sensors, truth_period);
-        check_filter(&mut c, &file.filter);
+        check_filter(&mut c, &file.filter, file.joints.gear_ratio.len());
         let filter_timing = check_filter_timing(&mut c, &file.filter, [cam_b, cam_e]);
         let n_joints = urdf.as_ref().map(|u| u.actuated_joints);
         check_faults(&mut c, &file.faults, file.run.duration_s, n_joints);
@@ -232,7 +232,7 @@ impl Scenario {
             );
         }
         let fl = &f.filter;
-        let n = validate::FILTER_STATE_DIM;
+        let n = validate::filter_state_dim(fl, f.joints.gear_ratio.len());
         let lambda = fl.ut_alpha * fl.ut_alpha * (n + fl.ut_kappa) - n;
         let _ = writeln!(
             out,
@@ -251,8 +251,12 @@ impl Scenario {
         );
         let _ = writeln!(
             out,
-            "filter                     {:?} with the {:?} model, RK4 step {} ns, estimates every {} ns between updates",
-            fl.variant, fl.process_model, self.filter_step_ns, self.filter_output_period_ns
+            "filter                     {:?} with the {:?} model, calibration {:?}, RK4 step {} ns, estimates every {} ns between updates",
+            fl.variant,
+            fl.process_model,
+            fl.calibration,
+            self.filter_step_ns,
+            self.filter_output_period_ns
         );
         let _ = writeln!(out, "markers                    {}", f.target.markers.len());
         for warning in self.warnings() {

@@ -400,6 +400,21 @@ pub enum ProcessModel {
     ConstantVelocity,
 }
 
+/// What the filter does with the arm's calibration (joint zero offsets and joint-origin
+/// offsets, the truth's `[joints]` σ as prior).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CalibrationMode {
+    /// The paper's 24-state filter: the nominal robot, the EE a state of its own.
+    #[default]
+    None,
+    /// The calibration as consider parameters (Schmidt: carried in the covariance, never
+    /// updated); the EE the kinematic output of base, encoders and calibration.
+    Consider,
+    /// The calibration as estimated states; the EE as for `consider`.
+    Estimate,
+}
+
 /// Estimator settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -429,6 +444,9 @@ pub struct Filter {
     pub process_noise: ProcessNoise,
     /// χ²₂ gate on each feature's innovation (9.21 = 99 %, 13.82 = 99.9 %); 0 disables.
     pub feature_gate_chi2: f64,
+    /// The arm's calibration in the filter (`"none"`: the paper's filter).
+    #[serde(default)]
+    pub calibration: CalibrationMode,
 }
 
 /// Which camera a fault acts on.

@@ -300,3 +300,24 @@ fn the_realistic_scenario_adds_camera_mount_errors_and_their_range_is_checked() 
     assert_eq!(bad.len(), 1, "{bad:?}");
     assert_eq!(bad[0].field, "sensors.cameras.ee.mount_attitude_sigma_deg");
 }
+
+/// The calibrated filter is USQUE's: `calibration` with the UKF is refused, naming the field;
+/// the default is the paper's filter.
+#[test]
+fn calibration_with_the_ukf_is_refused_by_name() {
+    let path =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/default.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let s = crate::Scenario::from_toml(&text, &path).unwrap();
+    assert_eq!(s.file.filter.calibration, crate::CalibrationMode::None);
+    let bad = text
+        .replacen("variant = \"usque\"", "variant = \"ukf\"", 1)
+        .replacen("[filter]\n", "[filter]\ncalibration = \"estimate\"\n", 1);
+    let e = crate::Scenario::from_toml(&bad, &path)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("filter.calibration"), "{e}");
+    let ok = text.replacen("[filter]\n", "[filter]\ncalibration = \"consider\"\n", 1);
+    let s = crate::Scenario::from_toml(&ok, &path).unwrap();
+    assert_eq!(s.file.filter.calibration, crate::CalibrationMode::Consider);
+}

@@ -789,14 +789,33 @@ pub(crate) fn check_filter_timing(
     Some((step, out))
 }
 
-pub(crate) fn check_filter(c: &mut Checker, f: &Filter) {
+/// Dimension of the filter's error state: 24 (USQUE), 26 (UKF), or the base's 12 and four
+/// calibration parameters per joint (calibrated filter).
+pub fn filter_state_dim(f: &Filter, n_joints: usize) -> f64 {
+    match (f.calibration, f.variant) {
+        (crate::schema::CalibrationMode::None, crate::schema::FilterVariant::Ukf) => 26.0,
+        (crate::schema::CalibrationMode::None, _) => FILTER_STATE_DIM,
+        _ => 12.0 + 4.0 * n_joints as f64,
+    }
+}
+
+pub(crate) fn check_filter(c: &mut Checker, f: &Filter, n_joints: usize) {
+    if f.calibration != crate::schema::CalibrationMode::None
+        && f.variant != crate::schema::FilterVariant::Usque
+    {
+        c.issue(
+            "filter.calibration",
+            f.calibration,
+            "\"none\" with variant = \"ukf\" (the calibrated filter is USQUE's)",
+        );
+    }
     c.range("filter.grp_a", f.grp_a, 0.0, 1.0, true, true);
     c.range("filter.grp_f", f.grp_f, 0.0, 100.0, false, true);
     let alpha_ok = c.range("filter.ut_alpha", f.ut_alpha, 0.0, 1.0, false, true);
     c.range("filter.ut_beta", f.ut_beta, 0.0, 10.0, true, true);
     // λ depends on α: judge κ only against a valid α, so one mistake gives one message
     if c.range("filter.ut_kappa", f.ut_kappa, -100.0, 100.0, true, true) && alpha_ok {
-        let n = FILTER_STATE_DIM;
+        let n = filter_state_dim(f, n_joints);
         let lambda = f.ut_alpha * f.ut_alpha * (n + f.ut_kappa) - n;
         if n + lambda <= 0.0 {
             c.issue(

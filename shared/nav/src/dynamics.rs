@@ -167,6 +167,13 @@ pub struct DynWorkspace {
     u_dot: Vec<f64>,
 }
 
+impl DynWorkspace {
+    /// The joint accelerations of the last [`NavModel::accelerations`], rad/s².
+    pub fn joint_accelerations(&self) -> &[f64] {
+        &self.qdd
+    }
+}
+
 /// Everything the filter knows: the nominal robot, the cameras, the target, the orbit.
 #[derive(Clone)]
 pub struct NavModel {
@@ -190,6 +197,9 @@ pub struct NavModel {
     pub process: ProcessModel,
     /// One encoder count at the link, rad, per joint (nominal gear and encoder resolution).
     pub encoder_count_rad: Vec<f64>,
+    /// Variance of one angle reading at the link, rad², per joint: the quantization's
+    /// count²/12 and the encoders' noise.
+    pub encoder_angle_var_rad2: Vec<f64>,
 }
 
 impl NavModel {
@@ -249,6 +259,15 @@ impl NavModel {
                 .gear_ratio
                 .iter()
                 .map(|n| std::f64::consts::TAU / (f.sensors.encoders.counts_per_rev as f64 * n))
+                .collect(),
+            encoder_angle_var_rad2: j
+                .gear_ratio
+                .iter()
+                .map(|n| {
+                    let count =
+                        std::f64::consts::TAU / (f.sensors.encoders.counts_per_rev as f64 * n);
+                    count * count * (1.0 / 12.0 + f.sensors.encoders.noise_sigma_counts.powi(2))
+                })
                 .collect(),
             robot,
         })
@@ -347,6 +366,111 @@ impl NavModel {
             a_base: base.q * a_b,
             alpha_ee: ct * Vector3::new(ee[0], ee[1], ee[2]),
             a_ee: ct * Vector3::new(ee[3], ee[4], ee[5]),
+        })
+    }
+}
+
+impl NavModel {
+    /// The base's inertial accelerations (LVLH axes; the EE's left zero) for the base state
+    /// `base` with the joints' motion `q, qd, qdd` **measured** rather than computed from the
+    /// commanded joint torques: the flying base's inverse dynamics
+    /// (`Workspace::rnea_free_base`) under the commanded base wrench and the per-link orbital
+    /// gravity. What the drives actually applied (the position loops' torques, which the
+    /// commands do not carry) is in the arm's motion, so it is in the base's reaction. Measured,
+    /// not used by the filter: with the joints' accelerations fitted to the encoders
+    /// (`Inputs::joint_accel_fit`, 3 % RMS error on the default run) the base's 10–30 s
+    /// mismatch is 4–17× the commands' (runner test `process_model`).
+    #[allow(clippy::too_many_arguments)]
+    pub fn base_accelerations_measured(
+        &self,
+        dw: &mut DynWorkspace,
+        at: &FrameAt,
+        base: &BodyEst,
+        q: &[f64],
+        qd: &[f64],
+        qdd: &[f64],
+        cmd: &CommandSample,
+    ) -> Result<Accels, NavError> {
+        self.base_reaction(&self.robot, dw, at, base, q, qd, qdd, cmd)
+    }
+
+    /// The base's accelerations of the calibrated robot `robot` (this model's with joint
+    /// offsets, `NavModel::calibrated`) when its joints move as the nominal robot's forward
+    /// dynamics say they do under the commands: what the drives' position loops enforce (they
+    /// track the reference the feed-forward was computed for on the nominal robot), with the
+    /// reaction of the robot as it is. The EE's accelerations are left zero. With the truth's
+    /// calibration it removes the calibration errors' share of the base's mismatch (17× at
+    /// 30 s, runner test `process_model`); a filter must give each sigma point its own
+    /// calibration here: all at the centre's estimate, the base's motion moved with each update
+    /// of it without the covariance knowing (tried: inconsistent below the scenario's PSDs).
+    #[allow(clippy::too_many_arguments)]
+    pub fn base_accelerations_calibrated(
+        &self,
+        robot: &Model,
+        dw: &mut DynWorkspace,
+        at: &FrameAt,
+        base: &BodyEst,
+        q: &[f64],
+        qd: &[f64],
+        cmd: &CommandSample,
+    ) -> Result<Accels, NavError> {
+        self.accelerations(dw, at, base, q, qd, cmd)?;
+        let n = self.n_joints();
+        let mut qdd = [0.0; 16];
+        qdd[..n].copy_from_slice(&dw.qdd[..n]);
+        self.base_reaction(robot, dw, at, base, q, qd, &qdd[..n], cmd)
+    }
+
+    /// The flying base's inverse dynamics of `robot` for the joints' motion `q, qd, qdd`.
+    #[allow(clippy::too_many_arguments)]
+    fn base_reaction(
+        &self,
+        robot: &Model,
+        dw: &mut DynWorkspace,
+        at: &FrameAt,
+        base: &BodyEst,
+        q: &[f64],
+        qd: &[f64],
+        qdd: &[f64],
+        cmd: &CommandSample,
+    ) -> Result<Accels, NavError> {
+        let n = self.n_joints();
+        let c = at.frame.inertial_from_lvlh;
+        let c_q = UnitQuaternion::from_rotation_matrix(&c);
+        let wl = at.frame.omega_lvlh;
+        let w_b = base.w + base.q.inverse() * wl;
+        let v_b = base.q.inverse() * (base.v + wl.cross(&base.r));
+        let pose = Isometry3::from_parts(Translation3::from(c * base.r), c_q * base.q);
+        let twist = Vector6::new(w_b.x, w_b.y, w_b.z, v_b.x, v_b.y, v_b.z);
+        let st = State {
+            base_pose: &pose,
+            base_twist: &twist,
+            q: &q[..n],
+            qd: &qd[..n],
+        };
+        let dyn_err = |e: smsnav_multibody::DynamicsError| NavError::Dynamics(e.to_string());
+        dw.ws.kinematics(robot, &st).map_err(dyn_err)?;
+        smsnav_orbit::multibody_gravity_wrenches(
+            robot,
+            &dw.ws,
+            self.orbit.gravity(),
+            &at.r_target,
+            &mut dw.fext,
+        );
+        let t = &cmd.torque_body;
+        let f = &cmd.force_body;
+        let wrench = Vector6::new(t[0], t[1], t[2], f[0], f[1], f[2]);
+        let a0 = dw
+            .ws
+            .rnea_free_base(robot, &st, &wrench, &qdd[..n], &dw.fext, &mut dw.tau)
+            .map_err(dyn_err)?;
+        let alpha_b = Vector3::new(a0[0], a0[1], a0[2]);
+        let a_b = Vector3::new(a0[3], a0[4], a0[5]) + w_b.cross(&v_b);
+        Ok(Accels {
+            alpha_base: base.q * alpha_b,
+            a_base: base.q * a_b,
+            alpha_ee: Vector3::zeros(),
+            a_ee: Vector3::zeros(),
         })
     }
 }

@@ -194,7 +194,9 @@ impl Estimator {
         self.published = published;
         out.push(self.innovations_msg(h.header.seq, t1, &report));
         out.push(Output::Checkpoint(Box::new(self.checkpoint(h))));
-        self.inputs.prune_before(t1);
+        // a calibrated filter fits the joints' rates over the readings of the last window
+        self.inputs
+            .prune_before(t1.saturating_sub(crate::usque::JOINT_RATE_WINDOW_NS));
     }
 
     fn estimate_msg(&mut self, p: &Published, flags: u32) -> Estimate {

@@ -217,6 +217,80 @@ impl Inputs {
         Ok(())
     }
 
+    /// Link rates at `t_ns` from the encoder angles of the last `window_ns` (samples in
+    /// `[t − window, t]`): the slope at `t` of a least-squares quadratic per joint, written into
+    /// `qd` (first `n_joints`). Returns `f`, the slope's variance per unit variance of an angle
+    /// reading (`[(XᵀX)⁻¹]₁₁`, X = [1, τ, τ²], τ in s), or `None` with fewer than four samples in
+    /// the window (then `qd` is untouched). The readings' own rates are 10 ms differences of
+    /// quantized angles (one count in 10 ms is 1e-4 rad/s at the link with the default
+    /// encoders, 10× the EE rates' σ); the fit over 0.5 s brings that to ≈ 1e-6 rad/s.
+    pub fn joint_rates_fit(&self, t_ns: u64, window_ns: u64, qd: &mut [f64]) -> Option<f64> {
+        let n = self.n_joints;
+        let hi = self.joints.partition_point(|s| s.t_ns <= t_ns);
+        let lo = self
+            .joints
+            .partition_point(|s| s.t_ns < t_ns.saturating_sub(window_ns));
+        if hi < lo + 4 {
+            return None;
+        }
+        let tau = |s: &JointSample| (s.t_ns as f64 - t_ns as f64) * 1e-9;
+        let mut xtx = nalgebra::Matrix3::<f64>::zeros();
+        for s in self.joints.range(lo..hi) {
+            let x = nalgebra::Vector3::new(1.0, tau(s), tau(s) * tau(s));
+            xtx += x * x.transpose();
+        }
+        let inv = xtx.try_inverse()?;
+        for (i, out) in qd.iter_mut().enumerate().take(n) {
+            let mut xty = nalgebra::Vector3::<f64>::zeros();
+            // about the first sample's angle, for conditioning
+            let q0 = self.joints[lo].q[i];
+            for s in self.joints.range(lo..hi) {
+                let x = nalgebra::Vector3::new(1.0, tau(s), tau(s) * tau(s));
+                xty += x * (s.q[i] - q0);
+            }
+            *out = (inv * xty)[1];
+        }
+        Some(inv[(1, 1)])
+    }
+
+    /// The joints' accelerations over `[lo_ns, hi_ns]` from the encoder angles read in it: per
+    /// joint a least-squares cubic, returned as `(t_ref_ns, [(a, b)])` with
+    /// `q̈(t) = a + b (t − t_ref)` (s), or `None` with fewer than eight readings. One count of
+    /// the default encoders (1e-6 rad at the link) over a 1.5 s window gives a q̈ of ≈ 1e-6
+    /// rad/s²; the readings' own 10 ms rates differenced would give 1e-2.
+    pub fn joint_accel_fit(&self, lo_ns: u64, hi_ns: u64) -> Option<(u64, Vec<(f64, f64)>)> {
+        let n = self.n_joints;
+        let lo = self.joints.partition_point(|s| s.t_ns < lo_ns);
+        let hi = self.joints.partition_point(|s| s.t_ns <= hi_ns);
+        if hi < lo + 8 {
+            return None;
+        }
+        let t_ref = self.joints[lo].t_ns / 2 + self.joints[hi - 1].t_ns / 2;
+        let tau = |s: &JointSample| (s.t_ns as f64 - t_ref as f64) * 1e-9;
+        let row = |s: &JointSample| {
+            let t = tau(s);
+            nalgebra::Vector4::new(1.0, t, t * t, t * t * t)
+        };
+        let mut xtx = nalgebra::Matrix4::<f64>::zeros();
+        for s in self.joints.range(lo..hi) {
+            let x = row(s);
+            xtx += x * x.transpose();
+        }
+        let inv = xtx.try_inverse()?;
+        let coef = (0..n)
+            .map(|i| {
+                let q0 = self.joints[lo].q[i];
+                let mut xty = nalgebra::Vector4::<f64>::zeros();
+                for s in self.joints.range(lo..hi) {
+                    xty += row(s) * (s.q[i] - q0);
+                }
+                let c = inv * xty;
+                (2.0 * c[2], 6.0 * c[3])
+            })
+            .collect();
+        Some((t_ref, coef))
+    }
+
     /// The command in force at `t_ns`: the latest with `t ≤ t_ns`.
     pub fn command_at(&self, t_ns: u64) -> Result<&CommandSample, NavError> {
         let k = self.commands.partition_point(|c| c.t_ns <= t_ns);

@@ -9,6 +9,7 @@
 //! axes; error states in `msgs::error_state` order, attitude errors as GRPs of the body-frame
 //! error `δq = q̂⁻¹ q` (right multiplication, see `geometry`).
 
+pub mod arm;
 pub mod bound;
 pub mod dynamics;
 pub mod estimator;

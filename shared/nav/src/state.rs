@@ -65,7 +65,7 @@ impl BodyEst {
     }
 
     /// This body perturbed by the error block `e` (δp, δr, δω, δv): `q = q̂ δq(δp)`.
-    fn perturbed(&self, grp: &Grp, e: &[f64]) -> BodyEst {
+    pub(crate) fn perturbed(&self, grp: &Grp, e: &[f64]) -> BodyEst {
         let v3 = |k: usize| Vector3::new(e[k], e[k + 1], e[k + 2]);
         BodyEst {
             q: self.q * grp.to_quaternion(&v3(0)),
@@ -76,7 +76,7 @@ impl BodyEst {
     }
 
     /// The error block of `self` relative to `reference` (δp of `q_ref⁻¹ q`, then differences).
-    fn error_from(&self, reference: &BodyEst, grp: &Grp, out: &mut [f64]) {
+    pub(crate) fn error_from(&self, reference: &BodyEst, grp: &Grp, out: &mut [f64]) {
         let dp = grp.from_quaternion(&(reference.q.inverse() * self.q));
         for (k, x) in dp
             .iter()
@@ -126,6 +126,33 @@ impl NavState {
     /// Whether every component is finite.
     pub fn is_finite(&self) -> bool {
         self.base.is_finite() && self.ee.is_finite()
+    }
+}
+
+/// Most constant parameters a filter carries (the arm's calibration: 4 per joint).
+pub const MAX_PARAMS: usize = 40;
+
+/// A filter's constant parameters (the first `n` used).
+pub type Params = SVector<f64, MAX_PARAMS>;
+
+/// What one sigma point of a filter is: the navigation state and the constant parameters it
+/// carries (all zero and unused in the paper's filter; the arm's calibration in a calibrated
+/// one, whose EE is then the kinematic output of base, joints and calibration).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FilterPoint {
+    /// Base and EE.
+    pub nav: NavState,
+    /// Constant parameters.
+    pub c: Params,
+}
+
+impl FilterPoint {
+    /// `nav` without parameters.
+    pub fn of(nav: NavState) -> FilterPoint {
+        FilterPoint {
+            nav,
+            c: Params::zeros(),
+        }
     }
 }
 

@@ -501,6 +501,7 @@ impl Session {
         }
         let c = self.contents.clone();
         let out = RunOutput {
+            calibration: None,
             rows: c.rows,
             innovations: c.innovations,
             visible: c.visible,

@@ -1,7 +1,9 @@
 //! One filter cycle (the unit of cost): 1 s of sigma-point propagation through the
 //! manipulator dynamics + an update with 16 features (all 8 markers in both cameras), on the
 //! default scenario's models and inputs. Also the same cycle with every sigma point running
-//! its own forward dynamics, to show what sharing the dynamics saves.
+//! its own forward dynamics, to show what sharing the dynamics saves, and the calibrated
+//! filter's (`filter.calibration = "estimate"`: base + 28 calibration states, 81 sigma
+//! points, the EE through the arm's kinematics).
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use smsnav_msgs::{FLAG_END_OF_RUN, Feature};
@@ -57,14 +59,17 @@ fn bench(c: &mut Criterion) {
     let (s, inputs, features) = setup();
     let mut g = c.benchmark_group("filter_cycle");
     g.sample_size(30);
-    for (name, share) in [
-        ("usque_1s_16_features", true),
-        ("usque_1s_16_features_unshared", false),
+    let mut calibrated = s.clone();
+    calibrated.file.filter.calibration = smsnav_config::CalibrationMode::Estimate;
+    for (name, share, s) in [
+        ("usque_1s_16_features", true, &s),
+        ("usque_1s_16_features_unshared", false, &s),
+        ("usque_calibrated_1s_16_features", true, &calibrated),
     ] {
         g.bench_function(name, |b| {
             b.iter_batched(
                 || {
-                    let f = smsnav_runner::initial_filter(&s, 0).unwrap();
+                    let f = smsnav_runner::initial_filter(s, 0).unwrap();
                     let mut cfg = f.config().clone();
                     cfg.share_dynamics = share;
                     cfg.output_period_ns = 0;

@@ -22,6 +22,8 @@ pub struct RunOptions {
     pub variant: Option<FilterVariant>,
     /// Process model (default: the scenario's).
     pub process_model: Option<ProcessModel>,
+    /// The arm's calibration in the filter (default: the scenario's).
+    pub calibration: Option<smsnav_config::CalibrationMode>,
     /// Index of the initial-error draw (0 for a single run).
     pub run_index: u64,
     /// Process-noise PSDs (base lin, base ang, EE lin, EE ang) instead of the scenario's.
@@ -32,6 +34,9 @@ pub struct RunOptions {
     pub initial_rotation: Option<[nalgebra::Vector3<f64>; 2]>,
     /// Compute the posterior bound along the truth as well.
     pub bound: bool,
+    /// Seed of the truth's calibration errors when it is not the scenario's (a campaign that
+    /// draws them per run).
+    pub calibration_seed: Option<u64>,
 }
 
 /// One published estimate with the truth of its time.
@@ -85,6 +90,46 @@ pub struct RunOutput {
     /// NEES of every row (`eᵀ P⁻¹ e`, the error in the filter's own coordinates, GRP for
     /// attitude, with the full published covariance; NaN where P is not positive definite).
     pub nees: Vec<f64>,
+    /// A calibrated filter's calibration against the truth's (`None` without calibration).
+    pub calibration: Option<CalibrationTrack>,
+}
+
+/// A calibrated filter's calibration estimate over a run, against the truth's calibration.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct CalibrationTrack {
+    /// The truth's parameters (`nav::arm` layout: zero offsets, rad; origin offsets, m).
+    pub truth: Vec<f64>,
+    /// The filter's prior 1σ.
+    pub prior_sigma: Vec<f64>,
+    /// Per update: time, estimate, 1σ.
+    pub rows: Vec<(u64, Vec<f64>, Vec<f64>)>,
+}
+
+impl CalibrationTrack {
+    /// Parameter names (`nav::arm` layout), for tables.
+    pub fn names(n_joints: usize) -> Vec<String> {
+        let mut v: Vec<String> = (0..n_joints)
+            .map(|i| format!("zero_offset_{i}_rad"))
+            .collect();
+        for i in 0..n_joints {
+            for a in ["x", "y", "z"] {
+                v.push(format!("origin_offset_{i}_{a}_m"));
+            }
+        }
+        v
+    }
+}
+
+/// The truth's calibration of `s` with the calibration seed `seed`, in `nav::arm` layout.
+pub fn true_params(s: &Scenario, seed: u64) -> Vec<f64> {
+    let mut ts = s.clone();
+    ts.file.run.seed = seed;
+    let cal = smsnav_plant::plant::calibration_draw(&ts, s.n_joints, true);
+    let mut v = cal.zero_offsets_rad.clone();
+    for o in &cal.origin_offsets_m {
+        v.extend(o.iter());
+    }
+    v
 }
 
 /// The truth's base and tool frames as a navigation state (what the evaluation compares with).
@@ -109,6 +154,9 @@ pub fn with_options(scenario: &Scenario, o: &RunOptions) -> Scenario {
     }
     if let Some(p) = o.process_model {
         s.file.filter.process_model = p;
+    }
+    if let Some(c) = o.calibration {
+        s.file.filter.calibration = c;
     }
     if let Some([a, b, c, d]) = o.psd {
         let q = &mut s.file.filter.process_noise;
@@ -183,6 +231,13 @@ pub fn run_on(
         duration_s: s.duration_ns as f64 * 1e-9,
         bounds: None,
         nees: Vec::new(),
+        calibration: (!estimator.filter().config().param_sigma.is_empty()).then(|| {
+            CalibrationTrack {
+                truth: true_params(s, opts.calibration_seed.unwrap_or(s.file.run.seed)),
+                prior_sigma: estimator.filter().config().param_sigma.clone(),
+                rows: Vec::new(),
+            }
+        }),
     };
     let grp = smsnav_geometry::Grp::new(s.file.filter.grp_a, s.file.filter.grp_f)
         .map_err(|e| RunError::Nav(e.to_string()))?;
@@ -245,6 +300,12 @@ pub fn run_on(
             match item {
                 Output::Estimate(e, p) => {
                     evaluator.on_estimate(&e);
+                    if let Some(c) = out.calibration.as_mut()
+                        && e.flags & smsnav_msgs::EST_FLAG_UPDATED != 0
+                    {
+                        c.rows
+                            .push((p.t_ns, p.params.clone(), p.params_sigma.clone()));
+                    }
                     covariances.push_back((p.t_ns, p.p));
                 }
                 Output::Innovations(h, items) => out.innovations.push((h.header.t_sim_ns, items)),
@@ -301,6 +362,30 @@ pub fn nees(e: &[f64; 24], p: &smsnav_nav::usque::Mat24) -> f64 {
         Some(c) => e.dot(&c.solve(&e)),
         None => f64::NAN,
     }
+}
+
+/// Writes `calibration.csv`: per update, each calibration parameter's error against the truth
+/// and its 1σ (`nav::arm` layout; rad and m).
+pub fn write_calibration_csv(
+    path: &std::path::Path,
+    c: &CalibrationTrack,
+    n_joints: usize,
+) -> Result<(), RunError> {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let names = CalibrationTrack::names(n_joints);
+    let head: Vec<String> = names
+        .iter()
+        .flat_map(|n| [format!("{n}_err"), format!("{n}_sigma")])
+        .collect();
+    writeln!(w, "t_s,{}", head.join(","))?;
+    for (t, x, sd) in &c.rows {
+        write!(w, "{}", *t as f64 * 1e-9)?;
+        for k in 0..x.len() {
+            write!(w, ",{:e},{:e}", x[k] - c.truth[k], sd[k])?;
+        }
+        writeln!(w)?;
+    }
+    Ok(())
 }
 
 /// Writes `innovations.csv`: one row per feature of every update.

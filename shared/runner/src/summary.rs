@@ -83,6 +83,8 @@ pub struct Summary {
     pub max_cycle_ms: f64,
     /// The bounds (when computed).
     pub bound: Option<BoundFigures>,
+    /// A calibrated filter's calibration against the truth's.
+    pub calibration: Option<CalibrationFigures>,
     /// Mean of the normalized innovations (ν/√s per pixel axis) over every accepted feature.
     pub innovation_mean_normalized: f64,
     /// Their standard deviation (1 for a consistent filter).
@@ -134,6 +136,63 @@ pub fn innovation_whiteness(run: &RunOutput) -> (f64, f64, Vec<f64>) {
         })
         .collect();
     (mean, std, rho)
+}
+
+/// A calibrated filter's calibration parameters against the truth's (`nav::arm` layout: the
+/// zero offsets, then the joint-origin offsets).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct CalibrationFigures {
+    /// Per parameter, the share of updates after 60 s with its error inside ±3σ.
+    pub inside_3sigma: Vec<f64>,
+    /// Smallest of those shares.
+    pub inside_3sigma_min: f64,
+    /// At the end, per parameter, |error| / σ.
+    pub end_error_over_sigma: Vec<f64>,
+    /// At the end, per parameter, σ / prior σ.
+    pub end_sigma_over_prior: Vec<f64>,
+    /// Median of `end_sigma_over_prior` over the zero offsets and over the origin offsets.
+    pub end_sigma_over_prior_median: [f64; 2],
+    /// RMS error at the end over the truth's RMS (the error left of the calibration errors),
+    /// zero offsets and origin offsets.
+    pub end_rms_error_over_truth: [f64; 2],
+}
+
+/// The calibration figures of a run's track.
+pub fn calibration_figures(c: &crate::run::CalibrationTrack) -> Option<CalibrationFigures> {
+    let (_, end, end_sd) = c.rows.last()?;
+    let n = c.truth.len();
+    let nj = n / 4;
+    let after: Vec<_> = c.rows.iter().filter(|r| r.0 >= 60_000_000_000).collect();
+    let inside: Vec<f64> = (0..n)
+        .map(|k| {
+            let ok = after
+                .iter()
+                .filter(|(_, x, sd)| (x[k] - c.truth[k]).abs() <= 3.0 * sd[k])
+                .count();
+            ok as f64 / after.len().max(1) as f64
+        })
+        .collect();
+    let over_prior: Vec<f64> = (0..n).map(|k| end_sd[k] / c.prior_sigma[k]).collect();
+    let median = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
+    let rms_ratio = |r: std::ops::Range<usize>| {
+        let e: f64 = r.clone().map(|k| (end[k] - c.truth[k]).powi(2)).sum();
+        let t: f64 = r.map(|k| c.truth[k].powi(2)).sum();
+        (e / t.max(1e-300)).sqrt()
+    };
+    Some(CalibrationFigures {
+        inside_3sigma_min: inside.iter().copied().fold(1.0, f64::min),
+        inside_3sigma: inside,
+        end_error_over_sigma: (0..n)
+            .map(|k| (end[k] - c.truth[k]).abs() / end_sd[k])
+            .collect(),
+        end_sigma_over_prior_median: [median(&over_prior[..nj]), median(&over_prior[nj..])],
+        end_sigma_over_prior: over_prior,
+        end_rms_error_over_truth: [rms_ratio(0..nj), rms_ratio(nj..n)],
+    })
 }
 
 /// What the measurements allow, and how close the filter comes (RMS over the window of each
@@ -375,6 +434,7 @@ pub fn summarize(run: &RunOutput, grp: &smsnav_geometry::Grp) -> Summary {
         innovation_whiteness(run);
     Summary {
         bound,
+        calibration: run.calibration.as_ref().and_then(calibration_figures),
         innovation_mean_normalized,
         innovation_std_normalized,
         innovation_autocorrelation,
@@ -442,6 +502,18 @@ pub fn text_table(s: &Summary) -> String {
         "inside ±3σ after 60 s: min {:.3} over the 24 components",
         s.inside_3sigma_min
     );
+    if let Some(c) = &s.calibration {
+        let _ = writeln!(
+            t,
+            "calibration: inside ±3σ after 60 s min {:.3} over {} parameters; at the end σ/prior median {:.2} (zero offsets), {:.2} (origin offsets), RMS error/truth {:.2}, {:.2}",
+            c.inside_3sigma_min,
+            c.inside_3sigma.len(),
+            c.end_sigma_over_prior_median[0],
+            c.end_sigma_over_prior_median[1],
+            c.end_rms_error_over_truth[0],
+            c.end_rms_error_over_truth[1]
+        );
+    }
     let _ = writeln!(
         t,
         "mean NIS {:.2} (dof {:.1}, 95 % band [{:.2}, {:.2}]) over {} updates; {} estimates",

@@ -326,3 +326,74 @@ fn a_camera_locked_out_by_the_gate_is_reacquired() {
             .all(|r| r.flags & EST_FLAG_REACQUIRED == 0)
     );
 }
+
+/// Issue 22 point 2, measured on the default run (600 s), the calibrated filter against the
+/// paper's: `estimate` learns the arm's 28 calibration parameters (each inside its ±3σ on ≥ 95 %
+/// of the updates after 60 s; the zero offsets' σ down to ≤ 0.3 of the prior at the end) and
+/// its base beats the paper's (measured 9.1 mm / 0.045° against 13.3 mm / 0.070°; EE 7.4 mm /
+/// 0.052° against 5.9 mm / 0.042°: the EE, now the base's kinematic output, is what remains to
+/// bring down); `consider` carries them without learning (σ stays the prior's, the EE attitude
+/// keeps the zero offsets' error: ≥ 0.15°). `estimate` keeps the EE's rate and velocity inside
+/// 3σ on ≥ 90 % (fitted joint rates with their variance). Not asserted, measured: `consider`'s
+/// EE attitude is inside its 3σ on only 73–76 % and its rate on 87 % (open in issue 22).
+#[test]
+fn the_calibrated_filter_learns_the_arm_and_carries_it_when_considering() {
+    use smsnav_config::CalibrationMode;
+    let s = scenario(|t| t);
+    let grp = smsnav_geometry::Grp::A1_F4;
+    let mut figures = Vec::new();
+    for mode in [CalibrationMode::Estimate, CalibrationMode::Consider] {
+        let out = run(
+            &s,
+            &RunOptions {
+                calibration: Some(mode),
+                ..RunOptions::default()
+            },
+        )
+        .unwrap();
+        let sum = summarize(&out, &grp);
+        let c = sum.calibration.clone().expect("calibration figures");
+        eprintln!(
+            "{mode:?}: base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°, inside 3σ {:?}, calibration inside min {:.3}, σ/prior {:?}",
+            sum.base.rms_position_mm,
+            sum.base.rms_attitude_deg,
+            sum.ee.rms_position_mm,
+            sum.ee.rms_attitude_deg,
+            sum.inside_3sigma
+                .iter()
+                .map(|x| (x * 1000.0).round() / 1000.0)
+                .collect::<Vec<_>>(),
+            c.inside_3sigma_min,
+            c.end_sigma_over_prior_median
+        );
+        if mode == CalibrationMode::Estimate {
+            for k in 18..24 {
+                assert!(
+                    sum.inside_3sigma[k] >= 0.9,
+                    "EE twist {k}: {:?}",
+                    sum.inside_3sigma
+                );
+            }
+        }
+        figures.push((sum, c));
+    }
+    let (est, c) = &figures[0];
+    assert!(c.inside_3sigma_min >= 0.95, "{c:?}");
+    assert!(c.end_sigma_over_prior_median[0] <= 0.3, "{c:?}");
+    assert!(
+        est.base.rms_position_mm < 10.0 && est.base.rms_attitude_deg < 0.05,
+        "{est:?}"
+    );
+    assert!(
+        est.ee.rms_position_mm < 8.0 && est.ee.rms_attitude_deg < 0.06,
+        "{est:?}"
+    );
+    let (con, c) = &figures[1];
+    assert!(
+        c.end_sigma_over_prior
+            .iter()
+            .all(|r| (r - 1.0).abs() < 1e-9),
+        "{c:?}"
+    );
+    assert!(con.ee.rms_attitude_deg > 0.15, "{con:?}");
+}

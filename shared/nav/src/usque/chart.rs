@@ -1,11 +1,12 @@
 //! The filter's error chart: how a state is moved by an error vector (`⊞`), how the error of
 //! one state relative to another is read (`⊟`), and the conversion of its covariance to and
-//! from the 24 error states of `msgs::error_state`. USQUE's GRP chart (the paper's filter) and
-//! the plain UKF's additive quaternion components (the textbook filter it is compared with)
-//! are its two implementations; the filter's cycle is written once over the trait.
+//! from the 24 error states of `msgs::error_state`. USQUE's GRP chart (the paper's filter), the
+//! plain UKF's additive quaternion components (the textbook filter it is compared with) and the
+//! calibrated filter's chart (base and constant parameters, the EE a kinematic output: `arm`)
+//! are its implementations; the filter's cycle is written once over the trait.
 
 use super::Mat24;
-use crate::state::{BodyEst, ErrorVec, NavState};
+use crate::state::{BodyEst, ErrorVec, FilterPoint, NavState};
 use nalgebra::{DMatrix, Quaternion, SMatrix, UnitQuaternion, Vector3};
 use smsnav_config::FilterVariant;
 use smsnav_geometry::Grp;
@@ -15,20 +16,26 @@ pub trait ErrorChart: Send + Sync {
     /// Dimension of the chart's error vector.
     fn dim(&self) -> usize;
     /// `x ⊞ e`.
-    fn retract(&self, x: &NavState, e: &[f64]) -> NavState;
+    fn retract(&self, x: &FilterPoint, e: &[f64]) -> FilterPoint;
     /// `x ⊟ reference`, written into `out` (`dim()` values).
-    fn local(&self, x: &NavState, reference: &NavState, out: &mut [f64]);
-    /// A covariance of the 24 error states at `x` in the chart's coordinates.
+    fn local(&self, x: &FilterPoint, reference: &FilterPoint, out: &mut [f64]);
+    /// A covariance of the 24 error states at `x` in the chart's coordinates (the states the
+    /// chart has: the base's block alone for the calibrated chart, zero for the parameters).
     fn cov_from_error(&self, x: &NavState, p24: &Mat24) -> DMatrix<f64>;
-    /// A covariance `p` in the chart's coordinates at `x` as one of the 24 error states.
-    fn cov_to_error(&self, x: &NavState, p: &DMatrix<f64>) -> Mat24;
+    /// A covariance `p` in the chart's coordinates at `x` as one of the 24 error states
+    /// (`None` for a chart without EE states: the filter maps them through the arm).
+    fn cov_to_error(&self, x: &NavState, p: &DMatrix<f64>) -> Option<Mat24>;
+    /// The chart's coordinates of the body camera `c` observes (the base for camera 0, the
+    /// EE for camera 1; the base for both where the EE is the base's kinematic output).
+    fn camera_block(&self, c: usize) -> std::ops::Range<usize>;
 }
 
-/// The chart of a filter variant.
-pub fn chart_of(variant: FilterVariant, grp: Grp) -> Box<dyn ErrorChart> {
-    match variant {
-        FilterVariant::Usque => Box::new(GrpChart { grp }),
-        FilterVariant::Ukf => Box::new(QuaternionChart { grp }),
+/// The chart of a filter variant (`n_params` > 0: the calibrated chart, USQUE only).
+pub fn chart_of(variant: FilterVariant, grp: Grp, n_params: usize) -> Box<dyn ErrorChart> {
+    match (variant, n_params) {
+        (FilterVariant::Usque, 0) => Box::new(GrpChart { grp }),
+        (FilterVariant::Usque, n_params) => Box::new(KinematicChart { grp, n_params }),
+        (FilterVariant::Ukf, _) => Box::new(QuaternionChart { grp }),
     }
 }
 
@@ -44,20 +51,78 @@ impl ErrorChart for GrpChart {
         24
     }
 
-    fn retract(&self, x: &NavState, e: &[f64]) -> NavState {
-        x.perturbed(&self.grp, &ErrorVec::from_column_slice(e))
+    fn retract(&self, x: &FilterPoint, e: &[f64]) -> FilterPoint {
+        FilterPoint {
+            nav: x.nav.perturbed(&self.grp, &ErrorVec::from_column_slice(e)),
+            c: x.c,
+        }
     }
 
-    fn local(&self, x: &NavState, reference: &NavState, out: &mut [f64]) {
-        out.copy_from_slice(x.error_from(reference, &self.grp).as_slice())
+    fn local(&self, x: &FilterPoint, reference: &FilterPoint, out: &mut [f64]) {
+        out.copy_from_slice(x.nav.error_from(&reference.nav, &self.grp).as_slice())
     }
 
     fn cov_from_error(&self, _x: &NavState, p24: &Mat24) -> DMatrix<f64> {
         DMatrix::from_fn(24, 24, |i, j| p24[(i, j)])
     }
 
-    fn cov_to_error(&self, _x: &NavState, p: &DMatrix<f64>) -> Mat24 {
-        Mat24::from_fn(|i, j| p[(i, j)])
+    fn cov_to_error(&self, _x: &NavState, p: &DMatrix<f64>) -> Option<Mat24> {
+        Some(Mat24::from_fn(|i, j| p[(i, j)]))
+    }
+
+    fn camera_block(&self, c: usize) -> std::ops::Range<usize> {
+        12 * c..12 * (c + 1)
+    }
+}
+
+/// The calibrated filter's chart: the base's 12 error states (as USQUE's), then `n_params`
+/// additive constant parameters; the EE has no coordinates (it is the kinematic output of
+/// base, joints and parameters, filled in by the filter where it is needed).
+pub struct KinematicChart {
+    /// GRP parameters.
+    pub grp: Grp,
+    /// Number of parameters.
+    pub n_params: usize,
+}
+
+impl ErrorChart for KinematicChart {
+    fn dim(&self) -> usize {
+        12 + self.n_params
+    }
+
+    fn retract(&self, x: &FilterPoint, e: &[f64]) -> FilterPoint {
+        let mut y = *x;
+        y.nav.base = x.nav.base.perturbed(&self.grp, &e[..12]);
+        for k in 0..self.n_params {
+            y.c[k] += e[12 + k];
+        }
+        y
+    }
+
+    fn local(&self, x: &FilterPoint, reference: &FilterPoint, out: &mut [f64]) {
+        x.nav
+            .base
+            .error_from(&reference.nav.base, &self.grp, &mut out[..12]);
+        for k in 0..self.n_params {
+            out[12 + k] = x.c[k] - reference.c[k];
+        }
+    }
+
+    fn cov_from_error(&self, _x: &NavState, p24: &Mat24) -> DMatrix<f64> {
+        let n = self.dim();
+        DMatrix::from_fn(
+            n,
+            n,
+            |i, j| if i < 12 && j < 12 { p24[(i, j)] } else { 0.0 },
+        )
+    }
+
+    fn cov_to_error(&self, _x: &NavState, _p: &DMatrix<f64>) -> Option<Mat24> {
+        None
+    }
+
+    fn camera_block(&self, _c: usize) -> std::ops::Range<usize> {
+        0..12
     }
 }
 
@@ -75,20 +140,27 @@ impl ErrorChart for QuaternionChart {
         26
     }
 
-    fn retract(&self, x: &NavState, e: &[f64]) -> NavState {
-        ukf_retract(x, e)
+    fn retract(&self, x: &FilterPoint, e: &[f64]) -> FilterPoint {
+        FilterPoint {
+            nav: ukf_retract(&x.nav, e),
+            c: x.c,
+        }
     }
 
-    fn local(&self, x: &NavState, reference: &NavState, out: &mut [f64]) {
-        ukf_local(x, reference, out)
+    fn local(&self, x: &FilterPoint, reference: &FilterPoint, out: &mut [f64]) {
+        ukf_local(&x.nav, &reference.nav, out)
     }
 
     fn cov_from_error(&self, x: &NavState, p24: &Mat24) -> DMatrix<f64> {
         ukf_cov_from_error(x, p24, &self.grp)
     }
 
-    fn cov_to_error(&self, x: &NavState, p: &DMatrix<f64>) -> Mat24 {
-        ukf_error_cov(x, p, &self.grp)
+    fn cov_to_error(&self, x: &NavState, p: &DMatrix<f64>) -> Option<Mat24> {
+        Some(ukf_error_cov(x, p, &self.grp))
+    }
+
+    fn camera_block(&self, c: usize) -> std::ops::Range<usize> {
+        13 * c..13 * (c + 1)
     }
 }
 

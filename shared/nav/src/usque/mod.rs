@@ -41,30 +41,31 @@ mod repair;
 mod update;
 mod ut;
 
-pub use chart::{ErrorChart, GrpChart, QuaternionChart, chart_of};
+pub use chart::{ErrorChart, GrpChart, KinematicChart, QuaternionChart, chart_of};
 pub use monitors::{DIVERGENCE_STREAK, Monitors, Z_975, Z_999, chi2_quantile};
 pub use noise::{Psd, process_noise24};
 pub use update::{
     MAX_LOCKOUT_INFLATION, REACQUIRE_MIN_FEATURES, Update, linearized_update, lockout_inflation,
-    unscented_update,
+    schmidt, unscented_update,
 };
 pub use ut::{Weights, chart_points, sigma_offsets, weighted_moments};
 
 use crate::NavError;
+use crate::arm::ArmKinematics;
 use crate::dynamics::{
     Accels, DynWorkspace, NavDot, NavModel, cv_derivative, nav_derivative, nav_rk4_combine,
     nav_step, rk4_weights,
 };
 use crate::inputs::Inputs;
 use crate::measurement::FeatureId;
-use crate::state::NavState;
+use crate::state::{FilterPoint, MAX_PARAMS, NavState};
 use nalgebra::{DMatrix, DVector, Quaternion, SMatrix, Vector3};
 use repair::{repair, symmetrize};
-use smsnav_config::{FilterVariant, ProcessModel, Scenario};
+use smsnav_config::{CalibrationMode, FilterVariant, ProcessModel, Scenario};
 use smsnav_geometry::Grp;
 use smsnav_msgs::{
     ERROR_STATE_DIM, EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_DEGRADED, EST_FLAG_REACQUIRED,
-    EST_FLAG_UPDATE_REFUSED, EST_FLAG_UPDATED, Feature,
+    EST_FLAG_UPDATE_REFUSED, EST_FLAG_UPDATED, Feature, error_state as es,
 };
 use std::sync::Arc;
 
@@ -113,13 +114,28 @@ pub struct FilterConfig {
     /// Run the forward dynamics once per group of sigma points sharing base attitude and rate
     /// (exact, see `dynamics`); `false` runs it for every sigma point (for tests).
     pub share_dynamics: bool,
+    /// The arm's calibration in the filter.
+    pub calibration: CalibrationMode,
+    /// Prior 1σ of each calibration parameter (`arm` layout; empty without calibration).
+    pub param_sigma: Vec<f64>,
 }
+
+/// Smallest prior σ of a calibration parameter (rad or m): a scenario without calibration
+/// errors (σ = 0) gives parameters known to this, so that the covariance stays positive
+/// definite.
+pub const MIN_PARAM_SIGMA: f64 = 1e-9;
 
 impl FilterConfig {
     /// From a validated scenario.
     pub fn from_scenario(s: &Scenario) -> Result<FilterConfig, NavError> {
         let f = &s.file.filter;
         let q = &f.process_noise;
+        if f.calibration != CalibrationMode::None && f.variant != FilterVariant::Usque {
+            return Err(NavError::Model(format!(
+                "filter.calibration = {:?} with variant = {:?}: allowed with usque only",
+                f.calibration, f.variant
+            )));
+        }
         Ok(FilterConfig {
             variant: f.variant,
             grp: Grp::new(f.grp_a, f.grp_f).map_err(|e| NavError::Model(e.to_string()))?,
@@ -134,14 +150,45 @@ impl FilterConfig {
             step_ns: s.filter_step_ns,
             output_period_ns: s.filter_output_period_ns,
             share_dynamics: true,
+            calibration: f.calibration,
+            param_sigma: if f.calibration == CalibrationMode::None {
+                Vec::new()
+            } else {
+                let j = &s.file.joints;
+                let n = s.n_joints;
+                let zero = j.zero_offset_sigma_deg.to_radians().max(MIN_PARAM_SIGMA);
+                let origin = j.link_length_sigma_m.max(MIN_PARAM_SIGMA);
+                let mut v = vec![zero; n];
+                v.extend(std::iter::repeat_n(origin, 3 * n));
+                if v.len() > MAX_PARAMS {
+                    return Err(NavError::Model(format!(
+                        "{} calibration parameters; at most {MAX_PARAMS}",
+                        v.len()
+                    )));
+                }
+                v
+            },
         })
     }
 
-    /// Dimension of the filter's (error) state: 24 (USQUE) or 26 (UKF).
+    /// Dimension of the filter's (error) state: 24 (USQUE), 26 (UKF), or the base's 12 and the
+    /// calibration parameters (calibrated USQUE).
     pub fn dim(&self) -> usize {
         match self.variant {
-            FilterVariant::Usque => ERROR_STATE_DIM,
+            FilterVariant::Usque => match self.param_sigma.len() {
+                0 => ERROR_STATE_DIM,
+                n => 12 + n,
+            },
             FilterVariant::Ukf => ERROR_STATE_DIM + 2,
+        }
+    }
+
+    /// States the update corrects: all, or the base's only with the calibration as consider
+    /// parameters.
+    pub fn n_updated(&self) -> usize {
+        match self.calibration {
+            CalibrationMode::Consider => 12,
+            _ => self.dim(),
         }
     }
 
@@ -185,6 +232,10 @@ pub struct Published {
     pub n_rejected: u32,
     /// `EST_FLAG_*`.
     pub flags: u32,
+    /// The calibration's estimate (`arm` layout; empty without calibration).
+    pub params: Vec<f64>,
+    /// Its 1σ.
+    pub params_sigma: Vec<f64>,
 }
 
 impl Published {
@@ -222,8 +273,9 @@ pub struct StepReport {
 /// The filter's state: what a checkpoint carries.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FilterState {
-    /// Current estimate (after the last update).
-    pub x: NavState,
+    /// Current estimate (after the last update; a calibrated filter's EE filled in from the
+    /// arm at its time).
+    pub x: FilterPoint,
     /// Covariance in the chart's coordinates (dim × dim).
     pub p: DMatrix<f64>,
     /// Time of the estimate, ns.
@@ -237,13 +289,30 @@ pub struct Filter {
     cfg: FilterConfig,
     model: Arc<NavModel>,
     chart: Box<dyn ErrorChart>,
+    /// The arm's kinematics (a calibrated filter's EE).
+    arm: Option<ArmKinematics>,
     s: FilterState,
+    /// The 24 error states' covariance of the last published estimate (a calibrated filter's
+    /// EE block comes from the arm at the estimate's time).
+    p24: Mat24,
     dw: DynWorkspace,
     /// The RK4 stages of every sigma point in the last step (kept for outputs inside it).
     stages: Vec<[NavDot; 4]>,
     /// Covariance repairs so far.
     pub repairs: u64,
 }
+
+/// Link angles, rates and the rates' variances at one time (joint order; the first
+/// `n_joints` used).
+struct Joints {
+    q: [f64; 16],
+    qd: [f64; 16],
+    qd_var: [f64; 16],
+}
+
+/// Window of encoder readings a calibrated filter's EE rates are fitted over
+/// (`Inputs::joint_rates_fit`), ns.
+pub const JOINT_RATE_WINDOW_NS: u64 = 500_000_000;
 
 /// Posterior-linearization passes after the unscented update (see `Filter::relinearized`).
 pub const POSTERIOR_ITERATIONS: usize = 2;
@@ -256,7 +325,8 @@ pub const RELINEARIZE_SPREAD: f64 = 10.0;
 
 impl Filter {
     /// A filter at `t_ns` with estimate `x` and error-state covariance `p24` (USQUE order;
-    /// converted for the UKF).
+    /// converted for the UKF). A calibrated filter starts with the nominal calibration and its
+    /// prior (`FilterConfig::param_sigma`); its EE comes from the arm from the first step on.
     pub fn new(
         cfg: FilterConfig,
         model: Arc<NavModel>,
@@ -264,20 +334,30 @@ impl Filter {
         x: NavState,
         p24: &Mat24,
     ) -> Filter {
-        let chart = chart_of(cfg.variant, cfg.grp);
-        let p = chart.cov_from_error(&x, p24);
+        let n_params = cfg.param_sigma.len();
+        let chart = chart_of(cfg.variant, cfg.grp, n_params);
+        let mut p = chart.cov_from_error(&x, p24);
+        for (k, sd) in cfg.param_sigma.iter().enumerate() {
+            p[(12 + k, 12 + k)] = sd * sd;
+        }
+        let arm = (n_params > 0).then(|| {
+            ArmKinematics::new(&model.robot, &model.tool)
+                .expect("a calibrated model's arm is a serial revolute chain (NavModel::new)")
+        });
         Filter {
             dw: model.workspace(),
             stages: Vec::new(),
             cfg,
             model,
             chart,
+            arm,
             s: FilterState {
-                x,
+                x: FilterPoint::of(x),
                 p,
                 t_ns,
                 monitors: Monitors::default(),
             },
+            p24: *p24,
             repairs: 0,
         }
     }
@@ -324,24 +404,129 @@ impl Filter {
 
     /// Current estimate.
     pub fn state(&self) -> &NavState {
-        &self.s.x
+        &self.s.x.nav
     }
 
-    /// Current covariance in error-state (USQUE) form.
+    /// The calibration's estimate and 1σ (`arm` layout; empty without calibration).
+    pub fn params(&self) -> (Vec<f64>, Vec<f64>) {
+        self.params_of(&self.s.x, &self.s.p)
+    }
+
+    fn params_of(&self, x: &FilterPoint, p: &DMatrix<f64>) -> (Vec<f64>, Vec<f64>) {
+        let n = self.cfg.param_sigma.len();
+        (
+            x.c.as_slice()[..n].to_vec(),
+            (0..n)
+                .map(|k| p[(12 + k, 12 + k)].max(0.0).sqrt())
+                .collect(),
+        )
+    }
+
+    /// Current covariance in error-state (USQUE) form (a calibrated filter's: that of the last
+    /// published estimate, whose EE block comes from the arm).
     pub fn covariance24(&self) -> Mat24 {
-        self.error_cov(&self.s.x, &self.s.p)
+        self.chart
+            .cov_to_error(&self.s.x.nav, &self.s.p)
+            .unwrap_or(self.p24)
     }
 
-    fn error_cov(&self, x: &NavState, p: &DMatrix<f64>) -> Mat24 {
-        self.chart.cov_to_error(x, p)
-    }
-
-    fn retract(&self, x: &NavState, e: &[f64]) -> NavState {
+    fn retract(&self, x: &FilterPoint, e: &[f64]) -> FilterPoint {
         self.chart.retract(x, e)
     }
 
-    fn local(&self, x: &NavState, reference: &NavState, out: &mut [f64]) {
+    fn local(&self, x: &FilterPoint, reference: &FilterPoint, out: &mut [f64]) {
         self.chart.local(x, reference, out)
+    }
+
+    /// The link angles and rates at `t_ns` where a calibrated filter needs them (its EE).
+    fn joints_for_ee(&self, inputs: &Inputs, t_ns: u64) -> Result<Option<Joints>, NavError> {
+        if self.arm.is_none() {
+            return Ok(None);
+        }
+        let mut j = Joints {
+            q: [0.0; 16],
+            qd: [0.0; 16],
+            qd_var: [0.0; 16],
+        };
+        inputs.joints_at(t_ns, &mut j.q, &mut j.qd)?;
+        // the readings' own rates (10 ms differences) are quantization-limited: fit the angles
+        let var = &self.model.encoder_angle_var_rad2;
+        match inputs.joint_rates_fit(t_ns, JOINT_RATE_WINDOW_NS, &mut j.qd) {
+            Some(f) => (0..var.len()).for_each(|i| j.qd_var[i] = var[i] * f),
+            // a 10 ms difference of two readings
+            None => (0..var.len()).for_each(|i| j.qd_var[i] = 2.0 * var[i] / 1e-4),
+        }
+        Ok(Some(j))
+    }
+
+    /// The navigation state a sigma point stands for: a calibrated filter's EE from the arm
+    /// with the point's calibration at the joints `j`.
+    fn observed(&self, x: &FilterPoint, j: &Option<Joints>) -> NavState {
+        match (&self.arm, j) {
+            (Some(arm), Some(j)) => {
+                let n = self.cfg.param_sigma.len();
+                let tool = arm.tool(&x.c.as_slice()[..n], &j.q, &j.qd);
+                NavState {
+                    base: x.nav.base,
+                    ee: ArmKinematics::ee_of(&x.nav.base, &tool),
+                }
+            }
+            _ => x.nav,
+        }
+    }
+
+    /// The estimate `x` with covariance `p` (chart coordinates) as published: the state and the
+    /// 24 error states' covariance. A calibrated filter's EE and its covariance (and its
+    /// cross-covariance with the base) are the unscented transform of base and calibration
+    /// through the arm at the joints `j`.
+    fn published(
+        &self,
+        x: &FilterPoint,
+        p: &DMatrix<f64>,
+        j: &Option<Joints>,
+    ) -> (NavState, Mat24) {
+        if let Some(p24) = self.chart.cov_to_error(&x.nav, p) {
+            return (x.nav, p24);
+        }
+        let w = self.cfg.weights();
+        let l = sigma_offsets(p, w.scale)
+            .or_else(|| sigma_offsets(&repair(p), w.scale))
+            .unwrap_or_else(|| DMatrix::zeros(p.nrows(), p.ncols()));
+        let navs: Vec<NavState> = self
+            .sigma_points(x, &l)
+            .iter()
+            .map(|s| self.observed(s, j))
+            .collect();
+        let mut errs = DMatrix::<f64>::zeros(ERROR_STATE_DIM, navs.len());
+        for (i, s) in navs.iter().enumerate() {
+            errs.column_mut(i)
+                .copy_from(&s.error_from(&navs[0], &self.cfg.grp));
+        }
+        let (_, p24) = weighted_moments(&errs, &w, &DMatrix::zeros(24, 24));
+        let mut p24 = Mat24::from_fn(|i, k| p24[(i, k)]);
+        // the fitted joint rates' errors in the EE's rate and velocity (linear in the rates)
+        if let (Some(arm), Some(j)) = (&self.arm, j) {
+            let n = self.cfg.param_sigma.len();
+            let c = &x.c.as_slice()[..n];
+            let base = &navs[0].base;
+            let t0 = arm.tool(c, &j.q, &j.qd);
+            for i in 0..self.model.n_joints() {
+                let mut qd = j.qd;
+                qd[i] += 1.0;
+                let t1 = arm.tool(c, &j.q, &qd);
+                let dw = t0.pose.rotation.inverse() * (t1.w - t0.w);
+                let dv = base.q * (t1.v - t0.v);
+                let g = [dw.x, dw.y, dw.z, dv.x, dv.y, dv.z];
+                let (r, v) = (es::EE_RATE, es::EE_VELOCITY);
+                let idx = [r, r + 1, r + 2, v, v + 1, v + 2];
+                for a in 0..6 {
+                    for b in 0..6 {
+                        p24[(idx[a], idx[b])] += j.qd_var[i] * g[a] * g[b];
+                    }
+                }
+            }
+        }
+        (navs[0], p24)
     }
 
     /// Discrete process noise over `dt_s` (white accelerations) in the chart's coordinates at
@@ -355,10 +540,10 @@ impl Filter {
     /// the mean of those (≈ 0; `None` when `p` is not positive definite).
     fn points_about(
         &self,
-        x: &NavState,
+        x: &FilterPoint,
         p: &DMatrix<f64>,
         w: &Weights,
-    ) -> Option<(Vec<NavState>, DMatrix<f64>, DVector<f64>)> {
+    ) -> Option<(Vec<FilterPoint>, DMatrix<f64>, DVector<f64>)> {
         let n = self.cfg.dim();
         let l = sigma_offsets(p, w.scale)?;
         let points = self.sigma_points(x, &l);
@@ -425,7 +610,7 @@ impl Filter {
             }
             report.dynamics_evaluations += self.rk4_all(&mut sigma, t, h_ns, inputs)?;
             for to in outputs {
-                let dense: Vec<NavState>;
+                let dense: Vec<FilterPoint>;
                 let points = if to == t + h_ns {
                     &sigma
                 } else {
@@ -434,17 +619,24 @@ impl Filter {
                     dense = start
                         .iter()
                         .zip(&self.stages)
-                        .map(|(x, k)| nav_rk4_combine(x, k, b, h))
+                        .map(|(x, k)| FilterPoint {
+                            nav: nav_rk4_combine(&x.nav, k, b, h),
+                            c: x.c,
+                        })
                         .collect();
                     &dense
                 };
-                let q = self.process_noise((to - t0) as f64 * 1e-9, &points[0]);
+                let q = self.process_noise((to - t0) as f64 * 1e-9, &points[0].nav);
                 let (mean, p) = self.moments(points, &mut errs, &w, &q);
-                let state = self.retract(&points[0], mean.as_slice());
+                let x = self.retract(&points[0], mean.as_slice());
+                let (state, p24) = self.published(&x, &p, &self.joints_for_ee(inputs, to)?);
+                let (params, params_sigma) = self.params_of(&x, &p);
                 out.push(Published {
                     t_ns: to,
-                    p: self.error_cov(&state, &p),
+                    p: p24,
                     state,
+                    params,
+                    params_sigma,
                     nis: 0.0,
                     n_measurements: 0,
                     n_rejected: 0,
@@ -459,7 +651,8 @@ impl Filter {
             t += h_ns;
         }
         // 4–5: mean and covariance about propagated point 0
-        let q = self.process_noise(dt_total, &sigma[0]);
+        let q = self.process_noise(dt_total, &sigma[0].nav);
+        let j1 = self.joints_for_ee(inputs, t1_ns)?;
         let (mean, p_minus) = self.moments(&sigma, &mut errs, &w, &q);
         // 6–7: measurements
         let t1_s = t1_ns as f64 * 1e-9;
@@ -491,13 +684,13 @@ impl Filter {
             let (mut u, mut reference) = match self.points_about(&state, &p_minus, &w) {
                 Some((points, errs_u, mean_u)) => (
                     self.unscented_update_at(
-                        &points, &errs_u, &mean_u, &p_minus, &ids, &r, &z, t1_s, &w,
+                        &points, &errs_u, &mean_u, &p_minus, &ids, &r, &z, t1_s, &w, &j1,
                     ),
                     (state, mean_u),
                 ),
                 None => (
                     self.unscented_update_at(
-                        &sigma, &errs, &mean, &p_minus, &ids, &r, &z, t1_s, &w,
+                        &sigma, &errs, &mean, &p_minus, &ids, &r, &z, t1_s, &w, &j1,
                     ),
                     (sigma[0], mean.clone()),
                 ),
@@ -515,7 +708,7 @@ impl Filter {
                 let p_infl = self.inflated(&p_minus, &inflation);
                 if let Some((points, errs2, mean2)) = self.points_about(&state, &p_infl, &w) {
                     u = self.unscented_update_at(
-                        &points, &errs2, &mean2, &p_infl, &ids, &r, &z, t1_s, &w,
+                        &points, &errs2, &mean2, &p_infl, &ids, &r, &z, t1_s, &w, &j1,
                     );
                     report.reacquired = inflation;
                     flags |= EST_FLAG_REACQUIRED;
@@ -572,6 +765,7 @@ impl Filter {
                         &z,
                         t1_s,
                         &w,
+                        &j1,
                     ) {
                         // the published NIS is that of the update applied
                         Some((d, pp, nis)) => (dx, p, report.nis) = (d, pp, nis),
@@ -593,7 +787,10 @@ impl Filter {
         if report.repaired {
             flags |= EST_FLAG_COVARIANCE_REPAIRED;
         }
-        if !state.is_finite() || p_plus.iter().any(|v| !v.is_finite()) {
+        if !state.nav.is_finite()
+            || state.c.iter().any(|v| !v.is_finite())
+            || p_plus.iter().any(|v| !v.is_finite())
+        {
             return Err(FilterError::NonFinite { t_ns: t1_ns });
         }
         let seen = [0usize, 1].map(|c| {
@@ -606,13 +803,18 @@ impl Filter {
             .s
             .monitors
             .record(report.nis, report.n_measurements, seen);
-        self.s.x = state;
+        let (nav, p24) = self.published(&state, &p_plus, &j1);
+        let (params, params_sigma) = self.params_of(&state, &p_plus);
+        self.s.x = FilterPoint { nav, ..state };
         self.s.p = p_plus;
         self.s.t_ns = t1_ns;
+        self.p24 = p24;
         out.push(Published {
             t_ns: t1_ns,
-            state: self.s.x,
-            p: self.covariance24(),
+            state: nav,
+            p: p24,
+            params,
+            params_sigma,
             nis: report.nis,
             n_measurements: report.n_measurements,
             n_rejected: report.invalid_features + report.gated_features + report.refused_features,
@@ -633,16 +835,20 @@ impl Filter {
     ) -> Result<u64, NavError> {
         let mut t = t0_ns;
         let mut evals = 0;
+        let mut points: Vec<FilterPoint> = states.iter().map(|x| FilterPoint::of(*x)).collect();
         while t < t1_ns {
             let h = self.cfg.step_ns.min(t1_ns - t);
-            evals += self.rk4_all(states, t, h, inputs)?;
+            evals += self.rk4_all(&mut points, t, h, inputs)?;
             t += h;
+        }
+        for (x, p) in states.iter_mut().zip(&points) {
+            *x = p.nav;
         }
         Ok(evals)
     }
 
     /// `x` and `x ⊞ ±cols(l)` (centre first, then the + and the − offsets).
-    fn sigma_points(&self, x: &NavState, l: &DMatrix<f64>) -> Vec<NavState> {
+    fn sigma_points(&self, x: &FilterPoint, l: &DMatrix<f64>) -> Vec<FilterPoint> {
         let n = l.ncols();
         let mut points = Vec::with_capacity(2 * n + 1);
         points.push(*x);
@@ -660,7 +866,7 @@ impl Filter {
     #[allow(clippy::too_many_arguments)]
     fn unscented_update_at(
         &self,
-        points: &[NavState],
+        points: &[FilterPoint],
         errs: &DMatrix<f64>,
         mean: &DVector<f64>,
         p_minus: &DMatrix<f64>,
@@ -669,15 +875,28 @@ impl Filter {
         z: &[f64],
         t1_s: f64,
         w: &Weights,
+        j1: &Option<Joints>,
     ) -> Update {
         let m = 2 * ids.len();
         let mut y = DMatrix::<f64>::zeros(m, points.len());
         let mut buf = vec![0.0; m];
         for (i, s) in points.iter().enumerate() {
-            self.model.predict(s, t1_s, ids, &mut buf);
+            self.model
+                .predict(&self.observed(s, j1), t1_s, ids, &mut buf);
             y.column_mut(i).copy_from_slice(&buf);
         }
-        unscented_update(errs, mean, p_minus, &y, r, z, w, self.cfg.gate_chi2)
+        let n_updated = self.cfg.n_updated();
+        unscented_update(
+            errs,
+            mean,
+            p_minus,
+            &y,
+            r,
+            z,
+            w,
+            self.cfg.gate_chi2,
+            n_updated,
+        )
     }
 
     /// One iteration of the posterior-linearized update (García-Fernández et al., "Posterior
@@ -696,7 +915,7 @@ impl Filter {
     #[allow(clippy::too_many_arguments)]
     fn relinearized(
         &self,
-        reference: &(NavState, DVector<f64>),
+        reference: &(FilterPoint, DVector<f64>),
         prior_p: &DMatrix<f64>,
         (dx, p): (&DVector<f64>, &DMatrix<f64>),
         ids: &[FeatureId],
@@ -705,6 +924,7 @@ impl Filter {
         z: &[f64],
         t1_s: f64,
         w: &Weights,
+        j1: &Option<Joints>,
     ) -> Option<(DVector<f64>, DMatrix<f64>, f64)> {
         let keep: Vec<usize> = (0..ids.len()).filter(|k| first.accepted[*k]).collect();
         let ids_a: Vec<FeatureId> = keep.iter().map(|k| ids[*k]).collect();
@@ -715,28 +935,42 @@ impl Filter {
         let mut buf = vec![0.0; m];
         for i in 0..errs.ncols() {
             let x = self.retract(&reference.0, errs.column(i).as_slice());
-            self.model.predict(&x, t1_s, &ids_a, &mut buf);
+            self.model
+                .predict(&self.observed(&x, j1), t1_s, &ids_a, &mut buf);
             y.column_mut(i).copy_from_slice(&buf);
         }
         let z_a: Vec<f64> = rows.iter().map(|i| z[*i]).collect();
         let r_a: Vec<f64> = rows.iter().map(|i| r[*i]).collect();
-        linearized_update(&errs, &y, w, p, prior_p, dx, &z_a, &r_a)
+        linearized_update(
+            &errs,
+            &y,
+            w,
+            p,
+            prior_p,
+            dx,
+            &z_a,
+            &r_a,
+            self.cfg.n_updated(),
+        )
     }
 
     /// `D P D` with `D` = √s on the block of the body camera c observes (base for camera 0,
-    /// EE for camera 1), 1 elsewhere; `s ≤ 1` leaves a block as it is.
+    /// EE for camera 1: `ErrorChart::camera_block`), 1 elsewhere; `s ≤ 1` leaves a block as
+    /// it is (where both cameras observe one block, the larger growth).
     fn inflated(&self, p: &DMatrix<f64>, inflation: &[f64; 2]) -> DMatrix<f64> {
-        let per_body = self.cfg.dim() / 2;
-        let d: Vec<f64> = (0..self.cfg.dim())
-            .map(|i| inflation[i / per_body].max(1.0).sqrt())
-            .collect();
+        let mut d = vec![1.0f64; self.cfg.dim()];
+        for (c, s) in inflation.iter().enumerate() {
+            for i in self.chart.camera_block(c) {
+                d[i] = d[i].max(s.max(1.0).sqrt());
+            }
+        }
         DMatrix::from_fn(p.nrows(), p.ncols(), |i, j| d[i] * p[(i, j)] * d[j])
     }
 
     /// Mean (about point 0) and covariance of the sigma points, plus `q_add`.
     fn moments(
         &self,
-        sigma: &[NavState],
+        sigma: &[FilterPoint],
         errs: &mut DMatrix<f64>,
         w: &Weights,
         q_add: &DMatrix<f64>,
@@ -753,7 +987,7 @@ impl Filter {
     /// returns the number of distinct forward-dynamics evaluations.
     fn rk4_all(
         &mut self,
-        sigma: &mut [NavState],
+        sigma: &mut [FilterPoint],
         t_ns: u64,
         h_ns: u64,
         inputs: &Inputs,
@@ -765,13 +999,13 @@ impl Filter {
         let mut k = std::mem::take(&mut self.stages);
         k.clear();
         k.resize(sigma.len(), [zero_dot(); 4]);
-        let mut stage: Vec<NavState> = sigma.to_vec();
+        let mut stage: Vec<NavState> = sigma.iter().map(|x| x.nav).collect();
         let nj = self.model.n_joints();
         let (mut q, mut qd) = ([0.0; 16], [0.0; 16]);
         for s in 0..4 {
             if s > 0 {
                 for (i, x) in sigma.iter().enumerate() {
-                    stage[i] = nav_step(x, &k[i][s - 1], stage_dt[s]);
+                    stage[i] = nav_step(&x.nav, &k[i][s - 1], stage_dt[s]);
                 }
             }
             let at = *self.model.orbit.at(stage_t[s])?;
@@ -806,7 +1040,7 @@ impl Filter {
         }
         let b = rk4_weights(1.0);
         for (i, x) in sigma.iter_mut().enumerate() {
-            *x = nav_rk4_combine(x, &k[i], b, h);
+            x.nav = nav_rk4_combine(&x.nav, &k[i], b, h);
         }
         self.stages = k;
         Ok(evals)
@@ -874,7 +1108,7 @@ mod tests {
         let y = &h * &prop;
         let r = [0.3, 0.3, 0.5, 0.5];
         let z = [0.4, -0.2, 0.1, 0.3];
-        let u = unscented_update(&prop, &mean, &p_minus, &y, &r, &z, &w, 0.0);
+        let u = unscented_update(&prop, &mean, &p_minus, &y, &r, &z, &w, 0.0, n);
         let rm = DMatrix::from_diagonal(&DVector::from_column_slice(&r));
         let s = &h * &p_kf * h.transpose() + &rm;
         let k = &p_kf * h.transpose() * s.clone().try_inverse().unwrap();
@@ -912,7 +1146,7 @@ mod tests {
             (e, y)
         };
         let (e, y) = points(&|x| &h * x);
-        let (d, pp, nis) = linearized_update(&e, &y, &w, &p, &prior, &dx, &z, &r).unwrap();
+        let (d, pp, nis) = linearized_update(&e, &y, &w, &p, &prior, &dx, &z, &r, n).unwrap();
         assert_relative_eq!(d, dx_kf, epsilon = 1e-10);
         assert_relative_eq!(pp, p_kf, epsilon = 1e-10);
         // the NIS of the innovation it applied: the Kalman update's zᵀ S⁻¹ z
@@ -920,7 +1154,7 @@ mod tests {
         let nis_kf = zv.dot(&(s.clone().try_inverse().unwrap() * &zv));
         assert_relative_eq!(nis, nis_kf, max_relative = 1e-10);
         let (e, y) = points(&|x| &h * x + DVector::from_element(3, 0.5 * x[0] * x[0]));
-        let (d2, _, _) = linearized_update(&e, &y, &w, &p, &prior, &dx, &z, &r).unwrap();
+        let (d2, _, _) = linearized_update(&e, &y, &w, &p, &prior, &dx, &z, &r, n).unwrap();
         assert!((d2 - &dx_kf).norm() > 1e-3);
     }
 
@@ -942,7 +1176,7 @@ mod tests {
         let y = &h * &pts;
         let (mean, p_minus) = weighted_moments(&pts, &w, &DMatrix::zeros(n, n));
         let z = [0.5, -0.3, 50.0, 0.2];
-        let u = unscented_update(&pts, &mean, &p_minus, &y, &[1.0; 4], &z, &w, 13.82);
+        let u = unscented_update(&pts, &mean, &p_minus, &y, &[1.0; 4], &z, &w, 13.82, n);
         assert_eq!(u.accepted, vec![true, false]);
         assert!(u.d2[1] > 13.82 && u.d2[0] < 13.82, "{:?}", u.d2);
         assert_eq!(u.n_measurements, 2);
@@ -964,7 +1198,7 @@ mod tests {
         // stacked `[[A − εI, A], [A, A − εI]]` has the eigenvalue −ε
         let y = DMatrix::from_fn(4, 2 * n + 1, |i, j| pts[(i % 2, j)]);
         let r = [-1e-3; 4];
-        let u = unscented_update(&pts, &mean, &p_minus, &y, &r, &[0.0; 4], &w, 0.0);
+        let u = unscented_update(&pts, &mean, &p_minus, &y, &r, &[0.0; 4], &w, 0.0, n);
         assert!(u.dx.is_none());
         assert!(
             u.d2.iter().all(|d| d.is_finite()),

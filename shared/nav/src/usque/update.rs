@@ -21,7 +21,9 @@ pub const REACQUIRE_MIN_FEATURES: usize = 3;
 /// `A = Ψᵀ p⁻¹`, residual `Ω = Φ − A p Aᵀ`, then `S = A P⁻ Aᵀ + Ω + R`, `K = P⁻ Aᵀ S⁻¹`, and
 /// the correction `K (z − ȳ + A dx)` with `P⁻ − K S Kᵀ` and the NIS `νᵀ S⁻¹ ν` of that
 /// innovation (one pass of the posterior linearization filter; with `dx = 0, p = P⁻` it is the
-/// unscented update). `None` when `p` or `S` is not positive definite.
+/// unscented update). States from `n_updated` on are consider parameters (Schmidt): their rows
+/// of the gain are zero and their own covariance block stays (see [`schmidt`]). `None` when
+/// `p` or `S` is not positive definite.
 #[allow(clippy::too_many_arguments)]
 pub fn linearized_update(
     errs: &DMatrix<f64>,
@@ -32,6 +34,7 @@ pub fn linearized_update(
     dx: &DVector<f64>,
     z: &[f64],
     r: &[f64],
+    n_updated: usize,
 ) -> Option<(DVector<f64>, DMatrix<f64>, f64)> {
     let m = y.nrows();
     let mut e_mean = DVector::<f64>::zeros(errs.nrows());
@@ -51,9 +54,35 @@ pub fn linearized_update(
     let kt = ch.solve(&(prior_p * &at).transpose());
     let k = kt.transpose();
     let nu = DVector::from_fn(m, |i, _| z[i] - y_mean[i]) + &a * dx;
-    let p_next = prior_p - &k * &s * &kt;
     let nis = nu.dot(&ch.solve(&nu));
-    Some((&k * nu, p_next, nis))
+    let (dx, p_next) = schmidt(&k, &s, &nu, prior_p, n_updated);
+    Some((dx, p_next, nis))
+}
+
+/// The correction and covariance of the gain `K = P_xy S⁻¹` applied to the innovation `ν`,
+/// states from `n_updated` on kept as consider parameters (Schmidt–Kalman): with their gain
+/// rows zeroed, `K' = D K`, the covariance of any gain `P⁻ − K' P_xyᵀ − P_xy K'ᵀ + K' S K'ᵀ`
+/// is `P⁻ − K S Kᵀ` except on the consider block, which keeps `P⁻` (`n_updated` = all: the
+/// Kalman update).
+pub fn schmidt(
+    k: &DMatrix<f64>,
+    s: &DMatrix<f64>,
+    nu: &DVector<f64>,
+    p_minus: &DMatrix<f64>,
+    n_updated: usize,
+) -> (DVector<f64>, DMatrix<f64>) {
+    let mut m = k * s * k.transpose();
+    let n = m.nrows();
+    for i in n_updated..n {
+        for j in n_updated..n {
+            m[(i, j)] = 0.0;
+        }
+    }
+    let mut dx = k * nu;
+    for i in n_updated..n {
+        dx[i] = 0.0;
+    }
+    (dx, p_minus - m)
 }
 
 /// What the unscented measurement update gives.
@@ -93,7 +122,8 @@ fn feature_d2([a, b, c]: [f64; 3], [nu, nv]: [f64; 2]) -> f64 {
 
 /// Steps 6–7: the unscented update with measurements in 2-D features (`z` and the rows of `y`
 /// pair up as `[u0, v0, u1, v1, …]`), per-feature gate `gate` (0: off), measurement noise
-/// variances `r` (one per scalar).
+/// variances `r` (one per scalar); states from `n_updated` on are consider parameters
+/// ([`schmidt`]).
 #[allow(clippy::too_many_arguments)]
 pub fn unscented_update(
     errs: &DMatrix<f64>,
@@ -104,6 +134,7 @@ pub fn unscented_update(
     z: &[f64],
     w: &Weights,
     gate: f64,
+    n_updated: usize,
 ) -> Update {
     let (n, m) = (errs.nrows(), y.nrows());
     let (y_mean, mut p_yy, p_xy) = measurement_moments(errs, mean, y, w);
@@ -158,8 +189,9 @@ pub fn unscented_update(
     let k = kt.transpose();
     out.nis = nu_a.dot(&ch.solve(&nu_a));
     out.n_measurements = ma as u32;
-    out.p_plus = p_minus - &k * &pvv * &kt;
-    out.dx = Some(&k * &nu_a);
+    let (dx, p_plus) = schmidt(&k, &pvv, &nu_a, p_minus, n_updated);
+    out.p_plus = p_plus;
+    out.dx = Some(dx);
     out
 }
 
@@ -229,4 +261,46 @@ pub fn lockout_inflation(
         *s_out = hi.max(lo).exp().max(1.0);
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    /// The Schmidt update against its definition: with every state updated it is the Kalman
+    /// update; with the last two as consider parameters, the correction of those is zero,
+    /// their covariance block is the prior's, and the whole covariance is the general one of
+    /// the suboptimal gain `K' = D K`, `P⁻ − K' P_xyᵀ − P_xy K'ᵀ + K' S K'ᵀ`, which lies above
+    /// the Kalman one (positive semidefinite difference).
+    #[test]
+    fn the_schmidt_update_is_the_update_of_its_zeroed_gain() {
+        let n = 5;
+        let a = DMatrix::from_fn(n, n, |i, j| ((i * 5 + j * 3) as f64 * 0.41).sin());
+        let p = &a * a.transpose() + DMatrix::identity(n, n) * 0.3;
+        let h = DMatrix::from_fn(2, n, |i, j| ((i + 2 * j) as f64 * 0.7).cos());
+        let s = &h * &p * h.transpose() + DMatrix::identity(2, 2) * 0.2;
+        let pxy = &p * h.transpose();
+        let k = &pxy * s.clone().try_inverse().unwrap();
+        let nu = DVector::from_column_slice(&[0.3, -0.5]);
+        let (dx, pk) = schmidt(&k, &s, &nu, &p, n);
+        assert_relative_eq!(dx, &k * &nu, epsilon = 1e-14);
+        assert_relative_eq!(pk, &p - &k * &s * k.transpose(), epsilon = 1e-14);
+        let (dx, ps) = schmidt(&k, &s, &nu, &p, 3);
+        let mut kz = k.clone();
+        kz.row_mut(3).fill(0.0);
+        kz.row_mut(4).fill(0.0);
+        assert_eq!((dx[3], dx[4]), (0.0, 0.0));
+        assert_relative_eq!(dx, &kz * &nu, epsilon = 1e-14);
+        let general =
+            &p - &kz * pxy.transpose() - &pxy * kz.transpose() + &kz * &s * kz.transpose();
+        assert_relative_eq!(ps, general, epsilon = 1e-12);
+        assert_relative_eq!(
+            ps.view((3, 3), (2, 2)),
+            p.view((3, 3), (2, 2)),
+            epsilon = 1e-15
+        );
+        let gap = (&ps - &pk).symmetric_eigenvalues();
+        assert!(gap.iter().all(|e| *e > -1e-12), "{gap}");
+    }
 }

@@ -18,7 +18,7 @@ use crate::RunError;
 use crate::run::{RunOptions, RunOutput, TruthItem, run_on, truth_state};
 use rand_distr::{Distribution, StandardNormal};
 use smsnav_config::random::{Stream, stream};
-use smsnav_config::{FilterVariant, Scenario};
+use smsnav_config::{CalibrationMode, FilterVariant, Scenario};
 use smsnav_msgs::{Commands, TruthState};
 use smsnav_pipeline::truth::TruthRun;
 use smsnav_plant::Options;
@@ -142,6 +142,8 @@ pub struct CampaignSpec {
     pub runs_total: u64,
     /// Filter variant.
     pub variant: FilterVariant,
+    /// The arm's calibration in the filter.
+    pub calibration: CalibrationMode,
     /// Dispersions beyond the initial state and the noise.
     pub dispersions: Dispersions,
 }
@@ -153,6 +155,7 @@ impl CampaignSpec {
         campaign_seed: u64,
         runs_total: u64,
         variant: Option<FilterVariant>,
+        calibration: Option<CalibrationMode>,
         dispersions: Dispersions,
     ) -> Result<CampaignSpec, RunError> {
         let text = std::fs::read_to_string(path)
@@ -174,6 +177,7 @@ impl CampaignSpec {
             campaign_seed,
             runs_total,
             variant: variant.unwrap_or(scenario.file.filter.variant),
+            calibration: calibration.unwrap_or(scenario.file.filter.calibration),
             dispersions,
         })
     }
@@ -304,6 +308,7 @@ impl Campaign {
         let mut scenario = Scenario::from_toml(&spec.scenario_toml, &spec.scenario_path)
             .map_err(|e| RunError::Nav(e.to_string()))?;
         scenario.file.filter.variant = spec.variant;
+        scenario.file.filter.calibration = spec.calibration;
         let grp = smsnav_geometry::Grp::new(scenario.file.filter.grp_a, scenario.file.filter.grp_f)
             .map_err(|e| RunError::Nav(e.to_string()))?;
         let truth = if spec.dispersions.shares_truth() {
@@ -355,6 +360,7 @@ impl Campaign {
         let (s, applied) = self.scenario_of(index)?;
         let opts = RunOptions {
             run_index: index,
+            calibration_seed: Some(applied.calibration_seed),
             ..RunOptions::default()
         };
         let wall0 = Instant::now();
@@ -582,6 +588,7 @@ mod tests {
             campaign_seed: 7,
             runs_total: runs,
             variant: FilterVariant::Usque,
+            calibration: CalibrationMode::None,
             dispersions,
         }
     }

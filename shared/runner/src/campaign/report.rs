@@ -696,7 +696,7 @@ pub fn report_markdown(
             ),
             None => (
                 true,
-                "the end errors against the information limit: not judged (a model truth: the plant's limit is not its own)".into(),
+                "the end errors against the information limit: not judged (a model truth, whose limit is not the plant's; or a calibrated filter, whose structure's limit is not computed yet)".into(),
             ),
         },
     ];

@@ -1,0 +1,124 @@
+//! The calibrated filter's premise, on the truth: the EE is the base composed with the arm's
+//! kinematics of the encoder readings and the calibration (`nav::arm`), up to the joints'
+//! deflection and the encoders' quantization.
+
+use smsnav_msgs::FLAG_END_OF_RUN;
+use smsnav_nav::arm::ArmKinematics;
+use smsnav_nav::dynamics::NavModel;
+use smsnav_nav::inputs::Inputs;
+use smsnav_nav::usque::JOINT_RATE_WINDOW_NS;
+use smsnav_pipeline::EncoderStep;
+use smsnav_pipeline::truth::TruthRun;
+use smsnav_runner::run::{true_params, truth_state};
+
+fn scenario() -> smsnav_config::Scenario {
+    let path =
+        std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/default.toml");
+    smsnav_config::Scenario::load(&path).unwrap()
+}
+
+/// Setup: the default run's truth (flexible geared joints, the truth's calibration errors),
+/// every 0.5 s: the true base composed with `ArmKinematics` of the encoder readings (angles
+/// as read, rates fitted over the last 0.5 s of readings) with the truth's calibration, and
+/// with the nominal one. Expected: with the truth's calibration the EE pose is within 0.1 mm
+/// and 0.001° RMS of the truth's (what remains is deflection and quantization), its rate within
+/// 5e-6 rad/s and velocity within 1e-5 m/s RMS; with the nominal calibration the pose is off by
+/// over 1 mm and 0.02° (so the layout of the parameters matters, and matches the truth's).
+#[test]
+fn the_ee_is_the_base_through_the_calibrated_kinematics_of_the_encoders() {
+    let s = scenario();
+    let model = NavModel::new(&s, 500_000_000).unwrap();
+    let arm = ArmKinematics::new(&model.robot, &model.tool).unwrap();
+    let truth_p = true_params(&s, s.file.run.seed);
+    let nominal = vec![0.0; truth_p.len()];
+    let mut truth = TruthRun::new(&s, smsnav_plant::Options::default()).unwrap();
+    let mut enc = EncoderStep::new(&s);
+    let mut inputs = Inputs::new(s.n_joints);
+    // per parameter set: squared errors of position, attitude, rate, velocity; count
+    let mut sums = [[0.0f64; 4]; 2];
+    let mut n = 0.0;
+    while let Some(x) = truth.next_sample() {
+        let (o, ts, _) = x.unwrap();
+        let last = ts.header.flags & FLAG_END_OF_RUN != 0;
+        let Some(j) = enc.on_truth(&ts, last).unwrap() else {
+            continue;
+        };
+        inputs.push_joints(&j).unwrap();
+        let t = o.t_ns;
+        if t < 1_000_000_000 || t % 500_000_000 != 0 {
+            continue;
+        }
+        let (mut q, mut qd) = ([0.0; 16], [0.0; 16]);
+        inputs.joints_at(t, &mut q, &mut qd).unwrap();
+        inputs
+            .joint_rates_fit(t, JOINT_RATE_WINDOW_NS, &mut qd)
+            .unwrap();
+        let x = truth_state(&o);
+        for (k, p) in [&truth_p, &nominal].into_iter().enumerate() {
+            let ee = ArmKinematics::ee_of(&x.base, &arm.tool(p, &q, &qd));
+            sums[k][0] += (ee.r - x.ee.r).norm_squared();
+            sums[k][1] += ee.q.angle_to(&x.ee.q).powi(2);
+            sums[k][2] += (ee.w - x.ee.w).norm_squared();
+            sums[k][3] += (ee.v - x.ee.v).norm_squared();
+        }
+        n += 1.0;
+        inputs.prune_before(t.saturating_sub(JOINT_RATE_WINDOW_NS));
+    }
+    let rms = sums.map(|s| s.map(|v| (v / n).sqrt()));
+    for (name, r) in ["truth's calibration", "nominal"].iter().zip(&rms) {
+        eprintln!(
+            "{name}: EE position {:.3e} m, attitude {:.3e}°, rate {:.2e} rad/s, velocity {:.2e} m/s (RMS over {n} instants)",
+            r[0],
+            r[1].to_degrees(),
+            r[2],
+            r[3]
+        );
+    }
+    let [good, nom] = rms;
+    assert!(n > 1000.0, "{n}");
+    assert!(good[0] < 1e-4 && good[1].to_degrees() < 1e-3, "{good:?}");
+    assert!(good[2] < 5e-6 && good[3] < 1e-5, "{good:?}");
+    assert!(nom[0] > 1e-3 && nom[1].to_degrees() > 0.02, "{nom:?}");
+}
+
+/// Setup: the default run's truth; every 1 s, the joints' accelerations fitted to the encoder
+/// readings of `[t − 0.5 s, t + 1 s]` (`Inputs::joint_accel_fit`) against the truth's link
+/// accelerations (central differences of its link rates, averaged over ±50 ms). Measured: RMS
+/// error 2.3e-5 rad/s² per joint, 3 % of the motion's own 7.1e-4 (the cubic cannot follow the
+/// reference's turns at the keypoints) — too coarse for the base's reaction (`process_model`
+/// test: the commands' model is better), fine for what it is. Expected: below 5e-5 and 5 %.
+#[test]
+fn the_joint_accelerations_fitted_to_the_encoders_follow_the_truth() {
+    let s = scenario();
+    let mut truth = TruthRun::new(&s, smsnav_plant::Options::default()).unwrap();
+    let mut enc = EncoderStep::new(&s);
+    let mut inputs = Inputs::new(s.n_joints);
+    let mut rates: Vec<(u64, Vec<f64>)> = Vec::new();
+    while let Some(x) = truth.next_sample() {
+        let (o, ts, _) = x.unwrap();
+        let last = ts.header.flags & FLAG_END_OF_RUN != 0;
+        if let Some(j) = enc.on_truth(&ts, last).unwrap() {
+            inputs.push_joints(&j).unwrap();
+        }
+        rates.push((o.t_ns, o.qd_link.clone()));
+    }
+    let dt = 0.01;
+    let (mut err2, mut sig2, mut n) = (0.0, 0.0, 0.0);
+    for k in (100..rates.len() - 200).step_by(100) {
+        let t = rates[k].0;
+        let (t_ref, c) = inputs
+            .joint_accel_fit(t - 500_000_000, t + 1_000_000_000)
+            .unwrap();
+        let tau = (t as f64 - t_ref as f64) * 1e-9;
+        for (i, (a, b)) in c.iter().enumerate() {
+            let fit = a + b * tau;
+            let truth = (rates[k + 5].1[i] - rates[k - 5].1[i]) / (10.0 * dt);
+            err2 += (fit - truth).powi(2);
+            sig2 += truth * truth;
+            n += 1.0;
+        }
+    }
+    let (e, m) = ((err2 / n).sqrt(), (sig2 / n).sqrt());
+    eprintln!("fitted joint accelerations: RMS error {e:.2e} rad/s², the motion's RMS {m:.2e}");
+    assert!(e < 5e-5 && e < 0.05 * m, "{e:e} vs {m:e}");
+}
