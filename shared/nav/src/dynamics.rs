@@ -400,9 +400,11 @@ impl NavModel {
     /// track the reference the feed-forward was computed for on the nominal robot), with the
     /// reaction of the robot as it is. The EE's accelerations are left zero. With the truth's
     /// calibration it removes the calibration errors' share of the base's mismatch (17× at
-    /// 30 s, runner test `process_model`); a filter must give each sigma point its own
-    /// calibration here: all at the centre's estimate, the base's motion moved with each update
-    /// of it without the covariance knowing (tried: inconsistent below the scenario's PSDs).
+    /// 30 s, runner test `process_model`). The calibrated filter runs it with the centre's
+    /// calibration and moves every other sigma point by the first-order change of its own
+    /// (`∂a/∂c`): with the centre's for all, the base's motion moved with each update of the
+    /// calibration without the covariance knowing (tried: inconsistent below the scenario's
+    /// PSDs).
     #[allow(clippy::too_many_arguments)]
     pub fn base_accelerations_calibrated(
         &self,

@@ -1002,6 +1002,15 @@ impl Filter {
         let mut stage: Vec<NavState> = sigma.iter().map(|x| x.nav).collect();
         let nj = self.model.n_joints();
         let (mut q, mut qd) = ([0.0; 16], [0.0; 16]);
+        // a calibrated filter's base reacts as the robot of each sigma point's calibration:
+        // the centre's exactly, the others' to first order about it
+        let calibrated = match (&self.arm, self.model.process) {
+            (Some(_), ProcessModel::Dynamics) => {
+                Some(self.calibration_sensitivity(&sigma[0], t_ns, inputs)?)
+            }
+            _ => None,
+        };
+        let n_par = self.cfg.param_sigma.len();
         for s in 0..4 {
             if s > 0 {
                 for (i, x) in sigma.iter().enumerate() {
@@ -1018,11 +1027,17 @@ impl Filter {
             inputs.joints_at(stage_t[s], &mut q[..nj], &mut qd[..nj])?;
             let cmd = *inputs.command_at(stage_t[s])?;
             let model = Arc::clone(&self.model);
-            let centre = model.accelerations(&mut self.dw, &at, &stage[0].base, &q, &qd, &cmd)?;
+            let dynamics = |dw: &mut DynWorkspace, base: &crate::state::BodyEst| match &calibrated {
+                Some((robot, _)) => {
+                    model.base_accelerations_calibrated(robot, dw, &at, base, &q, &qd, &cmd)
+                }
+                None => model.accelerations(dw, &at, base, &q, &qd, &cmd),
+            };
+            let centre = dynamics(&mut self.dw, &stage[0].base)?;
             evals += 1;
             let tidal = model.orbit.tidal_lvlh(&at);
             for (i, x) in stage.iter().enumerate() {
-                let acc: Accels = if i == 0 {
+                let mut acc: Accels = if i == 0 {
                     centre
                 } else if self.cfg.share_dynamics
                     && x.base.q == stage[0].base.q
@@ -1033,8 +1048,17 @@ impl Filter {
                     centre.shifted(&(tidal * (x.base.r - stage[0].base.r)))
                 } else {
                     evals += 1;
-                    model.accelerations(&mut self.dw, &at, &x.base, &q, &qd, &cmd)?
+                    dynamics(&mut self.dw, &x.base)?
                 };
+                if let Some((_, sens)) = &calibrated {
+                    for (kk, (da, dv)) in sens.iter().enumerate().take(n_par) {
+                        let dc = sigma[i].c[kk] - sigma[0].c[kk];
+                        if dc != 0.0 {
+                            acc.alpha_base += da * dc;
+                            acc.a_base += dv * dc;
+                        }
+                    }
+                }
                 k[i][s] = nav_derivative(x, &acc, &at);
             }
         }
@@ -1044,6 +1068,67 @@ impl Filter {
         }
         self.stages = k;
         Ok(evals)
+    }
+}
+
+/// Step of the one-sided difference of the base's accelerations along each
+/// calibration parameter (rad or m).
+const CALIBRATION_EPS: f64 = 1e-6;
+
+impl Filter {
+    /// The robot of `x`'s calibration and the base's acceleration sensitivity to each
+    /// calibration parameter (`∂α/∂c`, `∂a/∂c`, LVLH axes) at `x` and `t_ns` (one-sided
+    /// differences of `NavModel::base_accelerations_calibrated`, held over the step).
+    #[allow(clippy::type_complexity)]
+    fn calibration_sensitivity(
+        &mut self,
+        x: &FilterPoint,
+        t_ns: u64,
+        inputs: &Inputs,
+    ) -> Result<(smsnav_multibody::Model, Vec<(Vector3<f64>, Vector3<f64>)>), NavError> {
+        let n = self.model.n_joints();
+        let n_par = self.cfg.param_sigma.len();
+        let robot_of = |c: &[f64]| {
+            let origin: Vec<Vector3<f64>> = (0..n)
+                .map(|i| Vector3::new(c[n + 3 * i], c[n + 3 * i + 1], c[n + 3 * i + 2]))
+                .collect();
+            self.model.robot.with_joint_offsets(&c[..n], &origin)
+        };
+        let c0: Vec<f64> = x.c.as_slice()[..n_par].to_vec();
+        let robot = robot_of(&c0);
+        let (mut q, mut qd) = ([0.0; 16], [0.0; 16]);
+        inputs.joints_at(t_ns, &mut q[..n], &mut qd[..n])?;
+        let cmd = *inputs.command_at(t_ns)?;
+        let at = *self.model.orbit.at(t_ns)?;
+        let model = Arc::clone(&self.model);
+        let a0 = model.base_accelerations_calibrated(
+            &robot,
+            &mut self.dw,
+            &at,
+            &x.nav.base,
+            &q,
+            &qd,
+            &cmd,
+        )?;
+        let mut sens = Vec::with_capacity(n_par);
+        for k in 0..n_par {
+            let mut c = c0.clone();
+            c[k] += CALIBRATION_EPS;
+            let a = model.base_accelerations_calibrated(
+                &robot_of(&c),
+                &mut self.dw,
+                &at,
+                &x.nav.base,
+                &q,
+                &qd,
+                &cmd,
+            )?;
+            sens.push((
+                (a.alpha_base - a0.alpha_base) / CALIBRATION_EPS,
+                (a.a_base - a0.a_base) / CALIBRATION_EPS,
+            ));
+        }
+        Ok((robot, sens))
     }
 }
 
