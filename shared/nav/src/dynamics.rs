@@ -319,28 +319,14 @@ impl NavModel {
     ) -> Result<Accels, NavError> {
         let n = self.n_joints();
         let c = at.frame.inertial_from_lvlh;
-        let c_q = UnitQuaternion::from_rotation_matrix(&c);
-        let wl = at.frame.omega_lvlh;
-        let rot_i = c_q * base.q;
-        let w_b = base.w + base.q.inverse() * wl;
-        let v_b = base.q.inverse() * (base.v + wl.cross(&base.r));
-        let pose = Isometry3::from_parts(Translation3::from(c * base.r), rot_i);
-        let twist = Vector6::new(w_b.x, w_b.y, w_b.z, v_b.x, v_b.y, v_b.z);
+        let (pose, twist, w_b, v_b) = base_inertial(at, base);
         let st = State {
             base_pose: &pose,
             base_twist: &twist,
             q: &q[..n],
             qd: &qd[..n],
         };
-        let dyn_err = |e: smsnav_multibody::DynamicsError| NavError::Dynamics(e.to_string());
-        dw.ws.kinematics(&self.robot, &st).map_err(dyn_err)?;
-        smsnav_orbit::multibody_gravity_wrenches(
-            &self.robot,
-            &dw.ws,
-            self.orbit.gravity(),
-            &at.r_target,
-            &mut dw.fext,
-        );
+        self.kinematics_and_gravity(&self.robot, dw, &st, at)?;
         dw.tau[0..3].copy_from_slice(&cmd.torque_body);
         dw.tau[3..6].copy_from_slice(&cmd.force_body);
         dw.tau[6..6 + n].copy_from_slice(&cmd.tau[..n]);
@@ -437,28 +423,14 @@ impl NavModel {
         cmd: &CommandSample,
     ) -> Result<Accels, NavError> {
         let n = self.n_joints();
-        let c = at.frame.inertial_from_lvlh;
-        let c_q = UnitQuaternion::from_rotation_matrix(&c);
-        let wl = at.frame.omega_lvlh;
-        let w_b = base.w + base.q.inverse() * wl;
-        let v_b = base.q.inverse() * (base.v + wl.cross(&base.r));
-        let pose = Isometry3::from_parts(Translation3::from(c * base.r), c_q * base.q);
-        let twist = Vector6::new(w_b.x, w_b.y, w_b.z, v_b.x, v_b.y, v_b.z);
+        let (pose, twist, w_b, v_b) = base_inertial(at, base);
         let st = State {
             base_pose: &pose,
             base_twist: &twist,
             q: &q[..n],
             qd: &qd[..n],
         };
-        let dyn_err = |e: smsnav_multibody::DynamicsError| NavError::Dynamics(e.to_string());
-        dw.ws.kinematics(robot, &st).map_err(dyn_err)?;
-        smsnav_orbit::multibody_gravity_wrenches(
-            robot,
-            &dw.ws,
-            self.orbit.gravity(),
-            &at.r_target,
-            &mut dw.fext,
-        );
+        self.kinematics_and_gravity(robot, dw, &st, at)?;
         let t = &cmd.torque_body;
         let f = &cmd.force_body;
         let wrench = Vector6::new(t[0], t[1], t[2], f[0], f[1], f[2]);
@@ -475,6 +447,49 @@ impl NavModel {
             a_ee: Vector3::zeros(),
         })
     }
+}
+
+impl NavModel {
+    /// Kinematics of `robot` at `st` and its per-link orbital gravity wrenches (the scenario's
+    /// field, this model's orbit) into `dw`.
+    fn kinematics_and_gravity(
+        &self,
+        robot: &Model,
+        dw: &mut DynWorkspace,
+        st: &State,
+        at: &FrameAt,
+    ) -> Result<(), NavError> {
+        dw.ws.kinematics(robot, st).map_err(dyn_err)?;
+        smsnav_orbit::multibody_gravity_wrenches(
+            robot,
+            &dw.ws,
+            self.orbit.gravity(),
+            &at.r_target,
+            &mut dw.fext,
+        );
+        Ok(())
+    }
+}
+
+fn dyn_err(e: smsnav_multibody::DynamicsError) -> NavError {
+    NavError::Dynamics(e.to_string())
+}
+
+/// The base's pose and twist in the target-centred frame with inertial axes (the multibody
+/// state: body-axis inertial twist `ω_b = ω0 + R0ᵀ ω_L`, `v_b = R0ᵀ (v0 + ω_L × r0)`), with
+/// `ω_b` and `v_b`.
+fn base_inertial(
+    at: &FrameAt,
+    base: &BodyEst,
+) -> (Isometry3<f64>, Vector6<f64>, Vector3<f64>, Vector3<f64>) {
+    let c = at.frame.inertial_from_lvlh;
+    let c_q = UnitQuaternion::from_rotation_matrix(&c);
+    let wl = at.frame.omega_lvlh;
+    let w_b = base.w + base.q.inverse() * wl;
+    let v_b = base.q.inverse() * (base.v + wl.cross(&base.r));
+    let pose = Isometry3::from_parts(Translation3::from(c * base.r), c_q * base.q);
+    let twist = Vector6::new(w_b.x, w_b.y, w_b.z, v_b.x, v_b.y, v_b.z);
+    (pose, twist, w_b, v_b)
 }
 
 /// The constant-velocity baseline: rates and velocities constant relative to LVLH (no arm

@@ -1101,28 +1101,15 @@ impl Filter {
         let cmd = *inputs.command_at(t_ns)?;
         let at = *self.model.orbit.at(t_ns)?;
         let model = Arc::clone(&self.model);
-        let a0 = model.base_accelerations_calibrated(
-            &robot,
-            &mut self.dw,
-            &at,
-            &x.nav.base,
-            &q,
-            &qd,
-            &cmd,
-        )?;
+        let acc = |dw: &mut DynWorkspace, robot: &smsnav_multibody::Model| {
+            model.base_accelerations_calibrated(robot, dw, &at, &x.nav.base, &q, &qd, &cmd)
+        };
+        let a0 = acc(&mut self.dw, &robot)?;
         let mut sens = Vec::with_capacity(n_par);
         for k in 0..n_par {
             let mut c = c0.clone();
             c[k] += CALIBRATION_EPS;
-            let a = model.base_accelerations_calibrated(
-                &robot_of(&c),
-                &mut self.dw,
-                &at,
-                &x.nav.base,
-                &q,
-                &qd,
-                &cmd,
-            )?;
+            let a = acc(&mut self.dw, &robot_of(&c))?;
             sens.push((
                 (a.alpha_base - a0.alpha_base) / CALIBRATION_EPS,
                 (a.a_base - a0.a_base) / CALIBRATION_EPS,
