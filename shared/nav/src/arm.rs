@@ -7,10 +7,11 @@
 //!
 //! Why the EE is an output and not a state with a kinematic pseudo-measurement: what separates
 //! the EE from `base ∘ FK(encoders, calibration)` is the joints' deflection and the encoders'
-//! quantization (`truth_kinematics` test in the runner: ≈ 0.02 mm and 0.0003° on the default
-//! run), two orders of magnitude below what the cameras resolve; a pseudo-measurement of that
-//! σ carries the same information through a stiff update and twelve more states, and would keep
-//! the EE's own dynamics (the 1 s model mismatch of issue 22 point 3) in the filter.
+//! quantization (runner test `arm_kinematics`: 1.3 µm and 5e-5° RMS on the default run, with
+//! the truth's calibration), orders of magnitude below what the cameras resolve; a
+//! pseudo-measurement of that σ carries the same information through a stiff update and twelve
+//! more states, and would keep the EE's own dynamics (the 1 s model mismatch of issue 22
+//! point 3) in the filter.
 //!
 //! Parameter layout (`ArmKinematics::n_params` = 4 × joints): the joints' zero offsets (rad,
 //! about each joint's axis), then the joint-origin offsets (m, parent body axes, joint-major,
