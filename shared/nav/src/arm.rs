@@ -23,6 +23,31 @@ use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use smsnav_msgs::MAX_JOINTS;
 use smsnav_multibody::{JointKind, Model};
 
+/// Calibration parameters (this module's layout, `n_joints` joints) as the zero offsets and
+/// joint-origin offsets `Model::with_joint_offsets` takes.
+pub fn split_params(params: &[f64], n_joints: usize) -> (Vec<f64>, Vec<Vector3<f64>>) {
+    let n = n_joints;
+    let origin = (0..n)
+        .map(|i| {
+            Vector3::new(
+                params[n + 3 * i],
+                params[n + 3 * i + 1],
+                params[n + 3 * i + 2],
+            )
+        })
+        .collect();
+    (params[..n].to_vec(), origin)
+}
+
+/// Zero offsets and joint-origin offsets as calibration parameters (this module's layout).
+pub fn join_params(zero_offsets_rad: &[f64], origin_offsets_m: &[Vector3<f64>]) -> Vec<f64> {
+    let mut v = zero_offsets_rad.to_vec();
+    for o in origin_offsets_m {
+        v.extend(o.iter());
+    }
+    v
+}
+
 /// The serial chain from the base to the tool, read once from the nominal robot.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArmKinematics {
@@ -167,10 +192,7 @@ mod tests {
         let origin: Vec<Vector3<f64>> = (0..n)
             .map(|i| Vector3::new(0.005, -0.003, 0.004) * ((i as f64 + 1.0) * 0.9).sin())
             .collect();
-        let mut params = zero.clone();
-        for o in &origin {
-            params.extend(o.iter());
-        }
+        let params = join_params(&zero, &origin);
         let reference = |model: &Model| {
             let mut ws = Workspace::new(model);
             let pose = Isometry3::identity();

@@ -125,11 +125,7 @@ pub fn true_params(s: &Scenario, seed: u64) -> Vec<f64> {
     let mut ts = s.clone();
     ts.file.run.seed = seed;
     let cal = smsnav_plant::plant::calibration_draw(&ts, s.n_joints, true);
-    let mut v = cal.zero_offsets_rad.clone();
-    for o in &cal.origin_offsets_m {
-        v.extend(o.iter());
-    }
-    v
+    smsnav_nav::arm::join_params(&cal.zero_offsets_rad, &cal.origin_offsets_m)
 }
 
 /// The truth's base and tool frames as a navigation state (what the evaluation compares with).

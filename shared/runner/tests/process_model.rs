@@ -456,12 +456,9 @@ fn the_base_reacts_as_the_calibrated_robot_to_the_commanded_motion() {
     };
     let s = scenario();
     let p = smsnav_runner::run::true_params(&s, s.file.run.seed);
-    let n = s.n_joints;
-    let origin: Vec<nalgebra::Vector3<f64>> = (0..n)
-        .map(|i| nalgebra::Vector3::new(p[n + 3 * i], p[n + 3 * i + 1], p[n + 3 * i + 2]))
-        .collect();
+    let (zero, origin) = smsnav_nav::arm::split_params(&p, s.n_joints);
     let model = NavModel::new(&s, 500_000_000).unwrap();
-    let truth_robot = model.robot.with_joint_offsets(&p[..n], &origin);
+    let truth_robot = model.robot.with_joint_offsets(&zero, &origin);
     let commands = run("no calibration errors, commands", false, None);
     let fitted = run("no calibration errors, fitted", false, Some(None));
     let cal_commands = run("calibration errors, commands", true, None);

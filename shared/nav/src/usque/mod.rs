@@ -407,11 +407,7 @@ impl Filter {
         &self.s.x.nav
     }
 
-    /// The calibration's estimate and 1σ (`arm` layout; empty without calibration).
-    pub fn params(&self) -> (Vec<f64>, Vec<f64>) {
-        self.params_of(&self.s.x, &self.s.p)
-    }
-
+    /// A calibration's estimate and 1σ (`arm` layout; empty without calibration).
     fn params_of(&self, x: &FilterPoint, p: &DMatrix<f64>) -> (Vec<f64>, Vec<f64>) {
         let n = self.cfg.param_sigma.len();
         (
@@ -1089,10 +1085,8 @@ impl Filter {
         let n = self.model.n_joints();
         let n_par = self.cfg.param_sigma.len();
         let robot_of = |c: &[f64]| {
-            let origin: Vec<Vector3<f64>> = (0..n)
-                .map(|i| Vector3::new(c[n + 3 * i], c[n + 3 * i + 1], c[n + 3 * i + 2]))
-                .collect();
-            self.model.robot.with_joint_offsets(&c[..n], &origin)
+            let (zero, origin) = crate::arm::split_params(c, n);
+            self.model.robot.with_joint_offsets(&zero, &origin)
         };
         let c0: Vec<f64> = x.c.as_slice()[..n_par].to_vec();
         let robot = robot_of(&c0);
