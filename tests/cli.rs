@@ -235,7 +235,7 @@ fn visibility_tool_agrees_with_the_camera_step_and_the_box_hides_a_corner() {
     let mut step = smsnav_pipeline::CameraStep::new(&s).unwrap();
     let mut counted = Vec::new();
     while let Some(sample) = truth.next_sample() {
-        let (_, t, _) = sample.unwrap();
+        let (_, t, _, _) = sample.unwrap();
         if t.header.t_sim_ns % 1_000_000_000 != 0 {
             continue;
         }

@@ -26,7 +26,7 @@ fn in_process(scenario: &std::path::Path) -> (u64, String) {
     let (mut digest, mut n, mut out) = (EstimateDigest::default(), 0u64, Vec::new());
     let mut end_t = None;
     while let Some(x) = truth.next_sample() {
-        let (_, ts, c) = x.unwrap();
+        let (_, ts, c, _) = x.unwrap();
         let last = ts.header.flags & smsnav_msgs::FLAG_END_OF_RUN != 0;
         let _ = est.on_commands(&c);
         if let Some(j) = enc.on_truth(&ts, last).unwrap() {

@@ -48,7 +48,7 @@ fn in_process(scenario: &std::path::Path) -> (u64, u64, u64, String) {
     let (mut camera, mut encoders) = (CameraStep::new(&s).unwrap(), EncoderStep::new(&s));
     let (mut digest, mut features) = (SensorDigest::default(), 0u64);
     while let Some(sample) = truth.next_sample() {
-        let (_, t, _) = sample.unwrap();
+        let (_, t, _, _) = sample.unwrap();
         let last = t.header.flags & smsnav_msgs::FLAG_END_OF_RUN != 0;
         if let Some(j) = encoders.on_truth(&t, last).unwrap() {
             digest.add_joints(&j);

@@ -148,6 +148,9 @@ pub fn run_tool(a: &EstimateArgs) -> Result<(), ProcessError> {
     if let Some(b) = &out.bounds {
         smsnav_runner::run::write_bound_csv(&a.out.join("bound.csv"), b, &grp).map_err(io)?;
     }
+    if let Some(c) = &out.control {
+        smsnav_runner::run::write_control_csv(&a.out.join("control.csv"), c).map_err(io)?;
+    }
     let summary = summarize(&out, &grp);
     let json = serde_json::to_string_pretty(&summary).context("summary")?;
     std::fs::write(a.out.join("summary.json"), &json).context("writing summary.json")?;

@@ -5,7 +5,8 @@
 use anyhow::anyhow;
 use nalgebra::Vector3;
 use smsnav_multibody::{BaseKind, Model, Workspace};
-use smsnav_plant::{Options, Plant};
+use smsnav_pipeline::truth::TruthRun;
+use smsnav_plant::Options;
 use smsnav_runtime::ProcessError;
 use smsnav_sensors::{Intrinsics, Rejection, Scene, TargetBox, arm_capsules, observe};
 
@@ -27,7 +28,10 @@ const REASONS: [Rejection; 5] = [
 pub fn run(a: &VisibilityArgs) -> Result<(), ProcessError> {
     let scenario = smsnav_config::Scenario::load(&a.config)?;
     let f = &scenario.file;
-    let mut plant = Plant::new(&scenario, Options::default()).map_err(|e| anyhow!("plant: {e}"))?;
+    // the plan flown open loop (a closed-loop scenario's plan, without its estimates)
+    let mut open = scenario.clone();
+    open.file.control.mode = smsnav_config::ControlMode::OpenLoop;
+    let mut truth = TruthRun::new(&open, Options::default()).map_err(|e| anyhow!("truth: {e}"))?;
     let nominal = Model::from_urdf_file(&scenario.urdf_path, BaseKind::Floating)
         .map_err(|e| anyhow!("{e}"))?;
     let mut ws = Workspace::new(&nominal);
@@ -51,12 +55,8 @@ pub fn run(a: &VisibilityArgs) -> Result<(), ProcessError> {
             .collect::<Vec<_>>()
             .join(",")
     );
-    let samples = scenario.duration_ns / scenario.truth_period_ns;
-    for k in 0..=samples {
-        if k > 0 {
-            plant.advance_sample().map_err(|e| anyhow!("plant: {e}"))?;
-        }
-        let o = plant.output();
+    while let Some(sample) = truth.next_sample() {
+        let (o, ..) = sample.map_err(|e| anyhow!("truth: {e}"))?;
         if o.t_ns % period != 0 {
             continue;
         }

@@ -170,6 +170,14 @@ fn run(args: &Args) -> Result<(), ProcessError> {
     install_signal_handlers();
     // 1. the scenario, before anything else
     let base = Scenario::load(&args.config)?;
+    if base.file.control.mode == smsnav_config::ControlMode::ClosedLoop {
+        // the pipeline has no controller process yet: its truth would fly the plan with no
+        // estimate and hold at once
+        return Err(ProcessError::BadInput(format!(
+            "{}: control.mode = \"closed_loop\" runs in-process for now (smsnav estimate, smsnav campaign); the pipeline's controller process is not built yet",
+            args.config.display()
+        )));
+    }
     let run_id = args.run_id.clone().unwrap_or_else(fresh_run_id);
     let id = RunId::new(&run_id)?;
     let out_root = args

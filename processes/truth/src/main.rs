@@ -239,7 +239,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
                 )?;
             }
         }
-        let (out, mut state, mut commands) = truth
+        let (out, mut state, mut commands, _) = truth
             .next_sample()
             .ok_or_else(|| anyhow!("the plant ended before sample {seq}"))?
             .map_err(|e| anyhow!("plant at sample {seq}: {e}"))?;

@@ -109,7 +109,7 @@ impl Scenario {
         check_trajectory(&mut c, &file.trajectory, file.run.duration_s);
         check_reach(&mut c, &file.trajectory, &file.chaser, urdf.as_ref());
         check_joints(&mut c, &file.joints, urdf.as_ref());
-        check_control(&mut c, &file.control);
+        check_control(&mut c, &file.control, truth_period, file.run.duration_s);
         let (cam_b, cam_e, enc) = check_sensors(&mut c, &file.sensors, truth_period);
         check_filter(&mut c, &file.filter, file.joints.gear_ratio.len());
         check_tuned_on(&mut c, &file.filter, dir, path);
@@ -148,23 +148,9 @@ impl Scenario {
         }
     }
 
-    /// Whether the base control closes a loop on the true base state (any base gain > 0). The
-    /// published commands then carry truth: DESIGN invariant 6 no longer holds for the filter.
-    pub fn base_feedback_on_truth(&self) -> bool {
-        let c = &self.file.control;
-        c.base_kp_n_m + c.base_kd_ns_m + c.base_kp_nm_rad + c.base_kd_nms_rad > 0.0
-    }
-
     /// Valid but questionable choices, one sentence each (printed by `check-config`).
     pub fn warnings(&self) -> Vec<String> {
         let mut w = Vec::new();
-        if self.base_feedback_on_truth() {
-            w.push(
-                "control.base_* gains > 0 close the base loop on the TRUE state: the commands \
-                 stream then feeds truth into the filter's inputs (set them to 0 to judge the filter)"
-                    .to_string(),
-            );
-        }
         if let Some(q) = &self.file.filter.calibrated_process_noise {
             let dir = self.source_path.parent().unwrap_or(Path::new("."));
             if !dir.join(&q.tuned_on).is_file() {

@@ -299,6 +299,148 @@ pub struct Control {
     pub base_kp_nm_rad: f64,
     /// Rate feedback gain, N·m·s/rad.
     pub base_kd_nms_rad: f64,
+    /// Who flies the chaser: the plan's feed-forward alone (`open_loop`, the paper's and the
+    /// default) or the flight software on the estimate (`closed_loop`).
+    #[serde(default)]
+    pub mode: ControlMode,
+    /// Compute latency, s: a command in force from `t` uses only estimates of times before
+    /// `t − latency_s` (a whole number of truth periods, ≤ 1 s).
+    #[serde(default = "default_latency_s")]
+    pub latency_s: f64,
+    /// The closed loop's gains (`mode = "closed_loop"`).
+    #[serde(default)]
+    pub closed_loop: ClosedLoopGains,
+    /// When the closed loop holds (estimate unhealthy) and how it leaves it.
+    #[serde(default)]
+    pub hold: HoldPolicy,
+    /// The grasp: the handle on the target and the final approach (required by `closed_loop`).
+    #[serde(default)]
+    pub capture: Option<Capture>,
+}
+
+fn default_latency_s() -> f64 {
+    0.02
+}
+
+/// Who flies the chaser.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControlMode {
+    /// The feed-forward of the plan: commands are a function of the reference alone.
+    #[default]
+    OpenLoop,
+    /// Base station-keeping on the estimated base, the arm's inverse-dynamics control on the
+    /// estimated EE with the approach to the grasp handle; hold when the estimate is unhealthy.
+    ClosedLoop,
+}
+
+/// Gains of the closed loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClosedLoopGains {
+    /// Natural frequency of the base position loop, rad/s (on the estimated base position).
+    pub base_position_bandwidth_rad_s: f64,
+    /// Natural frequency of the base attitude loop, rad/s.
+    pub base_attitude_bandwidth_rad_s: f64,
+    /// Damping ratio of both base loops.
+    pub base_damping: f64,
+    /// Fraction of the estimated EE-to-goal error removed per estimator update (integral
+    /// action on the commanded tool pose), [0, 1]; 0 flies the approach on the plan alone.
+    pub ee_gain: f64,
+    /// Time over which each EE correction is blended in, s (smooth joint references).
+    pub ee_blend_s: f64,
+}
+
+impl Default for ClosedLoopGains {
+    fn default() -> Self {
+        ClosedLoopGains {
+            base_position_bandwidth_rad_s: 0.05,
+            base_attitude_bandwidth_rad_s: 0.1,
+            base_damping: 0.9,
+            ee_gain: 0.5,
+            ee_blend_s: 1.0,
+        }
+    }
+}
+
+/// When the closed loop stops trusting the estimate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct HoldPolicy {
+    /// Hold when the newest estimate is older than this, s of simulation time.
+    pub estimate_silence_s: f64,
+    /// Hold when either body's position 3σ (any axis) exceeds this from the pre-grasp start,
+    /// m.
+    pub max_position_sigma3_m: f64,
+    /// Hold on the estimator's degraded flag (a camera without accepted features).
+    pub on_degraded: bool,
+    /// Healthy filter updates in a row before the loop resumes.
+    pub healthy_updates_to_resume: u32,
+    /// Time to stop (and to resume) the plan smoothly, s.
+    pub ramp_s: f64,
+}
+
+impl Default for HoldPolicy {
+    fn default() -> Self {
+        HoldPolicy {
+            estimate_silence_s: 2.5,
+            max_position_sigma3_m: 0.05,
+            on_degraded: true,
+            healthy_updates_to_resume: 2,
+            ramp_s: 10.0,
+        }
+    }
+}
+
+/// The grasp handle on the target and the final approach to it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Capture {
+    /// The grasp point: where the tool frame's origin must be, target body frame, m.
+    pub handle_position_body_m: [f64; 3],
+    /// The tool's approach axis (its +z) at grasp, target body axes (pointing into the face).
+    pub handle_approach_body: [f64; 3],
+    /// The tool's +x at grasp, target body axes (made orthogonal to the approach axis).
+    pub handle_x_body: [f64; 3],
+    /// Mission time the EE starts leaving its plan for the pre-grasp pose, s.
+    pub pregrasp_start_s: f64,
+    /// Mission time it is at the pre-grasp pose and the final approach starts, s.
+    pub approach_start_s: f64,
+    /// Mission time the final approach ends on the handle, s.
+    pub approach_end_s: f64,
+    /// Pre-grasp stand-off along the approach axis, m.
+    pub standoff_m: f64,
+    /// Capture: EE position within this of the grasp pose, m.
+    #[serde(default = "default_capture_position_m")]
+    pub position_tolerance_m: f64,
+    /// Capture: EE attitude within this of the grasp pose, deg.
+    #[serde(default = "default_capture_attitude_deg")]
+    pub attitude_tolerance_deg: f64,
+    /// Capture: EE speed relative to the handle below this, m/s.
+    #[serde(default = "default_capture_speed_m_s")]
+    pub speed_tolerance_m_s: f64,
+    /// Capture: EE angular rate relative to the handle below this, deg/s.
+    #[serde(default = "default_capture_rate_deg_s")]
+    pub rate_tolerance_deg_s: f64,
+    /// Capture: the conditions held this long, s.
+    #[serde(default = "default_capture_hold_s")]
+    pub hold_s: f64,
+}
+
+fn default_capture_position_m() -> f64 {
+    0.01
+}
+fn default_capture_attitude_deg() -> f64 {
+    1.0
+}
+fn default_capture_speed_m_s() -> f64 {
+    0.005
+}
+fn default_capture_rate_deg_s() -> f64 {
+    0.2
+}
+fn default_capture_hold_s() -> f64 {
+    2.0
 }
 
 /// A pinhole camera.

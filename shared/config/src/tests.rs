@@ -146,14 +146,23 @@ fn rates_must_give_whole_ns_periods_that_fit_the_truth_clock() {
 }
 
 #[test]
-fn base_feedback_on_the_true_state_is_flagged_and_off_by_default() {
+fn the_truth_state_base_pd_is_refused_and_closed_loop_needs_a_capture_section() {
     let s = Scenario::load(&default_path()).unwrap();
-    assert!(!s.base_feedback_on_truth());
+    assert_eq!(s.file.control.mode, ControlMode::OpenLoop);
     assert!(s.warnings().is_empty(), "{:?}", s.warnings());
-    assert!(!s.report().contains("WARNING"));
-    let s = load_edited(|t| set(t, "control.base_kd_ns_m", 60.0.into())).unwrap();
-    assert!(s.base_feedback_on_truth());
-    assert!(s.report().contains("WARNING") && s.report().contains("TRUE state"));
+    let found = issues(load_edited(|t| set(t, "control.base_kd_ns_m", 60.0.into())));
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert_eq!(found[0].field, "control.base_kd_ns_m");
+    assert!(found[0].allowed.contains("closed_loop"), "{found:?}");
+    let found = issues(load_edited(|t| {
+        set(t, "control.mode", "closed_loop".into())
+    }));
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert_eq!(found[0].field, "control.capture");
+    // a latency that is no whole number of truth periods (10 ms)
+    let found = issues(load_edited(|t| set(t, "control.latency_s", 0.015.into())));
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert_eq!(found[0].field, "control.latency_s");
 }
 
 #[test]

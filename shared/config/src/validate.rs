@@ -76,10 +76,6 @@ impl Checker {
         ok
     }
 
-    pub fn non_negative(&mut self, field: &str, v: f64) -> bool {
-        self.range(field, v, 0.0, f64::INFINITY, true, false)
-    }
-
     pub fn finite_vec(&mut self, field: &str, v: &[f64]) -> bool {
         let ok = v.iter().all(|x| x.is_finite());
         if !ok {
@@ -513,10 +509,11 @@ pub(crate) fn check_trajectory(c: &mut Checker, t: &Trajectory, duration_s: f64)
     }
     if c.finite_vec("trajectory.base.end_lvlh_m", &b.end_lvlh_m) {
         let d = norm(&b.end_lvlh_m);
+        // a capture ends within the arm's reach of the box (half-diagonal 1.5 m by default)
         c.range(
             "trajectory.base.end_lvlh_m (range from target)",
             d,
-            5.0,
+            3.0,
             100.0,
             true,
             true,
@@ -667,11 +664,172 @@ pub(crate) fn check_joints(c: &mut Checker, j: &Joints, urdf: Option<&UrdfFacts>
     );
 }
 
-pub(crate) fn check_control(c: &mut Checker, k: &Control) {
-    c.non_negative("control.base_kp_n_m", k.base_kp_n_m);
-    c.non_negative("control.base_kd_ns_m", k.base_kd_ns_m);
-    c.non_negative("control.base_kp_nm_rad", k.base_kp_nm_rad);
-    c.non_negative("control.base_kd_nms_rad", k.base_kd_nms_rad);
+pub(crate) fn check_control(
+    c: &mut Checker,
+    k: &Control,
+    truth_period_ns: Option<u64>,
+    duration_s: f64,
+) {
+    // the former PD on the TRUE base state is gone (flight software sees no truth): the keys
+    // stay for old scenario files, and must be 0
+    for (field, v) in [
+        ("control.base_kp_n_m", k.base_kp_n_m),
+        ("control.base_kd_ns_m", k.base_kd_ns_m),
+        ("control.base_kp_nm_rad", k.base_kp_nm_rad),
+        ("control.base_kd_nms_rad", k.base_kd_nms_rad),
+    ] {
+        if v != 0.0 {
+            c.issue(
+                field,
+                v,
+                "0 (the truth-state base PD is removed; close the loop on the estimate with control.mode = \"closed_loop\")",
+            );
+        }
+    }
+    if c.range("control.latency_s", k.latency_s, 0.0, 1.0, true, true)
+        && let Some(tp) = truth_period_ns
+        && !ns(k.latency_s).is_multiple_of(tp)
+    {
+        c.issue(
+            "control.latency_s",
+            k.latency_s,
+            format!("a whole number of truth periods ({} s)", tp as f64 * 1e-9),
+        );
+    }
+    let g = &k.closed_loop;
+    let f = |s: &str| format!("control.closed_loop.{s}");
+    c.range(
+        &f("base_position_bandwidth_rad_s"),
+        g.base_position_bandwidth_rad_s,
+        0.0,
+        1.0,
+        true,
+        true,
+    );
+    c.range(
+        &f("base_attitude_bandwidth_rad_s"),
+        g.base_attitude_bandwidth_rad_s,
+        0.0,
+        1.0,
+        true,
+        true,
+    );
+    c.range(&f("base_damping"), g.base_damping, 0.0, 5.0, false, true);
+    c.range(&f("ee_gain"), g.ee_gain, 0.0, 1.0, true, true);
+    c.range(&f("ee_blend_s"), g.ee_blend_s, 0.0, 10.0, false, true);
+    let h = &k.hold;
+    let f = |s: &str| format!("control.hold.{s}");
+    c.range(
+        &f("estimate_silence_s"),
+        h.estimate_silence_s,
+        0.0,
+        600.0,
+        false,
+        true,
+    );
+    c.range(
+        &f("max_position_sigma3_m"),
+        h.max_position_sigma3_m,
+        0.0,
+        100.0,
+        false,
+        true,
+    );
+    if !(1..=100).contains(&h.healthy_updates_to_resume) {
+        c.issue(
+            "control.hold.healthy_updates_to_resume",
+            h.healthy_updates_to_resume,
+            "1..=100",
+        );
+    }
+    c.range(&f("ramp_s"), h.ramp_s, 0.0, 60.0, false, true);
+    match (&k.capture, k.mode) {
+        (None, ControlMode::ClosedLoop) => c.issue(
+            "control.capture",
+            "missing",
+            "a [control.capture] section (the handle and the approach) with mode = \"closed_loop\"",
+        ),
+        (Some(cap), _) => {
+            let f = |s: &str| format!("control.capture.{s}");
+            c.finite_vec(&f("handle_position_body_m"), &cap.handle_position_body_m);
+            if c.nonzero_vec(&f("handle_approach_body"), &cap.handle_approach_body)
+                && c.nonzero_vec(&f("handle_x_body"), &cap.handle_x_body)
+            {
+                let (a, x) = (cap.handle_approach_body, cap.handle_x_body);
+                let cross = [
+                    a[1] * x[2] - a[2] * x[1],
+                    a[2] * x[0] - a[0] * x[2],
+                    a[0] * x[1] - a[1] * x[0],
+                ];
+                if norm(&cross) < 1e-3 * norm(&a) * norm(&x) {
+                    c.issue(
+                        f("handle_x_body"),
+                        x,
+                        "not parallel to handle_approach_body",
+                    );
+                }
+            }
+            let times = [
+                ("pregrasp_start_s", cap.pregrasp_start_s),
+                ("approach_start_s", cap.approach_start_s),
+                ("approach_end_s", cap.approach_end_s),
+            ];
+            let mut prev = 0.0;
+            for (name, t) in times {
+                if c.range(&f(name), t, prev, duration_s, true, true) {
+                    prev = t;
+                }
+            }
+            if cap.approach_start_s <= cap.pregrasp_start_s
+                || cap.approach_end_s <= cap.approach_start_s
+            {
+                c.issue(
+                    f("approach_end_s"),
+                    [
+                        cap.pregrasp_start_s,
+                        cap.approach_start_s,
+                        cap.approach_end_s,
+                    ],
+                    "pregrasp_start_s < approach_start_s < approach_end_s ≤ run.duration_s",
+                );
+            }
+            c.range(&f("standoff_m"), cap.standoff_m, 0.0, 5.0, true, true);
+            c.range(
+                &f("position_tolerance_m"),
+                cap.position_tolerance_m,
+                0.0,
+                1.0,
+                false,
+                true,
+            );
+            c.range(
+                &f("attitude_tolerance_deg"),
+                cap.attitude_tolerance_deg,
+                0.0,
+                90.0,
+                false,
+                true,
+            );
+            c.range(
+                &f("speed_tolerance_m_s"),
+                cap.speed_tolerance_m_s,
+                0.0,
+                1.0,
+                false,
+                true,
+            );
+            c.range(
+                &f("rate_tolerance_deg_s"),
+                cap.rate_tolerance_deg_s,
+                0.0,
+                90.0,
+                false,
+                true,
+            );
+            c.range(&f("hold_s"), cap.hold_s, 0.0, 600.0, true, true);
+        }
+        _ => {}
+    }
 }
 
 fn check_camera(

@@ -414,11 +414,33 @@ impl Guidance {
         }
     }
 
+    /// The reference at `t_s` continuing `prev` (one truth period earlier) with the tool pose
+    /// relative to the base given by `tool` (a function of the plan time) instead of the plan's
+    /// keypoints: the closed loop's corrected tool poses. The base keeps its plan.
+    pub fn reference_to(
+        &self,
+        t_s: f64,
+        prev: &Reference,
+        tool: &dyn Fn(f64) -> Isometry3<f64>,
+    ) -> Result<Reference, GuidanceError> {
+        self.reference_along(t_s, Some(prev), false, tool)
+    }
+
     fn reference_with(
         &self,
         t_s: f64,
         prev: Option<&Reference>,
         pull: bool,
+    ) -> Result<Reference, GuidanceError> {
+        self.reference_along(t_s, prev, pull, &|s| self.base_from_tool(s))
+    }
+
+    fn reference_along(
+        &self,
+        t_s: f64,
+        prev: Option<&Reference>,
+        pull: bool,
+        tool: &dyn Fn(f64) -> Isometry3<f64>,
     ) -> Result<Reference, GuidanceError> {
         let h = DIFF_H_S;
         // Starts: the previous solution moved by the self-motion, plus the task part of the
@@ -435,7 +457,7 @@ impl Guidance {
                     .collect()
             }
         };
-        let q0 = self.ik(&self.base_from_tool(t_s), &start, t_s, pull)?;
+        let q0 = self.ik(&tool(t_s), &start, t_s, pull)?;
         // the neighbours continue q0 with the same self-motion, so q̇ and q̈ include it
         let r0 = self.redundancy(&q0);
         let qd_task = prev.map_or_else(|| DVector::zeros(q0.len()), |p| r0.task_part(&p.qd));
@@ -445,8 +467,8 @@ impl Guidance {
                 .map(|(q, (v, t))| q + sign * h * (v + t))
                 .collect()
         };
-        let qp = self.ik(&self.base_from_tool(t_s + h), &shifted(1.0), t_s, false)?;
-        let qm = self.ik(&self.base_from_tool(t_s - h), &shifted(-1.0), t_s, false)?;
+        let qp = self.ik(&tool(t_s + h), &shifted(1.0), t_s, false)?;
+        let qm = self.ik(&tool(t_s - h), &shifted(-1.0), t_s, false)?;
         let qd = qp
             .iter()
             .zip(&qm)
@@ -460,7 +482,7 @@ impl Guidance {
             .collect();
         Ok(Reference {
             base: self.base(t_s),
-            base_from_tool: self.base_from_tool(t_s),
+            base_from_tool: tool(t_s),
             q: q0,
             qd,
             qdd,

@@ -23,7 +23,7 @@ fn cameras_at_different_rates_draw_their_own_noise() {
     });
     assert_eq!(s.camera_period_ns, [2_000_000_000, 1_000_000_000]);
     let mut truth = truth::TruthRun::new(&s, Options::default()).unwrap();
-    let (_, mut state, _) = truth.next_sample().unwrap().unwrap();
+    let (_, mut state, _, _) = truth.next_sample().unwrap().unwrap();
     let mut step = CameraStep::new(&s).unwrap();
     let mut ee_frames = Vec::new();
     for k in 0..3u64 {
@@ -59,7 +59,7 @@ fn cameras_at_different_rates_draw_their_own_noise() {
 fn steps_refuse_a_sample_of_another_arm() {
     let s = scenario(|t| t);
     let mut truth = truth::TruthRun::new(&s, Options::default()).unwrap();
-    let (_, mut state, _) = truth.next_sample().unwrap().unwrap();
+    let (_, mut state, _, _) = truth.next_sample().unwrap().unwrap();
     state.n_joints = 6;
     assert_eq!(state.validate(), Ok(()), "a valid payload all the same");
     assert!(matches!(
@@ -79,7 +79,7 @@ fn truth_run_numbers_its_samples_and_flags_the_last() {
     let mut truth = truth::TruthRun::new(&s, Options::default()).unwrap();
     let mut seen = Vec::new();
     while let Some(r) = truth.next_sample() {
-        let (_, st, cmd) = r.unwrap();
+        let (_, st, cmd, _) = r.unwrap();
         assert_eq!(st.header.seq, cmd.header.seq);
         seen.push((st.header.seq, st.header.t_sim_ns, st.header.flags));
     }

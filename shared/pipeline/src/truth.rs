@@ -2,6 +2,7 @@
 
 use smsnav_config::Scenario;
 use smsnav_geometry::quat_to_xyzw;
+use smsnav_gnc::{ControlError, Controller, DriveCommand, NavSample};
 use smsnav_msgs::{BodyState, Commands, FLAG_END_OF_RUN, Header, MAX_JOINTS, Source, TruthState};
 use smsnav_plant::plant::BodyOut;
 use smsnav_plant::{Options, Plant, PlantError, TruthOut};
@@ -44,8 +45,7 @@ pub fn truth_state(o: &TruthOut, seq: u64, flags: u32) -> TruthState {
 }
 
 /// The commands in force from sample `seq`.
-pub fn commands(o: &TruthOut, seq: u64, flags: u32) -> Commands {
-    let c = &o.commands;
+pub fn commands(c: &DriveCommand, seq: u64, flags: u32) -> Commands {
     let mut header = Header::new(Source::Truth, seq, c.t_ns);
     header.flags = flags;
     Commands {
@@ -58,20 +58,38 @@ pub fn commands(o: &TruthOut, seq: u64, flags: u32) -> Commands {
     }
 }
 
+/// Building or running the truth with its flight software.
+#[derive(Debug, thiserror::Error)]
+pub enum TruthError {
+    /// The plant failed.
+    #[error(transparent)]
+    Plant(#[from] PlantError),
+    /// The controller failed.
+    #[error(transparent)]
+    Control(#[from] ControlError),
+}
+
 /// The truth process's sample sequence: samples `seq = 0 … duration / period` at
 /// `t = seq × period`, the last flagged `FLAG_END_OF_RUN`, each the plant's output after
-/// advancing one truth period (sample 0 is the initial state).
+/// advancing one truth period (sample 0 is the initial state), under the commands of the
+/// scenario's flight software (`gnc::Controller`), computed at each sample's time and applied
+/// zero-order hold until the next. A closed loop gets its estimates through
+/// [`TruthRun::observe`].
 pub struct TruthRun {
     plant: Plant,
+    controller: Controller,
     next_seq: u64,
     last_seq: u64,
 }
 
 impl TruthRun {
     /// The scenario's truth with `options` (the processes use `Options::default()`).
-    pub fn new(scenario: &Scenario, options: Options) -> Result<TruthRun, PlantError> {
+    pub fn new(scenario: &Scenario, options: Options) -> Result<TruthRun, TruthError> {
+        let plant = Plant::new(scenario, options)?;
+        let controller = Controller::new(scenario, plant.nominal_model(), options.gravity)?;
         Ok(TruthRun {
-            plant: Plant::new(scenario, options)?,
+            plant,
+            controller,
             next_seq: 0,
             last_seq: scenario.duration_ns / scenario.truth_period_ns,
         })
@@ -82,32 +100,55 @@ impl TruthRun {
         &self.plant
     }
 
+    /// The flight software flying it.
+    pub fn controller_mut(&mut self) -> &mut Controller {
+        &mut self.controller
+    }
+
+    /// Hands the controller a published estimate (closed loop; in time order).
+    pub fn observe(&mut self, e: NavSample) {
+        self.controller.observe(e);
+    }
+
     /// Sequence number of the last sample.
     pub fn last_seq(&self) -> u64 {
         self.last_seq
     }
 
-    /// The next sample: the plant's output and its payloads, or `None` after the last.
-    pub fn next_sample(&mut self) -> Option<Result<(TruthOut, TruthState, Commands), PlantError>> {
+    /// The next sample: the plant's output, its payload and the commands computed for it, or
+    /// `None` after the last.
+    pub fn next_sample(
+        &mut self,
+    ) -> Option<Result<(TruthOut, TruthState, Commands, DriveCommand), TruthError>> {
         let seq = self.next_seq;
         if seq > self.last_seq {
             return None;
         }
-        if seq > 0
-            && let Err(e) = self.plant.advance_sample()
-        {
+        let r = self.sample(seq);
+        if r.is_err() {
             self.next_seq = self.last_seq + 1;
-            return Some(Err(e));
+        }
+        Some(r)
+    }
+
+    fn sample(
+        &mut self,
+        seq: u64,
+    ) -> Result<(TruthOut, TruthState, Commands, DriveCommand), TruthError> {
+        if seq > 0 {
+            self.plant.advance_sample()?;
         }
         self.next_seq += 1;
         let out = self.plant.output();
+        let drive = self.controller.command(out.t_ns)?;
+        self.plant.apply(drive.clone())?;
         let flags = if seq == self.last_seq {
             FLAG_END_OF_RUN
         } else {
             0
         };
         let state = truth_state(&out, seq, flags);
-        let cmd = commands(&out, seq, flags);
-        Some(Ok((out, state, cmd)))
+        let cmd = commands(&drive, seq, flags);
+        Ok((out, state, cmd, drive))
     }
 }

@@ -2,7 +2,24 @@
 //! wall-clock second (guidance, control, flexible-joint multibody, orbit; no IPC).
 
 use criterion::{Criterion, criterion_group, criterion_main};
+use smsnav_gnc::Controller;
 use smsnav_plant::{Options, Plant};
+
+/// The plant and its open-loop flight software, one truth sample on.
+fn sample(plant: &mut Plant, control: &mut Controller) {
+    plant.advance_sample().unwrap();
+    let o = plant.output();
+    let cmd = control.command(o.t_ns).unwrap();
+    plant.apply(cmd).unwrap();
+    std::hint::black_box(o);
+}
+
+fn flown(scenario: &smsnav_config::Scenario) -> (Plant, Controller) {
+    let mut plant = Plant::new(scenario, Options::default()).unwrap();
+    let mut control = Controller::new(scenario, plant.nominal_model(), true).unwrap();
+    plant.apply(control.command(0).unwrap()).unwrap();
+    (plant, control)
+}
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -15,11 +32,10 @@ fn bench(c: &mut Criterion) {
     let sim = scenario.duration_ns as f64 * 1e-9;
     let mut factors: Vec<f64> = (0..5)
         .map(|_| {
-            let mut plant = Plant::new(&scenario, Options::default()).unwrap();
+            let (mut plant, mut control) = flown(&scenario);
             let t0 = Instant::now();
             for _ in 0..samples {
-                plant.advance_sample().unwrap();
-                std::hint::black_box(plant.output());
+                sample(&mut plant, &mut control);
             }
             sim / t0.elapsed().as_secs_f64()
         })
@@ -30,12 +46,9 @@ fn bench(c: &mut Criterion) {
         factors[2], factors[0], factors[4]
     );
     // and criterion's view of one truth sample (10 integration steps + one control update + output)
-    let mut plant = Plant::new(&scenario, Options::default()).unwrap();
+    let (mut plant, mut control) = flown(&scenario);
     c.bench_function("plant: one 10 ms truth sample (default scenario)", |b| {
-        b.iter(|| {
-            plant.advance_sample().unwrap();
-            std::hint::black_box(plant.output())
-        })
+        b.iter(|| sample(&mut plant, &mut control))
     });
 }
 

@@ -12,27 +12,25 @@
 //! * Each joint is a geared drive: motor angle θ (motor side), gear ratio N, rotor inertia J_m,
 //!   and a torsional spring-damper between the gear output θ/N and the link angle q:
 //!   `τ_s = K (θ/N − q) + D (θ̇/N − q̇)`, `J_m θ̈ = τ_m − τ_s/N`, and `τ_s` drives the link.
-//! * Control (a digital controller at the truth sample rate, zero-order hold):
-//!   feed-forward `[w_b; τ_ff]` from the flying-base inverse dynamics of the **nominal rigid**
-//!   model along the guidance reference (with its predicted gravity wrenches); a motor position
-//!   loop per joint, `τ_m = τ_ff/N + J_m N q̈_ref + Kp (θ_ref − θ) + Kd (θ̇_ref − θ̇)` with
+//! * Commands come from outside (flight software, `gnc::Controller`), one per truth period,
+//!   zero-order hold: the base wrench in base axes, and per joint the feed-forward τ_ff and the
+//!   reference `q_ref, q̇_ref, q̈_ref` the drive's motor position loop tracks,
+//!   `τ_m = τ_ff/N + J_m N q̈_ref + Kp (θ_ref − θ) + Kd (θ̇_ref − θ̇)` with
 //!   `θ_ref = N (q_ref + τ_ff/K)` (deflection pre-compensated) ramped with `q̇_ref` inside the
-//!   period; an optional weak PD on the true base pose (gains 0 = pure open loop, the default:
-//!   that PD feeds the truth into the published commands). The motor loops run inside the drives
-//!   on the motor angles and rates; the published joint torques are the commands the onboard
-//!   computer sends the drives, the feed-forward `τ_ff + J_m N² q̈_ref`, a function of the
-//!   reference alone.
+//!   period. The motor loops run inside the drives on the motor angles and rates.
 //! * Integration: classical RK4 at the scenario's step with Kahan-compensated accumulation (the
 //!   target orbit lives in the same state vector); the base quaternion is renormalized each step.
 
 use crate::guidance::{Guidance, GuidanceError, Reference};
+
 use nalgebra::{
     DVector, Isometry3, Matrix6xX, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6,
 };
 use rand_distr::{Distribution, Normal};
 use smsnav_config::Scenario;
 use smsnav_config::random::{Stream, stream};
-use smsnav_multibody::{BaseKind, Force, Model, ModelError, Motion, State, Workspace};
+pub use smsnav_gnc::DriveCommand;
+use smsnav_multibody::{BaseKind, Force, Model, ModelError, State, Workspace};
 use smsnav_orbit::{Environment, Gravity, LvlhFrame};
 
 /// Errors building or running the plant.
@@ -78,25 +76,6 @@ pub struct Calibration {
     pub origin_offsets_m: Vec<Vector3<f64>>,
 }
 
-/// Commands held over one control period.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Commands {
-    /// Time from which they hold, ns.
-    pub t_ns: u64,
-    /// Base torque about the base origin, N·m, base axes.
-    pub torque_base_body: Vector3<f64>,
-    /// Base force, N, base axes (thrusters are body-fixed; this is the published form: the
-    /// onboard computer knows its thrusters' axes, not the true attitude).
-    pub force_base_body: Vector3<f64>,
-    /// Link-side joint torque commands to the drives, N·m: `τ_ff + J_m N² q̈_ref` (the drives'
-    /// position loops add their feedback inside the plant).
-    pub tau_joint: Vec<f64>,
-    /// Feed-forward link torques τ_ff, N·m.
-    tau_ff: Vec<f64>,
-    /// Reference at the command time.
-    reference: Reference,
-}
-
 /// One body's state relative to LVLH.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BodyOut {
@@ -137,10 +116,6 @@ pub struct TruthOut {
     pub sun_dir_lvlh: Vector3<f64>,
     /// Whether the target is in the Earth's shadow.
     pub in_shadow: bool,
-    /// The commands in force from this time.
-    pub commands: Commands,
-    /// The guidance reference at this time (for tracking checks).
-    pub reference: Reference,
 }
 
 /// Plant options beyond the scenario (tests switch effects off).
@@ -148,7 +123,7 @@ pub struct TruthOut {
 pub struct Options {
     /// Apply orbital gravity (differential gravity and gravity gradient).
     pub gravity: bool,
-    /// Run the controller (false: zero commands).
+    /// Apply the commands (false: zero base wrench and motor torques).
     pub control: bool,
     /// Apply the calibration errors to the truth robot.
     pub calibration: bool,
@@ -223,8 +198,6 @@ pub struct Plant {
     calibration: Calibration,
     gravity: Gravity,
     env: Environment,
-    guidance: Guidance,
-    base_gains: [f64; 4],
     options: Options,
     layout: Layout,
     x: DVector<f64>,
@@ -232,11 +205,10 @@ pub struct Plant {
     t_ns: u64,
     step_ns: u64,
     control_period_ns: u64,
-    commands: Commands,
-    /// The guidance reference one control period ahead (see [`Plant::update_commands`]).
-    next_reference: Option<Reference>,
+    /// The commands in force (`None` before the first, and once the period they held for is
+    /// over).
+    commands: Option<DriveCommand>,
     scratch: Scratch,
-    nominal_ws: Workspace,
     tool: (usize, Isometry3<f64>),
     cam_frames: [(usize, Isometry3<f64>); 2],
 }
@@ -338,7 +310,7 @@ impl Plant {
         let (truth, calibration) = perturbed(&nominal, scenario, options.calibration);
         let env = Environment::from_scenario(scenario);
         let gravity = env.gravity;
-        let guidance = Guidance::new(scenario, &nominal)?;
+        let reference = Guidance::new(scenario, &nominal)?.initial_reference()?;
         let frame = |name: &str| {
             let k = nominal
                 .frame_index(name)
@@ -356,7 +328,6 @@ impl Plant {
                 *f *= e;
             }
         }
-        let c = &scenario.file.control;
         let layout = Layout { n };
         let dim = layout.dim();
         let scratch = Scratch {
@@ -374,22 +345,13 @@ impl Plant {
             tmp: DVector::zeros(dim),
             x0: DVector::zeros(dim),
         };
-        let reference = guidance.initial_reference()?;
         let mut plant = Plant {
-            nominal_ws: Workspace::new(&nominal),
             truth,
             nominal,
             drives,
             calibration,
             gravity,
             env,
-            guidance,
-            base_gains: [
-                c.base_kp_n_m,
-                c.base_kd_ns_m,
-                c.base_kp_nm_rad,
-                c.base_kd_nms_rad,
-            ],
             options,
             layout,
             x: DVector::zeros(dim),
@@ -397,21 +359,12 @@ impl Plant {
             t_ns: 0,
             step_ns: scenario.integration_step_ns,
             control_period_ns: scenario.truth_period_ns,
-            commands: Commands {
-                t_ns: 0,
-                torque_base_body: Vector3::zeros(),
-                force_base_body: Vector3::zeros(),
-                tau_joint: vec![0.0; n],
-                tau_ff: vec![0.0; n],
-                reference: reference.clone(),
-            },
-            next_reference: None,
+            commands: None,
             scratch,
             tool,
             cam_frames,
         };
         plant.initialize(&reference);
-        plant.update_commands()?;
         Ok(plant)
     }
 
@@ -490,123 +443,36 @@ impl Plant {
         &self.drives
     }
 
-    /// Computes the commands for the control period starting now (reference, feed-forward,
-    /// base feedback) from the current true state.
-    fn update_commands(&mut self) -> Result<(), PlantError> {
-        let l = &self.layout;
-        let n = l.n;
-        let t_s = self.t_ns as f64 * 1e-9;
-        // The joints follow the reference *sequence* q_k of the control ticks, whose self-motion
-        // is injected tick by tick; the guidance's own q̇, q̈ (IK neighbours at ±5 ms continuing
-        // q_k with a frozen self-motion) miss its rate of change by up to 7e-4 rad/s², and a
-        // feed-forward built on them turned the open-loop base by 2.6° in 60 s. So the rates the
-        // controller uses are the central differences of the sequence itself, one tick ahead.
-        let period_s = self.control_period_ns as f64 * 1e-9;
-        let current = match self.next_reference.take() {
-            Some(r) => r,
-            None => self.guidance.reference(t_s, &self.commands.reference)?,
-        };
-        let next = self.guidance.reference(t_s + period_s, &current)?;
-        let prev_q: Vec<f64> = if self.t_ns == 0 {
-            // before the run: the guidance's own derivatives extrapolate one tick back
-            (0..n)
-                .map(|i| {
-                    current.q[i] - period_s * current.qd[i]
-                        + 0.5 * period_s * period_s * current.qdd[i]
-                })
-                .collect()
-        } else {
-            self.commands.reference.q.clone()
-        };
-        let mut reference = current.clone();
-        for (i, q_prev) in prev_q.iter().enumerate() {
-            reference.qd[i] = (next.q[i] - q_prev) / (2.0 * period_s);
-            reference.qdd[i] = (next.q[i] - 2.0 * current.q[i] + q_prev) / (period_s * period_s);
+    /// The commands for the control period starting now (`cmd.t_ns` must be the plant's
+    /// time, a truth sample time).
+    pub fn apply(&mut self, cmd: DriveCommand) -> Result<(), PlantError> {
+        let n = self.layout.n;
+        if cmd.t_ns != self.t_ns || !self.t_ns.is_multiple_of(self.control_period_ns) {
+            return Err(PlantError::Scenario(format!(
+                "commands for {} ns applied at {} ns (one per truth period, at its start)",
+                cmd.t_ns, self.t_ns
+            )));
         }
-        // `current` keeps the guidance's rates: they seed the IK predictor of the next tick
-        self.next_reference = Some(next);
-        let (r_t, v_t) = Plant::target_state(&self.x, l);
-        let frame = self.frame_at(&r_t, &v_t);
-        let c = frame.inertial_from_lvlh;
-        let (w_l, wd_l) = (frame.omega_lvlh, frame.omega_dot_lvlh);
-        // the reference base motion in the target-centred inertial frame
-        let b = &reference.base;
-        let c_q = UnitQuaternion::from_rotation_matrix(&c);
-        let rot_i = c_q * b.q_lvlh_from_body;
-        let p_i = c * b.r_lvlh;
-        let v_i = c * (b.v_lvlh + w_l.cross(&b.r_lvlh));
-        let a_i = c
-            * (b.a_lvlh
-                + w_l.cross(&b.v_lvlh) * 2.0
-                + wd_l.cross(&b.r_lvlh)
-                + w_l.cross(&w_l.cross(&b.r_lvlh)));
-        let w_l_body = b.q_lvlh_from_body.inverse() * w_l;
-        let w_b = b.omega_body + w_l_body;
-        let wd_b =
-            b.omega_dot_body - b.omega_body.cross(&w_l_body) + b.q_lvlh_from_body.inverse() * wd_l;
-        let v_b = rot_i.inverse() * v_i;
-        let vd_b = rot_i.inverse() * a_i - w_b.cross(&v_b);
-        let pose = Isometry3::from_parts(Translation3::from(p_i), rot_i);
-        let twist: Motion = Vector6::new(w_b.x, w_b.y, w_b.z, v_b.x, v_b.y, v_b.z);
-        let acc: Motion = Vector6::new(wd_b.x, wd_b.y, wd_b.z, vd_b.x, vd_b.y, vd_b.z);
-        let mut tau_ff = vec![0.0; self.nominal.nv()];
-        let (mut wrench, mut ff) = (Vector6::zeros(), vec![0.0; n]);
-        if self.options.control {
-            let st = State {
-                base_pose: &pose,
-                base_twist: &twist,
-                q: &reference.q,
-                qd: &reference.qd,
-            };
-            let mut fext = vec![Force::zeros(); self.nominal.bodies.len()];
-            if self.options.gravity {
-                self.nominal_ws
-                    .kinematics(&self.nominal, &st)
-                    .map_err(|e| PlantError::Dynamics(e.to_string()))?;
-                smsnav_orbit::multibody_gravity_wrenches(
-                    &self.nominal,
-                    &self.nominal_ws,
-                    &self.gravity,
-                    &r_t,
-                    &mut fext,
-                );
-            }
-            self.nominal_ws
-                .rnea(&self.nominal, &st, &acc, &reference.qdd, &fext, &mut tau_ff)
-                .map_err(|e| PlantError::Dynamics(e.to_string()))?;
-            wrench = Vector6::from_column_slice(&tau_ff[..6]);
-            ff.copy_from_slice(&tau_ff[6..]);
-            // Optional weak feedback on the *true* base state (LVLH errors). It feeds the truth
-            // into the published commands, so it is off in the default scenario (open loop, as
-            // in the paper) and `check-config` flags it; gains 0 = open loop.
-            let [kp, kd, kpa, kda] = self.base_gains;
-            if kp + kd + kpa + kda > 0.0 {
-                let truth = self.base_out(&frame);
-                let f_lvlh = -(truth.r_lvlh - b.r_lvlh) * kp - (truth.v_lvlh - b.v_lvlh) * kd;
-                let att_err = (b.q_lvlh_from_body.inverse() * truth.q_lvlh_from_body).scaled_axis();
-                let t_body = -att_err * kpa - (truth.omega_body - b.omega_body) * kda;
-                let rot_true = Plant::base_pose_of(&self.x).rotation;
-                let f_body = rot_true.inverse() * (c * f_lvlh);
-                wrench += Vector6::new(t_body.x, t_body.y, t_body.z, f_body.x, f_body.y, f_body.z);
-            }
+        let lens = [
+            cmd.tau_joint.len(),
+            cmd.tau_ff.len(),
+            cmd.q_ref.len(),
+            cmd.qd_ref.len(),
+            cmd.qdd_ref.len(),
+        ];
+        if lens.iter().any(|l| *l != n) {
+            return Err(PlantError::Scenario(format!(
+                "commands for {lens:?} joints, the robot has {n}"
+            )));
         }
-        self.commands = Commands {
-            t_ns: self.t_ns,
-            torque_base_body: Vector3::new(wrench[0], wrench[1], wrench[2]),
-            force_base_body: Vector3::new(wrench[3], wrench[4], wrench[5]),
-            tau_joint: vec![0.0; n],
-            tau_ff: ff,
-            reference,
-        };
-        // the joint torque commands the onboard computer sends its drives: the feed-forward of
-        // the rigid model along the reference with the rotors reflected through the gears
-        // (τ_ff + J_m N² q̈_ref); each drive adds its own position loop on its motor encoder
-        for i in 0..n {
-            let d = &self.drives;
-            self.commands.tau_joint[i] = self.commands.tau_ff[i]
-                + d.rotor_inertia[i] * d.gear[i] * d.gear[i] * self.commands.reference.qdd[i];
-        }
+        self.commands = Some(cmd);
         Ok(())
+    }
+
+    /// Applies `cmd` and advances to the next truth sample.
+    pub fn advance_with(&mut self, cmd: DriveCommand) -> Result<(), PlantError> {
+        self.apply(cmd)?;
+        self.advance_sample()
     }
 
     /// Motor torque of joint `i` at state `x`, `dt_s` into the control period.
@@ -616,14 +482,17 @@ impl Plant {
         }
         let l = &self.layout;
         let d = &self.drives;
-        let r = &self.commands.reference;
-        let ff = self.commands.tau_ff[i];
+        let c = self
+            .commands
+            .as_ref()
+            .expect("commands in force (checked by step)");
+        let ff = c.tau_ff[i];
         let (n, k) = (d.gear[i], d.stiffness[i]);
-        let q_ref = r.q[i] + r.qd[i] * dt_s;
+        let q_ref = c.q_ref[i] + c.qd_ref[i] * dt_s;
         let th_ref = n * (q_ref + ff / k);
-        let thd_ref = n * r.qd[i];
+        let thd_ref = n * c.qd_ref[i];
         ff / n
-            + d.rotor_inertia[i] * n * r.qdd[i]
+            + d.rotor_inertia[i] * n * c.qdd_ref[i]
             + d.kp[i] * (th_ref - x[l.th() + i])
             + d.kd[i] * (thd_ref - x[l.thd() + i])
     }
@@ -689,8 +558,13 @@ impl Plant {
         let s = &mut self.scratch;
         s.ws.kinematics(&self.truth, &st)
             .map_err(|e| PlantError::Dynamics(e.to_string()))?;
-        s.tau[0..3].copy_from_slice(self.commands.torque_base_body.as_slice());
-        s.tau[3..6].copy_from_slice(self.commands.force_base_body.as_slice());
+        match (&self.commands, self.options.control) {
+            (Some(c), true) => {
+                s.tau[0..3].copy_from_slice(c.torque_base_body.as_slice());
+                s.tau[3..6].copy_from_slice(c.force_base_body.as_slice());
+            }
+            _ => s.tau[0..6].fill(0.0),
+        }
         let mut motor = [0.0f64; 16];
         let mut rotor_acc = [0.0f64; 16];
         let mut stator_power = 0.0;
@@ -744,7 +618,8 @@ impl Plant {
         Ok(())
     }
 
-    /// Advances by one integration step (commands are updated at control-period boundaries).
+    /// Advances by one integration step under the commands in force (applied with
+    /// [`Plant::apply`] at each control period's start).
     ///
     /// The orbital gravity wrenches are evaluated once per truth sample (at the control update)
     /// and held over its integration steps: over 10 ms a link's differential-gravity force
@@ -752,11 +627,21 @@ impl Plant {
     /// link's own motion, far below anything observable, for a cost of a full kinematics pass.
     pub fn step(&mut self) -> Result<(), PlantError> {
         let dt = self.step_ns as f64 * 1e-9;
-        let t0 = (self.t_ns - self.commands.t_ns) as f64 * 1e-9;
+        let cmd_t = match &self.commands {
+            _ if !self.options.control => self.t_ns - self.t_ns % self.control_period_ns,
+            Some(c) if self.t_ns - c.t_ns < self.control_period_ns => c.t_ns,
+            _ => {
+                return Err(PlantError::Scenario(format!(
+                    "no commands for the control period at {} ns",
+                    self.t_ns
+                )));
+            }
+        };
+        let t0 = (self.t_ns - cmd_t) as f64 * 1e-9;
         let x0 = std::mem::replace(&mut self.scratch.x0, DVector::zeros(0));
         let mut x0 = x0;
         x0.copy_from(&self.x);
-        if self.t_ns == self.commands.t_ns {
+        if self.t_ns == cmd_t {
             self.update_gravity(&x0)?;
         }
         let mut k = std::mem::take(&mut self.scratch.k);
@@ -787,9 +672,6 @@ impl Plant {
         self.scratch.tmp = tmp;
         self.scratch.x0 = x0;
         self.t_ns += self.step_ns;
-        if self.t_ns.is_multiple_of(self.control_period_ns) {
-            self.update_commands()?;
-        }
         Ok(())
     }
 
@@ -887,8 +769,6 @@ impl Plant {
             omega_target_body: self.env.target.omega_body_rad_s(t_s),
             sun_dir_lvlh: smsnav_orbit::sun_dir_lvlh(&self.env.sun, &frame),
             in_shadow: self.env.sun.in_shadow(&r_t),
-            commands: self.commands.clone(),
-            reference: self.commands.reference.clone(),
         }
     }
 

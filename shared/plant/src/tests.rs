@@ -6,6 +6,33 @@ use crate::plant::camera_mount_errors;
 use nalgebra::{Isometry3, Vector3, Vector6};
 use smsnav_multibody::{State, Workspace};
 
+/// The plant flown by the scenario's flight software (open loop in these scenarios).
+struct Flown {
+    p: Plant,
+    c: smsnav_gnc::Controller,
+    /// The commands in force.
+    cmd: DriveCommand,
+}
+
+impl Flown {
+    fn new(s: &smsnav_config::Scenario, o: Options) -> Flown {
+        let mut p = Plant::new(s, o).unwrap();
+        let mut c = smsnav_gnc::Controller::new(s, p.nominal_model(), o.gravity).unwrap();
+        let cmd = c.command(0).unwrap();
+        p.apply(cmd.clone()).unwrap();
+        Flown { p, c, cmd }
+    }
+
+    /// One truth sample on: the output there (the commands computed for it applied).
+    fn advance(&mut self) -> TruthOut {
+        self.p.advance_sample().unwrap();
+        let o = self.p.output();
+        self.cmd = self.c.command(o.t_ns).unwrap();
+        self.p.apply(self.cmd.clone()).unwrap();
+        o
+    }
+}
+
 fn scenario() -> smsnav_config::Scenario {
     let path =
         std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/default.toml");
@@ -26,33 +53,33 @@ const BASE_POINTING_DEG: f64 = 0.5;
 #[test]
 fn default_run_tracks_its_guidance_and_stays_between_12_and_20_m() {
     let s = scenario();
-    let mut p = Plant::new(&s, Options::default()).unwrap();
-    let limits: Vec<(f64, f64)> = p
-        .nominal_model()
-        .bodies
-        .iter()
-        .skip(1)
-        .map(|b| b.joint.as_ref().unwrap().limits)
-        .collect();
+    let mut f = Flown::new(&s, Options::default());
+    let limits: Vec<(f64, f64)> =
+        f.p.nominal_model()
+            .bodies
+            .iter()
+            .skip(1)
+            .map(|b| b.joint.as_ref().unwrap().limits)
+            .collect();
     let (mut motor, mut defl, mut base, mut point) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
     let (mut rmin, mut rmax) = (f64::INFINITY, 0.0f64);
     let samples = s.duration_ns / s.truth_period_ns;
     for _ in 0..samples {
-        p.advance_sample().unwrap();
-        let o = p.output();
-        let r = &o.reference;
+        let o = f.advance();
+        let (p, q_ref) = (&f.p, &f.cmd.q_ref);
         for (i, (lo, hi)) in limits.iter().enumerate() {
             let gear = p.drives().gear[i];
-            motor = motor.max((o.q_motor[i] / gear - r.q[i]).abs());
+            motor = motor.max((o.q_motor[i] / gear - q_ref[i]).abs());
             defl = defl.max(
                 (o.q_motor[i] / gear - (o.q_link[i] - p.calibration().zero_offsets_rad[i])).abs(),
             );
             assert!(
-                r.q[i] >= *lo && r.q[i] <= *hi,
+                q_ref[i] >= *lo && q_ref[i] <= *hi,
                 "joint {i} reference outside its limits"
             );
         }
-        base = base.max((o.base.r_lvlh - r.base.r_lvlh).norm());
+        let planned = f.c.guidance().base(o.t_ns as f64 * 1e-9);
+        base = base.max((o.base.r_lvlh - planned.r_lvlh).norm());
         let cam = &o.cameras[0];
         point = point.max(
             (cam.rotation * Vector3::z())
@@ -86,18 +113,18 @@ fn ee_after(stiffness_scale: f64, step_ns: u64, seconds: u64) -> Vector3<f64> {
         *d *= stiffness_scale.sqrt(); // same damping ratio
     }
     s.integration_step_ns = step_ns;
-    let mut p = Plant::new(
+    let mut f = Flown::new(
         &s,
         Options {
             calibration: false,
             ..Options::default()
         },
-    )
-    .unwrap();
+    );
+    let mut o = f.p.output();
     for _ in 0..seconds * 100 {
-        p.advance_sample().unwrap();
+        o = f.advance();
     }
-    p.output().ee.r_lvlh
+    o.ee.r_lvlh
 }
 
 /// Setup: the same run with the joints 1×, 10× and 100× stiffer (same damping ratio, smaller
@@ -124,27 +151,26 @@ fn stiff_joints_converge_to_the_rigid_model() {
 fn calibration_errors_make_nominal_kinematics_miss_the_true_ee_pose() {
     let s = scenario();
     let measure = |cal: bool| {
-        let mut p = Plant::new(
+        let mut f = Flown::new(
             &s,
             Options {
                 calibration: cal,
                 ..Options::default()
             },
-        )
-        .unwrap();
-        let model = p.nominal_model().clone();
+        );
+        let model = f.p.nominal_model().clone();
         let tool = model.frame_index(&s.file.chaser.ee_link).unwrap();
         let mut ws = Workspace::new(&model);
         let (mut worst_p, mut worst_a) = (0.0f64, 0.0f64);
         for _ in 0..60 {
+            let mut o = f.p.output();
             for _ in 0..100 {
-                p.advance_sample().unwrap();
+                o = f.advance();
             }
-            let o = p.output();
             let q: Vec<f64> = o
                 .q_motor
                 .iter()
-                .zip(&p.drives().gear)
+                .zip(&f.p.drives().gear)
                 .map(|(t, g)| t / g)
                 .collect();
             let base = Isometry3::from_parts(o.base.r_lvlh.into(), o.base.q_lvlh_from_body);
@@ -187,7 +213,6 @@ fn calibration_errors_make_nominal_kinematics_miss_the_true_ee_pose() {
 #[test]
 fn open_loop_commands_do_not_depend_on_the_true_state() {
     let s = scenario();
-    assert!(!s.base_feedback_on_truth());
     let perturbed = Options {
         initial_base_perturbation: Isometry3::from_parts(
             nalgebra::Translation3::new(0.06, -0.05, 0.06),
@@ -195,17 +220,13 @@ fn open_loop_commands_do_not_depend_on_the_true_state() {
         ),
         ..Options::default()
     };
-    let mut a = Plant::new(&s, Options::default()).unwrap();
-    let mut b = Plant::new(&s, perturbed).unwrap();
+    let mut a = Flown::new(&s, Options::default());
+    let mut b = Flown::new(&s, perturbed);
     let mut dbase = 0.0f64;
     for _ in 0..2000 {
-        a.advance_sample().unwrap();
-        b.advance_sample().unwrap();
-        let (oa, ob) = (a.output(), b.output());
+        let (oa, ob) = (a.advance(), b.advance());
         dbase = dbase.max((oa.base.r_lvlh - ob.base.r_lvlh).norm());
-        assert_eq!(oa.commands.torque_base_body, ob.commands.torque_base_body);
-        assert_eq!(oa.commands.force_base_body, ob.commands.force_base_body);
-        assert_eq!(oa.commands.tau_joint, ob.commands.tau_joint);
+        assert_eq!(a.cmd, b.cmd);
     }
     eprintln!("20 s: base states differ by up to {dbase:.3} m, commands identical");
     assert!(dbase > 0.05, "the perturbation reached the truth: {dbase}");
@@ -215,11 +236,11 @@ fn open_loop_commands_do_not_depend_on_the_true_state() {
 fn identical_seeds_give_identical_output_and_other_seeds_other_robots() {
     let s = scenario();
     let run = |s: &smsnav_config::Scenario| {
-        let mut p = Plant::new(s, Options::default()).unwrap();
+        let mut f = Flown::new(s, Options::default());
         for _ in 0..200 {
-            p.advance_sample().unwrap();
+            f.advance();
         }
-        (p.output(), p.calibration().clone())
+        (f.p.output(), f.p.calibration().clone())
     };
     let (a, ca) = run(&s);
     let (b, cb) = run(&s);
@@ -346,11 +367,11 @@ fn camera_mount_errors_move_only_the_true_cameras() {
         assert!(mm > 1e-3 && mm < 4.0 * 2.0 * 3f64.sqrt(), "{mm} mm");
     }
     let out = |s: &smsnav_config::Scenario| {
-        let mut p = Plant::new(s, Options::default()).unwrap();
+        let mut f = Flown::new(s, Options::default());
         for _ in 0..50 {
-            p.advance_sample().unwrap();
+            f.advance();
         }
-        p.output()
+        f.p.output()
     };
     let (a, b) = (out(&s), out(&r));
     assert_eq!((a.base, a.ee), (b.base, b.ee));
@@ -362,5 +383,29 @@ fn camera_mount_errors_move_only_the_true_cameras() {
             "camera {c}"
         );
         assert!((ca.translation.vector - cb.translation.vector).norm() > 1e-6);
+    }
+}
+
+/// Setup: the default scenario flown 20 s; the onboard ephemeris (`gnc::Ephemeris`) propagated
+/// beside it. Expected: its target position and velocity equal the plant's integrated target
+/// orbit bit for bit at every sample (the open-loop commands depend on it: this is what makes
+/// them bit-identical to those the plant once computed from its own state).
+#[test]
+fn the_onboard_ephemeris_is_the_truth_s_target_orbit_to_the_bit() {
+    let s = scenario();
+    let mut f = Flown::new(&s, Options::default());
+    let mut e = smsnav_gnc::Ephemeris::new(&s);
+    let k = 13 + 4 * s.n_joints;
+    for _ in 0..2000 {
+        let o = f.advance();
+        e.advance_to(o.t_ns);
+        let x = f.p.state();
+        assert_eq!(
+            e.r(),
+            Vector3::new(x[k], x[k + 1], x[k + 2]),
+            "at {} ns",
+            o.t_ns
+        );
+        assert_eq!(e.v(), Vector3::new(x[k + 3], x[k + 4], x[k + 5]));
     }
 }

@@ -560,6 +560,7 @@ impl Session {
             bounds: None,
             // the logger has only the published 3σ, not the full covariance
             nees: Vec::new(),
+            control: None,
         };
         let mut summary = smsnav_runner::summarize(&out, &self.grp);
         summary.events = c

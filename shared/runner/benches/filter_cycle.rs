@@ -21,7 +21,7 @@ fn setup() -> (smsnav_config::Scenario, Inputs, Vec<Feature>) {
     let mut enc = EncoderStep::new(&s);
     let mut inputs = Inputs::new(7);
     while let Some(x) = truth.next_sample() {
-        let (_, ts, c) = x.unwrap();
+        let (_, ts, c, _) = x.unwrap();
         if ts.header.t_sim_ns > 1_000_000_000 {
             break;
         }

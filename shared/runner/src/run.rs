@@ -92,6 +92,136 @@ pub struct RunOutput {
     pub nees: Vec<f64>,
     /// A calibrated filter's calibration against the truth's (`None` without calibration).
     pub calibration: Option<CalibrationTrack>,
+    /// The closed loop's track (`None` in open loop).
+    pub control: Option<ControlTrack>,
+}
+
+/// A closed-loop run's control, judged against the truth.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ControlTrack {
+    /// The grasp's mission times (pre-grasp start, approach start, approach end), s.
+    pub grasp_times_s: [f64; 3],
+    /// Once per second: time (s), `MODE_*`, the true EE's errors against the approach goal
+    /// (the grasp pose backed off by the stand-off of that time: position m, attitude rad) and
+    /// against the grasp pose itself (position m, attitude rad, speed m/s, rate rad/s).
+    pub rows: Vec<(f64, u32, [f64; 2], [f64; 4])>,
+    /// Mode transitions and capture, from the controller.
+    pub events: Vec<smsnav_gnc::ControlEvent>,
+    /// Time the controller declared capture (on its estimate), ns.
+    pub captured_ns: Option<u64>,
+    /// The true EE's errors against the grasp pose at that time.
+    pub truth_at_capture: Option<[f64; 4]>,
+    /// First time the true EE met every tolerance for the hold time, ns.
+    pub truth_captured_ns: Option<u64>,
+    /// ∫|F| dt of the base's commanded force, N·s, and ∫|τ| dt of its torque, N·m·s.
+    pub base_impulse: [f64; 2],
+    /// Truth samples in hold.
+    pub hold_samples: u64,
+    /// The truth period, s.
+    pub truth_period_s: f64,
+}
+
+/// The in-process closed loop: the truth and its flight software, the estimates fed back.
+pub struct ClosedLoopTruth {
+    truth: TruthRun,
+    grasp: smsnav_gnc::Grasp,
+    monitor: smsnav_gnc::CaptureMonitor,
+    track: ControlTrack,
+    period_s: f64,
+    nav: bool,
+}
+
+impl ClosedLoopTruth {
+    /// The truth of `truth_scenario` flown in closed loop; `nav`: carry the truth's navigation
+    /// state (for the bound).
+    pub fn new(truth_scenario: &Scenario, nav: bool) -> Result<ClosedLoopTruth, RunError> {
+        let truth = TruthRun::new(truth_scenario, Options::default())
+            .map_err(|e| RunError::Truth(e.to_string()))?;
+        let mut truth = truth;
+        let grasp = truth
+            .controller_mut()
+            .grasp()
+            .cloned()
+            .ok_or_else(|| RunError::Truth("not a closed-loop scenario".into()))?;
+        Ok(ClosedLoopTruth {
+            monitor: smsnav_gnc::CaptureMonitor::new(grasp.hold_ns),
+            track: ControlTrack {
+                grasp_times_s: grasp.times_s,
+                truth_period_s: truth_scenario.truth_period_ns as f64 * 1e-9,
+                ..ControlTrack::default()
+            },
+            grasp,
+            truth,
+            period_s: truth_scenario.truth_period_ns as f64 * 1e-9,
+            nav,
+        })
+    }
+
+    /// The next truth sample, its commands computed by the controller from the estimates fed
+    /// back so far.
+    pub fn next_item(&mut self) -> Option<Result<TruthItem, RunError>> {
+        let r = self.truth.next_sample()?;
+        Some(match r {
+            Err(e) => Err(RunError::Truth(e.to_string())),
+            Ok((o, ts, cmd, drive)) => {
+                self.judge(&o, &drive);
+                Ok((ts, cmd, self.nav.then(|| truth_state(&o))))
+            }
+        })
+    }
+
+    /// Feeds one published estimate back to the controller.
+    pub fn feed(&mut self, e: &smsnav_msgs::Estimate) {
+        if let Ok(n) = smsnav_gnc::NavSample::from_estimate(e) {
+            self.truth.observe(n);
+        }
+    }
+
+    fn judge(&mut self, o: &smsnav_plant::TruthOut, d: &smsnav_gnc::DriveCommand) {
+        let ee = smsnav_gnc::BodyMotion {
+            pose: Isometry3::from_parts(o.ee.r_lvlh.into(), o.ee.q_lvlh_from_body),
+            v_lvlh: o.ee.v_lvlh,
+            omega_body: o.ee.omega_body,
+        };
+        let e = self
+            .grasp
+            .errors(&ee, &o.q_lvlh_from_target, &o.omega_target_body);
+        let errs = [e.position_m, e.attitude_rad, e.speed_m_s, e.rate_rad_s];
+        let t_s = o.t_ns as f64 * 1e-9;
+        let goal = self
+            .grasp
+            .pose_lvlh(&o.q_lvlh_from_target, self.grasp.standoff_at(t_s));
+        let goal_errs = [
+            (ee.pose.translation.vector - goal.translation.vector).norm(),
+            goal.rotation.angle_to(&ee.pose.rotation),
+        ];
+        let t = &mut self.track;
+        t.base_impulse[0] += d.force_base_body.norm() * self.period_s;
+        t.base_impulse[1] += d.torque_base_body.norm() * self.period_s;
+        if d.mode == smsnav_gnc::control::MODE_HOLD {
+            t.hold_samples += 1;
+        }
+        if o.t_ns.is_multiple_of(1_000_000_000) {
+            t.rows.push((t_s, d.mode, goal_errs, errs));
+        }
+        let on_handle = o.t_ns as f64 * 1e-9 >= self.grasp.times_s[2] && self.grasp.within(&e);
+        if self.monitor.update(o.t_ns, on_handle) {
+            t.truth_captured_ns = Some(o.t_ns);
+        }
+        let controller = self.truth.controller_mut();
+        t.events.extend(controller.take_events());
+        if t.captured_ns.is_none()
+            && let Some(c) = controller.captured_ns()
+        {
+            t.captured_ns = Some(o.t_ns.max(c));
+            t.truth_at_capture = Some(errs);
+        }
+    }
+
+    /// The track so far.
+    pub fn track(&self) -> &ControlTrack {
+        &self.track
+    }
 }
 
 /// A calibrated filter's calibration estimate over a run, against the truth's calibration.
@@ -198,16 +328,35 @@ pub type TruthItem = (TruthState, Commands, Option<NavState>);
 pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunOutput, RunError> {
     let wall0 = Instant::now();
     let s = with_options(scenario, opts);
+    if s.file.control.mode == smsnav_config::ControlMode::ClosedLoop {
+        return run_closed_loop(&s, &s, opts, wall0);
+    }
     let mut truth =
         TruthRun::new(&s, Options::default()).map_err(|e| RunError::Truth(e.to_string()))?;
     let bound = opts.bound;
     let samples = std::iter::from_fn(move || {
         truth.next_sample().map(|r| {
-            r.map(|(o, ts, cmd)| (ts, cmd, bound.then(|| truth_state(&o))))
+            r.map(|(o, ts, cmd, _)| (ts, cmd, bound.then(|| truth_state(&o))))
                 .map_err(|e| RunError::Truth(e.to_string()))
         })
     });
     run_on(&s, opts, samples, wall0)
+}
+
+/// The closed-loop run of `s` (overrides applied) on the truth of `truth_scenario` (`s` with
+/// the truth's calibration seed): every estimate goes back to the flight software before the
+/// next truth sample is computed, so the in-process loop is the pipeline's order.
+pub fn run_closed_loop(
+    s: &Scenario,
+    truth_scenario: &Scenario,
+    opts: &RunOptions,
+    wall0: Instant,
+) -> Result<RunOutput, RunError> {
+    let truth = std::cell::RefCell::new(ClosedLoopTruth::new(truth_scenario, opts.bound)?);
+    let samples = std::iter::from_fn(|| truth.borrow_mut().next_item());
+    let mut out = run_with_feedback(s, opts, samples, wall0, &mut |e| truth.borrow_mut().feed(e))?;
+    out.control = Some(truth.into_inner().track);
+    Ok(out)
 }
 
 /// The run of `s` (the overrides of `opts` already applied) on the truth `samples` (in order,
@@ -218,6 +367,18 @@ pub fn run_on(
     opts: &RunOptions,
     samples: impl Iterator<Item = Result<TruthItem, RunError>>,
     wall0: Instant,
+) -> Result<RunOutput, RunError> {
+    run_with_feedback(s, opts, samples, wall0, &mut |_| {})
+}
+
+/// [`run_on`] with every published estimate handed to `feedback` as it is published (before
+/// the next truth sample is drawn).
+pub fn run_with_feedback(
+    s: &Scenario,
+    opts: &RunOptions,
+    samples: impl Iterator<Item = Result<TruthItem, RunError>>,
+    wall0: Instant,
+    feedback: &mut dyn FnMut(&smsnav_msgs::Estimate),
 ) -> Result<RunOutput, RunError> {
     let mut camera = CameraStep::new(s).map_err(|e| RunError::Sensors(e.to_string()))?;
     let mut encoders = EncoderStep::new(s);
@@ -253,6 +414,7 @@ pub fn run_on(
         duration_s: s.duration_ns as f64 * 1e-9,
         bounds: None,
         nees: Vec::new(),
+        control: None,
         calibration: (!estimator.filter().config().param_sigma.is_empty()).then(|| {
             CalibrationTrack {
                 n_joints: s.n_joints,
@@ -322,6 +484,7 @@ pub fn run_on(
         for item in outputs.drain(..) {
             match item {
                 Output::Estimate(e, p) => {
+                    feedback(&e);
                     evaluator.on_estimate(&e);
                     if let Some(c) = out.calibration.as_mut()
                         && e.flags & smsnav_msgs::EST_FLAG_UPDATED != 0
@@ -425,6 +588,24 @@ pub fn write_calibration_csv(
             write!(w, ",{:e},{:e}", x[k] - c.truth[k], sd[k])?;
         }
         writeln!(w)?;
+    }
+    Ok(())
+}
+
+/// Writes `control.csv` (closed loop): once per second the mode and the true EE's errors
+/// against the approach goal and the grasp pose.
+pub fn write_control_csv(path: &std::path::Path, c: &ControlTrack) -> Result<(), RunError> {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(
+        w,
+        "t_s,mode,goal_pos_m,goal_att_rad,grasp_pos_m,grasp_att_rad,grasp_speed_m_s,grasp_rate_rad_s"
+    )?;
+    for (t, mode, g, e) in &c.rows {
+        writeln!(
+            w,
+            "{t},{mode},{:e},{:e},{:e},{:e},{:e},{:e}",
+            g[0], g[1], e[0], e[1], e[2], e[3]
+        )?;
     }
     Ok(())
 }

@@ -85,6 +85,8 @@ pub struct Summary {
     pub bound: Option<BoundFigures>,
     /// A calibrated filter's calibration against the truth's.
     pub calibration: Option<CalibrationFigures>,
+    /// The closed loop's figures (`None` in open loop).
+    pub control: Option<ControlFigures>,
     /// Mean of the normalized innovations (ν/√s per pixel axis) over every accepted feature.
     pub innovation_mean_normalized: f64,
     /// Their standard deviation (1 for a consistent filter).
@@ -92,6 +94,54 @@ pub struct Summary {
     /// Normalized autocorrelation at lags 1–10 (updates), averaged over the per-feature series
     /// (camera, marker, axis) with at least 50 samples (the paper's Fig. 7).
     pub innovation_autocorrelation: Vec<f64>,
+}
+
+/// A closed-loop run's figures, judged on the truth.
+#[derive(Debug, Clone, Serialize, serde::Deserialize, PartialEq)]
+pub struct ControlFigures {
+    /// Time the controller declared capture on its estimate, s.
+    pub captured_s: Option<f64>,
+    /// The true EE against the grasp pose then: mm, deg, mm/s, deg/s.
+    pub truth_at_capture: Option<[f64; 4]>,
+    /// First time the true EE met the capture condition for the hold time, s.
+    pub truth_captured_s: Option<f64>,
+    /// The true EE against the grasp pose at the end of the run: mm, deg, mm/s, deg/s.
+    pub truth_at_end: [f64; 4],
+    /// RMS of the true EE's error against the approach goal over the final approach
+    /// (stand-off going to zero): mm, deg.
+    pub approach_rms: [f64; 2],
+    /// Largest of them: mm, deg.
+    pub approach_max: [f64; 2],
+    /// ∫|F| dt of the base's commanded force, N·s; ∫|τ| dt of its torque, N·m·s.
+    pub base_impulse: [f64; 2],
+    /// Time in hold, s.
+    pub hold_s: f64,
+}
+
+/// The figures of a closed-loop track.
+pub fn control_figures(c: &crate::run::ControlTrack) -> ControlFigures {
+    let si = |e: &[f64; 4]| [e[0] * 1e3, e[1].to_degrees(), e[2] * 1e3, e[3].to_degrees()];
+    let [_, t1, t2] = c.grasp_times_s;
+    let approach: Vec<&[f64; 2]> = c
+        .rows
+        .iter()
+        .filter(|r| r.0 >= t1 && r.0 <= t2)
+        .map(|r| &r.2)
+        .collect();
+    let rms = |k: usize| {
+        (approach.iter().map(|e| e[k] * e[k]).sum::<f64>() / approach.len().max(1) as f64).sqrt()
+    };
+    let max = |k: usize| approach.iter().fold(0.0f64, |a, e| a.max(e[k]));
+    ControlFigures {
+        captured_s: c.captured_ns.map(|t| t as f64 * 1e-9),
+        truth_at_capture: c.truth_at_capture.as_ref().map(si),
+        truth_captured_s: c.truth_captured_ns.map(|t| t as f64 * 1e-9),
+        truth_at_end: c.rows.last().map_or([f64::NAN; 4], |r| si(&r.3)),
+        approach_rms: [rms(0) * 1e3, rms(1).to_degrees()],
+        approach_max: [max(0) * 1e3, max(1).to_degrees()],
+        base_impulse: c.base_impulse,
+        hold_s: c.hold_samples as f64 * c.truth_period_s,
+    }
 }
 
 /// Normalized innovations per (camera, marker, axis), in time order.
@@ -508,6 +558,7 @@ pub fn summarize(run: &RunOutput, grp: &smsnav_geometry::Grp) -> Summary {
     Summary {
         bound,
         calibration: run.calibration.as_ref().and_then(calibration_figures),
+        control: run.control.as_ref().map(control_figures),
         innovation_mean_normalized,
         innovation_std_normalized,
         innovation_autocorrelation,
@@ -538,7 +589,12 @@ pub fn summarize(run: &RunOutput, grp: &smsnav_geometry::Grp) -> Summary {
         degraded_estimates: count_flag(EST_FLAG_DEGRADED),
         reacquisitions: count_flag(EST_FLAG_REACQUIRED),
         refused_updates: count_flag(EST_FLAG_UPDATE_REFUSED),
-        events: Vec::new(),
+        events: run.control.as_ref().map_or_else(Vec::new, |c| {
+            c.events
+                .iter()
+                .map(|e| format!("{:8.2} s  {}", e.t_ns as f64 * 1e-9, e.text))
+                .collect()
+        }),
         wall_s: run.wall_s,
         real_time_factor: run.duration_s / run.wall_s.max(1e-9),
         mean_cycle_ms: run.filter_wall_s / (run.cycles.max(1) as f64) * 1e3,
@@ -575,6 +631,44 @@ pub fn text_table(s: &Summary) -> String {
         "inside ±3σ after 60 s: min {:.3} over the 24 components",
         s.inside_3sigma_min
     );
+    if let Some(c) = &s.control {
+        let f4 = |e: &[f64; 4]| {
+            format!(
+                "{:.1} mm, {:.2}°, {:.1} mm/s, {:.3}°/s",
+                e[0], e[1], e[2], e[3]
+            )
+        };
+        match (c.captured_s, &c.truth_at_capture) {
+            (Some(t_c), Some(e)) => {
+                let _ = writeln!(
+                    t,
+                    "closed loop: capture declared at {t_c:.2} s; the true EE then {} from the grasp pose",
+                    f4(e)
+                );
+            }
+            _ => {
+                let _ = writeln!(
+                    t,
+                    "closed loop: NO capture; the true EE at the end {} from the grasp pose",
+                    f4(&c.truth_at_end)
+                );
+            }
+        }
+        let truth_capture = c
+            .truth_captured_s
+            .map_or("never".to_string(), |t| format!("at {t:.2} s"));
+        let _ = writeln!(
+            t,
+            "  truth's own capture condition met {truth_capture}; approach tracking RMS {:.2} mm {:.3}° (max {:.2} mm {:.3}°); base ∫|F|dt {:.2} N·s, ∫|τ|dt {:.2} N·m·s; {:.1} s in hold",
+            c.approach_rms[0],
+            c.approach_rms[1],
+            c.approach_max[0],
+            c.approach_max[1],
+            c.base_impulse[0],
+            c.base_impulse[1],
+            c.hold_s
+        );
+    }
     if let Some(c) = &s.calibration {
         let _ = writeln!(
             t,

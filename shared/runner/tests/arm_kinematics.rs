@@ -38,7 +38,7 @@ fn the_ee_is_the_base_through_the_calibrated_kinematics_of_the_encoders() {
     let mut sums = [[0.0f64; 4]; 2];
     let mut n = 0.0;
     while let Some(x) = truth.next_sample() {
-        let (o, ts, _) = x.unwrap();
+        let (o, ts, _, _) = x.unwrap();
         let last = ts.header.flags & FLAG_END_OF_RUN != 0;
         let Some(j) = enc.on_truth(&ts, last).unwrap() else {
             continue;
@@ -95,7 +95,7 @@ fn the_joint_accelerations_fitted_to_the_encoders_follow_the_truth() {
     let mut inputs = Inputs::new(s.n_joints);
     let mut rates: Vec<(u64, Vec<f64>)> = Vec::new();
     while let Some(x) = truth.next_sample() {
-        let (o, ts, _) = x.unwrap();
+        let (o, ts, _, _) = x.unwrap();
         let last = ts.header.flags & FLAG_END_OF_RUN != 0;
         if let Some(j) = enc.on_truth(&ts, last).unwrap() {
             inputs.push_joints(&j).unwrap();
@@ -144,7 +144,7 @@ fn the_mount_parameters_move_the_filter_s_cameras_onto_the_truth_s() {
     let (mut worst, mut nominal_off) = (0.0f64, f64::INFINITY);
     let mut n = 0;
     while let Some(x) = truth.next_sample() {
-        let (o, _, _) = x.unwrap();
+        let (o, _, _, _) = x.unwrap();
         if o.t_ns % 10_000_000_000 != 0 {
             continue;
         }

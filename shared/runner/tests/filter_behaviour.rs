@@ -27,7 +27,7 @@ fn inputs(s: &smsnav_config::Scenario) -> Vec<Input> {
     let (mut cam, mut enc) = (CameraStep::new(s).unwrap(), EncoderStep::new(s));
     let mut v = Vec::new();
     while let Some(x) = truth.next_sample() {
-        let (_, ts, c) = x.unwrap();
+        let (_, ts, c, _) = x.unwrap();
         let last = ts.header.flags & FLAG_END_OF_RUN != 0;
         v.push(Input::Commands(c));
         if let Some(j) = enc.on_truth(&ts, last).unwrap() {

@@ -45,7 +45,7 @@ fn propagations(
     let mut enc = EncoderStep::new(s);
     let (mut states, mut cmds, mut joints) = (Vec::new(), Vec::new(), Vec::new());
     while let Some(x) = truth.next_sample() {
-        let (o, ts, c) = x.unwrap();
+        let (o, ts, c, _) = x.unwrap();
         if o.t_ns > seconds * 1_000_000_000 {
             break;
         }

@@ -75,7 +75,7 @@ fn truth_items(
         Err(e) => Box::new(std::iter::once(Err(RunError::Truth(e.to_string())))),
         Ok(mut truth) => Box::new(std::iter::from_fn(move || {
             truth.next_sample().map(|r| {
-                r.map(|(o, ts, cmd)| (ts, cmd, nav.then(|| truth_state(&o))))
+                r.map(|(o, ts, cmd, _)| (ts, cmd, nav.then(|| truth_state(&o))))
                     .map_err(|e| RunError::Truth(e.to_string()))
             })
         })),
@@ -239,6 +239,8 @@ pub struct RunRecord {
     pub inconsistent_estimates: u64,
     /// Updates that re-acquired a camera locked out by the gate.
     pub reacquisitions: u64,
+    /// A closed-loop run's capture and control figures.
+    pub control: Option<crate::summary::ControlFigures>,
 }
 
 /// A campaign or a shard of one: the runs it holds and their ensemble.
@@ -311,7 +313,9 @@ impl Campaign {
         scenario.file.filter.calibration = spec.calibration;
         let grp = smsnav_geometry::Grp::new(scenario.file.filter.grp_a, scenario.file.filter.grp_f)
             .map_err(|e| RunError::Nav(e.to_string()))?;
-        let truth = if spec.dispersions.shares_truth() {
+        // a closed loop's truth depends on each run's estimates: never shared
+        let closed = scenario.file.control.mode == smsnav_config::ControlMode::ClosedLoop;
+        let truth = if spec.dispersions.shares_truth() && !closed {
             Some(SharedTruth::simulate(&scenario)?)
         } else {
             None
@@ -367,6 +371,15 @@ impl Campaign {
         // the truth of this run: its spin rate, its calibration seed
         let mut ts = s.clone();
         ts.file.run.seed = applied.calibration_seed;
+        if s.file.control.mode == smsnav_config::ControlMode::ClosedLoop {
+            if self.spec.dispersions.model_truth {
+                return Err(RunError::Truth(
+                    "a model-truth campaign replaces a recorded truth: no closed loop".into(),
+                ));
+            }
+            let out = crate::run::run_closed_loop(&s, &ts, &opts, wall0)?;
+            return Ok((out, applied));
+        }
         let out = match (&self.truth, self.spec.dispersions.model_truth) {
             (Some(t), false) => run_on(&s, &opts, t.items(), wall0)?,
             (None, false) => run_on(&s, &opts, truth_items(&ts, false), wall0)?,
@@ -404,6 +417,7 @@ impl Campaign {
             mean_nees_end: f64::NAN,
             inconsistent_estimates: 0,
             reacquisitions: 0,
+            control: None,
         };
         let (out, applied) = match self.execute(index) {
             Ok(x) => x,
@@ -472,6 +486,7 @@ impl Campaign {
             mean_nees,
             mean_nees_end,
             inconsistent_estimates: sm.inconsistent_estimates,
+            control: sm.control.clone(),
             reacquisitions: sm.reacquisitions,
         };
         (rec, ens, Some(out))

@@ -233,13 +233,94 @@ impl Figures {
     }
 }
 
+/// The closed loop's section of the report (runs with control figures only): capture rate,
+/// capture times, the true EE's error at capture, the base's impulse.
+fn closed_loop_section(t: &mut String, records: &[RunRecord]) {
+    let runs: Vec<&crate::summary::ControlFigures> =
+        records.iter().filter_map(|r| r.control.as_ref()).collect();
+    if runs.is_empty() {
+        return;
+    }
+    let captured: Vec<&&crate::summary::ControlFigures> =
+        runs.iter().filter(|c| c.captured_s.is_some()).collect();
+    let pct = |v: &mut Vec<f64>, p: f64| {
+        v.sort_by(f64::total_cmp);
+        if v.is_empty() {
+            f64::NAN
+        } else {
+            v[((v.len() - 1) as f64 * p).round() as usize]
+        }
+    };
+    let col = |f: &dyn Fn(&crate::summary::ControlFigures) -> Option<f64>| -> Vec<f64> {
+        runs.iter()
+            .filter_map(|c| f(c))
+            .filter(|x| x.is_finite())
+            .collect()
+    };
+    let mut times = col(&|c| c.captured_s);
+    let mut pos = col(&|c| c.truth_at_capture.map(|e| e[0]));
+    let mut att = col(&|c| c.truth_at_capture.map(|e| e[1]));
+    let mut imp = col(&|c| Some(c.base_impulse[0]));
+    let within = runs
+        .iter()
+        .filter(|c| {
+            c.truth_at_capture
+                .is_some_and(|e| e[0] <= 10.0 && e[1] <= 1.0)
+        })
+        .count();
+    let held = runs.iter().filter(|c| c.hold_s > 0.0).count();
+    let _ = writeln!(t, "## Closed loop\n");
+    let _ = writeln!(
+        t,
+        "Capture declared in {} of {} runs; the true EE within 1 cm and 1° of the grasp pose at capture in {within} ({:.1} %); {held} runs held at some time.\n",
+        captured.len(),
+        runs.len(),
+        100.0 * within as f64 / runs.len() as f64
+    );
+    let _ = writeln!(
+        t,
+        "| quantity | median | 95 % | max |\n|---|---|---|---|\n| capture time, s | {:.2} | {:.2} | {:.2} |\n| true EE position error at capture, mm | {:.2} | {:.2} | {:.2} |\n| true EE attitude error at capture, deg | {:.3} | {:.3} | {:.3} |\n| base ∫\\|F\\|dt, N·s | {:.1} | {:.1} | {:.1} |\n",
+        pct(&mut times, 0.5),
+        pct(&mut times, 0.95),
+        pct(&mut times, 1.0),
+        pct(&mut pos, 0.5),
+        pct(&mut pos, 0.95),
+        pct(&mut pos, 1.0),
+        pct(&mut att, 0.5),
+        pct(&mut att, 0.95),
+        pct(&mut att, 1.0),
+        pct(&mut imp, 0.5),
+        pct(&mut imp, 0.95),
+        pct(&mut imp, 1.0),
+    );
+    let failed: Vec<&RunRecord> = records
+        .iter()
+        .filter(|r| r.control.as_ref().is_some_and(|c| c.captured_s.is_none()))
+        .collect();
+    if !failed.is_empty() {
+        let _ = writeln!(
+            t,
+            "| run without capture | true EE at the end (mm, deg) | hold, s | status |\n|---|---|---|---|"
+        );
+        for r in failed.iter().take(20) {
+            let c = r.control.as_ref().expect("filtered");
+            let _ = writeln!(
+                t,
+                "| {} | {:.1}, {:.2} | {:.1} | {} |",
+                r.index, c.truth_at_end[0], c.truth_at_end[1], c.hold_s, r.status
+            );
+        }
+        let _ = writeln!(t);
+    }
+}
+
 /// Writes `runs.csv`: one row per run (status, reason, dispersions applied, figures).
 pub fn write_runs_csv(path: &Path, records: &[RunRecord]) -> Result<(), RunError> {
     let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
     let names = state_names();
     writeln!(
         w,
-        "index,seed,status,base_rms_mm,base_rms_deg,ee_rms_mm,ee_rms_deg,kin_ee_rms_mm,kin_ee_rms_deg,inside_3sigma_min,mean_nis,mean_nees,mean_nees_end,inconsistent_estimates,reacquisitions,spin_rate_deg_s,calibration_seed,{},reason",
+        "index,seed,status,base_rms_mm,base_rms_deg,ee_rms_mm,ee_rms_deg,kin_ee_rms_mm,kin_ee_rms_deg,inside_3sigma_min,mean_nis,mean_nees,mean_nees_end,inconsistent_estimates,reacquisitions,spin_rate_deg_s,calibration_seed,{},captured_s,capture_pos_mm,capture_att_deg,end_pos_mm,end_att_deg,base_impulse_n_s,hold_s,reason",
         names
             .iter()
             .map(|n| format!("init_{n}"))
@@ -255,9 +336,25 @@ pub fn write_runs_csv(path: &Path, records: &[RunRecord]) -> Result<(), RunError
             ),
             None => (String::new(), String::new(), vec![""; 24].join(",")),
         };
+        let control = match &r.control {
+            None => ",,,,,,".to_string(),
+            Some(c) => {
+                let at = c.truth_at_capture.unwrap_or([f64::NAN; 4]);
+                format!(
+                    "{},{},{},{},{},{},{}",
+                    c.captured_s.map_or(String::new(), |t| t.to_string()),
+                    at[0],
+                    at[1],
+                    c.truth_at_end[0],
+                    c.truth_at_end[1],
+                    c.base_impulse[0],
+                    c.hold_s
+                )
+            }
+        };
         writeln!(
             w,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{spin},{cal},{init},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{spin},{cal},{init},{control},{}",
             r.index,
             r.seed,
             r.status,
@@ -533,6 +630,7 @@ pub fn report_markdown(
         }
         let _ = writeln!(t);
     }
+    closed_loop_section(&mut t, &part.records);
     let _ = writeln!(t, "## Errors from start to end\n");
     let _ = writeln!(
         t,
