@@ -1,7 +1,8 @@
-//! DESIGN invariant 7: flight software links no simulation. The estimator process's workspace
-//! dependencies, followed transitively through the manifests (`cargo metadata --no-deps`,
-//! normal dependencies only), reach neither the truth plant nor the runner, the pipeline's
-//! truth steps or the recording.
+//! DESIGN invariant 7: flight software links no simulation; and the logger no campaign code.
+//! Workspace dependencies followed transitively through the manifests (`cargo metadata
+//! --no-deps`, normal dependencies only): the estimator process reaches neither the truth plant
+//! nor the runner, the pipeline's truth steps or the recording; the logger neither the plant,
+//! the pipeline nor the runner.
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -75,4 +76,27 @@ fn the_estimator_links_no_simulation_crate() {
         assert!(!est.contains(sim), "smsnav-estimator links {sim}: {est:?}");
     }
     assert!(reach(&g, "smsnav-truth").contains("smsnav-plant"));
+}
+
+/// Setup: the workspace's manifests. Expected: the logger (and the recording crate it writes
+/// with) evaluate what they record through `smsnav-evaluation` and reach neither the truth
+/// plant, the pipeline's steps nor the runner (in-process runs, campaigns, the model truth);
+/// the runner does reach the evaluation and the plant (the check sees both).
+#[test]
+fn the_logger_links_neither_the_plant_nor_the_campaign_code() {
+    let g = workspace_graph();
+    for who in ["smsnav-logger", "smsnav-recording"] {
+        let r = reach(&g, who);
+        assert!(r.contains("smsnav-evaluation"), "{who}: {r:?}");
+        for sim in ["smsnav-plant", "smsnav-runner", "smsnav-pipeline"] {
+            assert!(!r.contains(sim), "{who} links {sim}: {r:?}");
+        }
+    }
+    let runner = reach(&g, "smsnav-runner");
+    assert!(runner.contains("smsnav-evaluation") && runner.contains("smsnav-plant"));
+    let eval = reach(&g, "smsnav-evaluation");
+    assert!(
+        !eval.contains("smsnav-plant") && !eval.contains("smsnav-runner"),
+        "{eval:?}"
+    );
 }

@@ -874,11 +874,15 @@ impl ClosedLoop {
 mod tests {
     use super::*;
 
-    fn scenario(name: &str) -> Scenario {
+    /// A scenario of `configs/` and its robot.
+    fn scenario(name: &str) -> (Scenario, Model) {
         let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
             .join("../../configs")
             .join(name);
-        Scenario::load(&p).unwrap()
+        let s = Scenario::load(&p).unwrap();
+        let robot =
+            Model::from_urdf_file(&s.urdf_path, smsnav_multibody::BaseKind::Floating).unwrap();
+        (s, robot)
     }
 
     fn sample(t_ns: u64) -> NavSample {
@@ -901,12 +905,7 @@ mod tests {
     /// alone), and ticks out of order refused.
     #[test]
     fn open_loop_ignores_the_estimates_and_ticks_must_come_in_order() {
-        let s = scenario("default.toml");
-        let robot = smsnav_multibody::Model::from_urdf_file(
-            &s.urdf_path,
-            smsnav_multibody::BaseKind::Floating,
-        )
-        .unwrap();
+        let (s, robot) = scenario("default.toml");
         let mut a = Controller::new(&s, &robot, true).unwrap();
         let mut b = Controller::new(&s, &robot, true).unwrap();
         for k in 0..200u64 {
@@ -922,12 +921,7 @@ mod tests {
     /// older than 2.5 s (with its event), then closed loop again after two updates.
     #[test]
     fn closed_loop_holds_on_silence_and_resumes_on_healthy_updates() {
-        let s = scenario("closed_loop.toml");
-        let robot = smsnav_multibody::Model::from_urdf_file(
-            &s.urdf_path,
-            smsnav_multibody::BaseKind::Floating,
-        )
-        .unwrap();
+        let (s, robot) = scenario("closed_loop.toml");
         let mut c = Controller::new(&s, &robot, true).unwrap();
         let g = Guidance::new(&s, &robot).unwrap();
         let mut modes = Vec::new();

@@ -10,9 +10,31 @@ use iceoryx2::prelude::*;
 use std::path::{Path as StdPath, PathBuf};
 use std::time::Duration;
 
-/// Where run domains live unless [`IpcDomain::with_root_base`] says otherwise. Short on purpose:
-/// an event socket path must fit in 108 bytes.
-pub const DEFAULT_ROOT_BASE: &str = "/tmp/smsnav/";
+/// The longest run root (`<base>/<run id>`) whose iceoryx2 event socket paths fit in 108
+/// bytes: measured with a 24-character run id, a 16-character base works and a 19-character
+/// one fails ("create listener … ResourceCreationFailed").
+const MAX_RUN_ROOT_LEN: usize = 41;
+
+/// Where the domain of `run_id` lives unless [`IpcDomain::with_root_base`] says otherwise:
+/// the user's `$XDG_RUNTIME_DIR/sms/` when that names an absolute directory and the run's
+/// root under it is short enough for the socket paths, else `/tmp/sms-<uid>/`. Per user, so
+/// that a directory of the same name another user made first can neither hold this user's
+/// runs nor block them (it would be refused, see [`IpcDomain::prepare_root`]).
+pub fn default_root_base(run_id: &RunId) -> PathBuf {
+    if let Some(x) = std::env::var_os("XDG_RUNTIME_DIR") {
+        let base = PathBuf::from(x).join("sms");
+        if base.is_absolute()
+            && base.parent().is_some_and(StdPath::is_dir)
+            && base.as_os_str().len() + 1 + run_id.as_str().len() <= MAX_RUN_ROOT_LEN
+        {
+            return base;
+        }
+    }
+    // SAFETY: getuid has no preconditions and cannot fail
+    let uid = unsafe { libc::getuid() };
+    PathBuf::from(format!("/tmp/sms-{uid}"))
+}
+
 /// Longest run id (keeps socket paths short).
 pub const MAX_RUN_ID_LEN: usize = 24;
 const SHM_DIR: &str = "/dev/shm";
@@ -140,9 +162,9 @@ pub struct IpcDomain {
 }
 
 impl IpcDomain {
-    /// The domain of `run_id` under [`DEFAULT_ROOT_BASE`].
+    /// The domain of `run_id` under [`default_root_base`].
     pub fn new(run_id: &RunId) -> Result<IpcDomain, MsgsError> {
-        IpcDomain::with_root_base(run_id, StdPath::new(DEFAULT_ROOT_BASE))
+        IpcDomain::with_root_base(run_id, &default_root_base(run_id))
     }
 
     /// The domain of `run_id` under `root_base` (an absolute directory).
@@ -375,9 +397,17 @@ mod tests {
     fn config_carries_prefix_and_root() {
         let d = IpcDomain::new(&RunId::new("unit-cfg").unwrap()).unwrap();
         assert_eq!(d.config().global.prefix.to_string(), "sms_unit-cfg_");
+        let base = default_root_base(&RunId::new("unit-cfg").unwrap());
         assert_eq!(
             d.config().global.root_path().to_string(),
-            "/tmp/smsnav/unit-cfg/"
+            format!("{}/unit-cfg/", base.display())
+        );
+        // per user: the uid's own directory unless the runtime directory is the user's
+        let uid = unsafe { libc::getuid() };
+        assert!(
+            base == StdPath::new(&format!("/tmp/sms-{uid}"))
+                || base.starts_with(std::env::var("XDG_RUNTIME_DIR").unwrap()),
+            "{base:?}"
         );
     }
 

@@ -12,8 +12,8 @@
 use crate::{RecordingError, TIMELINE, rr};
 use rerun::blueprint::{Blueprint, Horizontal, Tabs, TimeSeriesView, Vertical};
 use rerun::{RecordingStreamBuilder, Scalars, SeriesLines, TimeColumn};
-use smsnav_runner::campaign::EnsembleStep;
-use smsnav_runner::campaign::report::unit_factor;
+use smsnav_evaluation::ensemble::EnsembleStep;
+use smsnav_evaluation::ensemble::unit_factor;
 use std::path::Path;
 
 const BODIES: [&str; 2] = ["base", "ee"];

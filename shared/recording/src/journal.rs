@@ -12,9 +12,9 @@
 //! truth's flow control, so truth is never further ahead of the commit than its window).
 
 use serde::{Deserialize, Serialize};
+use smsnav_evaluation::Row;
+use smsnav_evaluation::evaluate::{row_from_flat, row_to_flat};
 use smsnav_msgs::Innovation;
-use smsnav_runner::Row;
-use smsnav_runner::evaluate::{row_from_flat, row_to_flat};
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 

@@ -38,11 +38,11 @@ use rerun::{
     RecordingStreamBuilder, Scalars, SeriesLines, SeriesPoints, TextLog, TimeColumn, Transform3D,
     TransformAxes3D, ViewCoordinates,
 };
+use smsnav_evaluation::Row;
 use smsnav_msgs::{
     Commands, Feature, FeatureFrameHeader, Innovation, InnovationHeader, JointReadings, N_CAMERAS,
     TruthState,
 };
-use smsnav_runner::Row;
 use std::collections::{BTreeMap, VecDeque};
 use std::path::Path;
 use std::time::Duration;
@@ -560,7 +560,7 @@ impl Recorder {
             self.push_transform(path, t, &p, &[q[0], q[1], q[2], q[3]]);
             self.trajectory_point(traj, t, &p);
         }
-        let e = smsnav_runner::summary::error_state(r, &self.info.grp);
+        let e = smsnav_evaluation::summary::error_state(r, &self.info.grp);
         let deg = self.info.rad_per_grp.to_degrees();
         let quantities = [
             ("position", smsnav_msgs::error_state::BASE_POSITION, 1e3),
@@ -572,7 +572,7 @@ impl Recorder {
                 1f64.to_degrees(),
             ),
         ];
-        let kin = smsnav_runner::summary::body_errors(
+        let kin = smsnav_evaluation::summary::body_errors(
             &r.truth.ee,
             &r.kin_ee.translation.vector,
             &r.kin_ee.rotation,

@@ -5,14 +5,14 @@
 
 use crate::journal::{self, Commit, Contents, Entry, Journal, segment_path};
 use crate::{CAMERAS, Recorder, RecordingError, SceneInfo};
+use smsnav_evaluation::evaluate::Evaluator;
+use smsnav_evaluation::{Row, RunOutput, Summary};
 use smsnav_msgs::{
     Commands, EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_DEGRADED, EST_FLAG_INCONSISTENT,
     EST_FLAG_REACQUIRED, EST_FLAG_RESUMED, EST_FLAG_UPDATE_REFUSED, Estimate, Feature,
     FeatureFrameHeader, Health, HealthState, Innovation, InnovationHeader, JointReadings, Source,
     TruthState,
 };
-use smsnav_runner::evaluate::Evaluator;
-use smsnav_runner::{Row, RunOutput, Summary};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
@@ -562,7 +562,7 @@ impl Session {
             nees: Vec::new(),
             control: None,
         };
-        let mut summary = smsnav_runner::summarize(&out, &self.grp);
+        let mut summary = smsnav_evaluation::summarize(&out, &self.grp);
         summary.events = c
             .events
             .iter()
@@ -574,7 +574,10 @@ impl Session {
         };
         let json = serde_json::to_string_pretty(&summary).unwrap_or_default();
         write("summary.json", &json)?;
-        write("summary.txt", &smsnav_runner::summary::text_table(&summary))?;
+        write(
+            "summary.txt",
+            &smsnav_evaluation::summary::text_table(&summary),
+        )?;
         self.commit(t_end, true)?;
         let rows = self.recorder.rows;
         let segments: Vec<PathBuf> = (0..=self.commit.segment)

@@ -24,7 +24,8 @@ pub struct CommonArgs {
     #[arg(long, default_value = "configs/default.toml", env = "SMSNAV_CONFIG")]
     pub config: PathBuf,
     /// Run id: 1–24 characters of a-z, 0-9, '-'. Isolates this run's shared memory
-    /// (/dev/shm/sms_<id>_*) and service files (/tmp/smsnav/<id>/) from every other run.
+    /// (/dev/shm/sms_<id>_*) and service files (`msgs::domain::default_root_base`/<id>/) from every
+    /// other run.
     #[arg(long, default_value = "default", env = "SMSNAV_RUN_ID")]
     pub run_id: String,
     /// Log level or tracing filter (error, warn, info, debug, trace, or e.g. "smsnav=debug").

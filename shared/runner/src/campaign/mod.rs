@@ -9,7 +9,7 @@
 //! seed, which the truth (already simulated with the campaign's) never sees. A spin-rate or
 //! calibration dispersion changes the truth: then every run simulates its own.
 
-mod ensemble;
+pub use smsnav_evaluation::ensemble;
 pub mod report;
 
 pub use ensemble::{Ensemble, EnsembleStep};

@@ -34,15 +34,7 @@ pub fn state_names() -> Vec<String> {
     v
 }
 
-/// Factor from the filter's units to the reported ones for error state `i` (GRP → deg for
-/// attitude with `rad_per_grp`, m → mm, rad/s → deg/s).
-pub fn unit_factor(i: usize, rad_per_grp: f64) -> f64 {
-    match (i % 12) / 3 {
-        0 => rad_per_grp.to_degrees(),
-        1 | 3 => 1e3,
-        _ => 1f64.to_degrees(),
-    }
-}
+pub use smsnav_evaluation::ensemble::unit_factor;
 
 /// Time before which the filter is converging (consistency figures are taken after it; half
 /// the run if that is shorter), s.

@@ -1,7 +1,7 @@
 //! The figures of a run (`summary.json`): the same function serves `smsnav estimate` and the
 //! logger.
 
-use crate::run::{Row, RunOutput};
+use crate::output::{Row, RunOutput};
 use serde::Serialize;
 use smsnav_msgs::{
     EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_DEGRADED, EST_FLAG_INCONSISTENT, EST_FLAG_REACQUIRED,
@@ -119,7 +119,7 @@ pub struct ControlFigures {
 }
 
 /// The figures of a closed-loop track.
-pub fn control_figures(c: &crate::run::ControlTrack) -> ControlFigures {
+pub fn control_figures(c: &crate::output::ControlTrack) -> ControlFigures {
     let si = |e: &[f64; 4]| [e[0] * 1e3, e[1].to_degrees(), e[2] * 1e3, e[3].to_degrees()];
     let [_, t1, t2] = c.grasp_times_s;
     let approach: Vec<&[f64; 2]> = c
@@ -209,7 +209,7 @@ pub struct CalibrationFigures {
 }
 
 /// The calibration figures of a run's track.
-pub fn calibration_figures(c: &crate::run::CalibrationTrack) -> Option<CalibrationFigures> {
+pub fn calibration_figures(c: &crate::output::CalibrationTrack) -> Option<CalibrationFigures> {
     let (_, end, end_sd) = c.rows.last()?;
     let n = c.truth.len();
     // the arm's 4 per joint, then the camera mounts', if any

@@ -7,7 +7,7 @@
 //! recorded one give bit-identical rows.
 
 use crate::RunError;
-use crate::run::Row;
+use crate::output::Row;
 use nalgebra::{Isometry3, Vector6};
 use smsnav_config::Scenario;
 use smsnav_msgs::{Estimate, JointReadings, MAX_JOINTS, TruthState};

@@ -1,9 +1,19 @@
 //! Per-time ensemble sums of a campaign, in integers so that they merge exactly.
 
 use crate::RunError;
-use crate::run::RunOutput;
+use crate::output::RunOutput;
 use smsnav_msgs::{EST_FLAG_INCONSISTENT, EST_FLAG_UPDATED};
 use smsnav_nav::usque::{Z_975, chi2_quantile};
+
+/// Factor from the filter's units to the reported ones for error state `i` (GRP → deg for
+/// attitude with `rad_per_grp`, m → mm, rad/s → deg/s).
+pub fn unit_factor(i: usize, rad_per_grp: f64) -> f64 {
+    match (i % 12) / 3 {
+        0 => rad_per_grp.to_degrees(),
+        1 | 3 => 1e3,
+        _ => 1f64.to_degrees(),
+    }
+}
 
 /// Fixed-point scale of [`Ensemble`]'s sums: integer sums do not depend on the order in which
 /// runs or shards are added, so merged shards equal one big campaign bit for bit.
