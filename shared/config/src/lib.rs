@@ -114,6 +114,13 @@ impl Scenario {
         check_filter(&mut c, &file.filter, file.joints.gear_ratio.len());
         check_tuned_on(&mut c, &file.filter, dir, path);
         let filter_timing = check_filter_timing(&mut c, &file.filter, [cam_b, cam_e]);
+        check_closed_loop_timing(
+            &mut c,
+            &file.control,
+            truth_period,
+            filter_timing,
+            [cam_b, cam_e],
+        );
         let n_joints = urdf.as_ref().map(|u| u.actuated_joints);
         check_faults(&mut c, &file.faults, file.run.duration_s, n_joints);
         check_supervisor(&mut c, &file.supervisor);

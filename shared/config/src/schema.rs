@@ -287,17 +287,19 @@ pub struct Joints {
     pub link_length_sigma_m: f64,
 }
 
-/// Base control: open-loop feed-forward plus optional weak feedback on the true base state.
+/// Control: who flies the chaser (the plan's feed-forward, or the flight software on the
+/// estimate) and the closed loop's settings. The `base_*` gains are the removed truth-state PD's
+/// and must be 0.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Control {
-    /// Position feedback gain, N/m (0 = pure open loop).
+    /// Removed (the truth-state PD): must be 0.
     pub base_kp_n_m: f64,
-    /// Velocity feedback gain, N·s/m.
+    /// Removed: must be 0.
     pub base_kd_ns_m: f64,
-    /// Attitude feedback gain, N·m/rad.
+    /// Removed: must be 0.
     pub base_kp_nm_rad: f64,
-    /// Rate feedback gain, N·m·s/rad.
+    /// Removed: must be 0.
     pub base_kd_nms_rad: f64,
     /// Who flies the chaser: the plan's feed-forward alone (`open_loop`, the paper's and the
     /// default) or the flight software on the estimate (`closed_loop`).

@@ -832,6 +832,50 @@ pub(crate) fn check_control(
     }
 }
 
+/// A closed loop's timing: its base correction has knots on the filter steps, so a step must
+/// be whole truth periods; and silence must outlast the estimates' spacing (one camera period)
+/// plus the compute latency, or it would hold between every two estimates.
+pub(crate) fn check_closed_loop_timing(
+    c: &mut Checker,
+    k: &Control,
+    truth_period_ns: Option<u64>,
+    filter_timing: Option<(u64, u64)>,
+    camera_period_ns: [Option<u64>; 2],
+) {
+    if k.mode != ControlMode::ClosedLoop {
+        return;
+    }
+    if let (Some(tp), Some((step, _))) = (truth_period_ns, filter_timing)
+        && !step.is_multiple_of(tp)
+    {
+        c.issue(
+            "filter.integration_step_s",
+            step as f64 * 1e-9,
+            format!(
+                "a whole number of truth periods ({} s) in closed loop",
+                tp as f64 * 1e-9
+            ),
+        );
+    }
+    let spacing = camera_period_ns
+        .iter()
+        .flatten()
+        .max()
+        .copied()
+        .unwrap_or(0) as f64
+        * 1e-9;
+    if k.hold.estimate_silence_s <= spacing + k.latency_s {
+        c.issue(
+            "control.hold.estimate_silence_s",
+            k.hold.estimate_silence_s,
+            format!(
+                "> {:.3} s in closed loop (the longest camera period plus control.latency_s)",
+                spacing + k.latency_s
+            ),
+        );
+    }
+}
+
 fn check_camera(
     c: &mut Checker,
     name: &str,

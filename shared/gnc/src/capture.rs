@@ -158,6 +158,11 @@ impl CaptureMonitor {
         }
     }
 
+    /// Forgets a condition being held (the estimate stopped being trusted meanwhile).
+    pub fn reset(&mut self) {
+        self.since_ns = None;
+    }
+
     /// One sample at `t_ns`: `ok` when every tolerance is met. Returns true at the sample that
     /// declares capture (once).
     pub fn update(&mut self, t_ns: u64, ok: bool) -> bool {
@@ -169,7 +174,7 @@ impl CaptureMonitor {
             return false;
         }
         let since = *self.since_ns.get_or_insert(t_ns);
-        if t_ns - since >= self.hold_ns {
+        if t_ns.saturating_sub(since) >= self.hold_ns {
             self.captured_ns = Some(t_ns);
             return true;
         }

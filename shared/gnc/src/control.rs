@@ -107,7 +107,12 @@ impl NavSample {
                 omega_body: Vector3::from(b.omega_body_rad_s),
             })
         };
-        let sig = |k: usize| e.sigma3[k..k + 3].iter().fold(0.0f64, |a, b| a.max(*b));
+        // a NaN σ stays NaN (f64::max would drop it), so the health check sees it
+        let sig = |k: usize| {
+            e.sigma3[k..k + 3]
+                .iter()
+                .fold(0.0f64, |a, b| if b.is_nan() { f64::NAN } else { a.max(*b) })
+        };
         Ok(NavSample {
             t_ns: e.header.t_sim_ns,
             base: body(&e.base)?,
@@ -246,8 +251,10 @@ struct ClosedLoop {
     base_error: Option<BaseError>,
     mode: Mode,
     healthy_streak: u32,
-    /// Mission clock, s, and its rate (1 flying, 0 held).
+    /// Mission clock, s (at the next tick), that of the last tick, and its rate (1 flying, 0
+    /// held).
     tau_s: f64,
+    tau_tick_s: f64,
     rate: f64,
     /// The tool-pose correction: blended from `delta_from` to `delta_to` from `delta_t0_s`.
     delta_from: Isometry3<f64>,
@@ -262,8 +269,10 @@ struct ClosedLoop {
     /// current filter step, and the step, ns.
     correction: Correction,
     step_ns: u64,
-    /// The hold ramp's phase (the mission clock's rate is its smooth step).
-    phase: f64,
+    /// The mission clock rate's derivative, 1/s (the rate follows its target through a
+    /// critically damped second-order filter: rate and rate_dot continuous whatever the mode
+    /// changes, so the plan's accelerations never step).
+    rate_dot: f64,
 }
 
 fn lerp_pose(a: &Isometry3<f64>, b: &Isometry3<f64>, w: f64) -> Isometry3<f64> {
@@ -293,6 +302,9 @@ fn log6(p: &Isometry3<f64>) -> Vector6<f64> {
     let t = p.translation.vector;
     Vector6::new(w.x, w.y, w.z, t.x, t.y, t.z)
 }
+
+/// `ω t` at which a critically damped step response reaches 95 %: `(1 + x) e^{−x} = 0.05`.
+const RAMP_95_PERCENT: f64 = 4.744;
 
 /// A base correction moving linearly over one filter step from one value to another:
 /// acceleration relative to LVLH (m/s²) and angular acceleration (rad/s², body axes).
@@ -326,8 +338,7 @@ impl ClosedLoop {
         if w <= 0.0 {
             return plan;
         }
-        let b = g.base(s);
-        let base = Isometry3::from_parts(Translation3::from(b.r_lvlh), b.q_lvlh_from_body);
+        let base = g.base_pose_at(s);
         let handle = self.grasp.pose_lvlh(
             &self.target.q_lvlh_from_target(t_s),
             self.grasp.standoff_at(s),
@@ -338,7 +349,7 @@ impl ClosedLoop {
     /// The commanded tool pose at plan time `s`, real time `t_s`.
     fn tool(&self, g: &Guidance, s: f64, t_s: f64) -> Isometry3<f64> {
         let live = self.goal_tool(g, s, t_s) * self.delta_at(t_s);
-        lerp_pose(&self.frozen_tool, &live, self.rate)
+        lerp_pose(&self.frozen_tool, &live, self.rate.clamp(0.0, 1.0))
     }
 
     fn event(&mut self, t_ns: u64, text: String) {
@@ -352,7 +363,14 @@ impl ClosedLoop {
     fn unhealthy(&self, e: &NavSample) -> Option<String> {
         let grasping = self.tau_s >= self.grasp.times_s[0];
         use smsnav_msgs::{EST_FLAG_DEGRADED, EST_FLAG_INCONSISTENT};
-        if e.flags & EST_FLAG_INCONSISTENT != 0 {
+        let finite = |b: &BodyMotion| {
+            b.pose.translation.vector.iter().all(|x| x.is_finite())
+                && b.v_lvlh.iter().all(|x| x.is_finite())
+                && b.omega_body.iter().all(|x| x.is_finite())
+        };
+        if !finite(&e.base) || !finite(&e.ee) {
+            Some("a non-finite estimate".into())
+        } else if e.flags & EST_FLAG_INCONSISTENT != 0 {
             Some("the estimator flags divergence".into())
         } else if grasping && self.hold.on_degraded && e.flags & EST_FLAG_DEGRADED != 0 {
             Some("the estimator is degraded (a camera without accepted features)".into())
@@ -374,12 +392,17 @@ impl ClosedLoop {
         }
         self.mode = Mode::Hold;
         self.healthy_streak = 0;
-        self.frozen_tool = self.last_tool;
+        self.capture.reset();
+        // frozen anew only when flying: entered again during a resume, the arm goes back
+        // smoothly to the pose it stopped at (re-freezing mid-ramp would jump the goal)
+        if self.rate >= 1.0 {
+            self.frozen_tool = self.last_tool;
+        }
         self.event(t_ns, format!("control: hold ({why})"));
     }
 
-    /// Uses one estimate at tick `t_ns` (real time `t_s`, base reference `b`, the goal tool
-    /// pose `goal` relative to the planned base `base_plan`).
+    /// Uses one estimate at tick `t_ns` (base reference `b`, the goal tool pose `goal_lvlh`,
+    /// in LVLH).
     fn use_estimate(&mut self, t_ns: u64, e: &NavSample, b: &BodyRef, goal_lvlh: &Isometry3<f64>) {
         use smsnav_msgs::EST_FLAG_UPDATED;
         self.last_estimate_ns = Some(e.t_ns);
@@ -387,6 +410,7 @@ impl ClosedLoop {
             // an untrusted estimate moves nothing: the base keeps station on the last trusted
             // one, propagated
             self.healthy_streak = 0;
+            self.capture.reset();
             self.enter_hold(t_ns, why);
             return;
         }
@@ -512,10 +536,12 @@ impl Controller {
             }
             (ControlMode::ClosedLoop, Some(cap)) => {
                 let tool0 = guidance.base_from_tool(0.0);
+                let grasp = Grasp::from_config(cap);
+                let hold_ns = grasp.hold_ns;
                 Some(ClosedLoop {
                     gains: c.closed_loop.clone(),
                     hold: c.hold.clone(),
-                    grasp: Grasp::from_config(cap),
+                    grasp,
                     target: TargetAttitude::from_config(&scenario.file.target),
                     latency_ns: (c.latency_s * 1e9).round() as u64,
                     pending: Default::default(),
@@ -524,17 +550,18 @@ impl Controller {
                     mode: Mode::Closed,
                     healthy_streak: 0,
                     tau_s: 0.0,
+                    tau_tick_s: 0.0,
                     rate: 1.0,
                     delta_from: Isometry3::identity(),
                     delta_to: Isometry3::identity(),
                     delta_t0_s: 0.0,
                     last_tool: tool0,
                     frozen_tool: tool0,
-                    capture: CaptureMonitor::new(Grasp::from_config(cap).hold_ns),
+                    capture: CaptureMonitor::new(hold_ns),
                     events: Vec::new(),
                     correction: Correction::default(),
                     step_ns: scenario.filter_step_ns,
-                    phase: 1.0,
+                    rate_dot: 0.0,
                 })
             }
         };
@@ -569,8 +596,17 @@ impl Controller {
     /// tick after its time plus the compute latency; open loop ignores it.
     pub fn observe(&mut self, e: NavSample) {
         if let Some(c) = self.closed.as_mut() {
-            c.pending.push_back(e);
+            // one at or before the newest received (a re-publication) is dropped
+            let newest = c.pending.back().map(|p| p.t_ns).or(c.last_estimate_ns);
+            if newest.is_none_or(|t| e.t_ns > t) {
+                c.pending.push_back(e);
+            }
         }
+    }
+
+    /// The mission clock of the last tick commanded, s (real time unless the loop has held).
+    pub fn mission_time_s(&self) -> Option<f64> {
+        self.closed.as_ref().map(|c| c.tau_tick_s)
     }
 
     /// The grasp (closed loop only).
@@ -608,22 +644,22 @@ impl Controller {
         let (s_now, s_next, rate, rate_dot) = match self.closed.as_mut() {
             None => (t_s, t_s + period_s, 1.0, 0.0),
             Some(c) => {
-                // the clock's rate is a smooth step of a phase ramped over ramp_s, so the plan's
-                // accelerations stay continuous when it stops and restarts
+                // the clock's rate follows its target critically damped (95 % in ramp_s):
+                // rate and its derivative stay continuous when the mode turns back mid-ramp,
+                // so the plan's accelerations (ṡ² a_s + s̈ v_s) never step
                 let target = if c.mode == Mode::Closed { 1.0 } else { 0.0 };
-                let step = period_s / c.hold.ramp_s;
-                let before = c.rate;
-                c.phase = if target > c.phase {
-                    (c.phase + step).min(1.0)
-                } else if target < c.phase {
-                    (c.phase - step).max(0.0)
-                } else {
-                    c.phase
-                };
-                c.rate = smooth(c.phase);
+                if c.rate != target || c.rate_dot != 0.0 {
+                    let w = RAMP_95_PERCENT / c.hold.ramp_s;
+                    c.rate_dot += period_s * (w * w * (target - c.rate) - 2.0 * w * c.rate_dot);
+                    c.rate += period_s * c.rate_dot;
+                    if (c.rate - target).abs() < 1e-9 && c.rate_dot.abs() < 1e-9 {
+                        (c.rate, c.rate_dot) = (target, 0.0);
+                    }
+                }
                 let s_now = c.tau_s;
-                c.tau_s += c.rate * period_s;
-                (s_now, c.tau_s, c.rate, (c.rate - before) / period_s)
+                c.tau_tick_s = s_now;
+                c.tau_s += c.rate.max(0.0) * period_s;
+                (s_now, c.tau_s, c.rate, c.rate_dot)
             }
         };
         // The joints follow the reference *sequence* q_k of the control ticks, whose self-motion
@@ -680,7 +716,7 @@ impl Controller {
             let silent = c
                 .last_estimate_ns
                 .is_none_or(|t| t_ns.saturating_sub(t) as f64 * 1e-9 > c.hold.estimate_silence_s);
-            if silent && t_s > c.hold.estimate_silence_s {
+            if silent && t_s > c.hold.estimate_silence_s && c.mode == Mode::Closed {
                 let why = match c.last_estimate_ns {
                     Some(t) => format!(
                         "no estimate for {:.2} s",
@@ -811,8 +847,9 @@ impl Controller {
 }
 
 impl ClosedLoop {
-    /// The base's PD wrench `[τ; f]` (base axes) on its propagated error, which it then
-    /// propagates over the period with the correction it applies. The correction is piecewise
+    /// The base's PD correction of the desired accelerations (relative to LVLH, m/s², LVLH
+    /// axes; angular, rad/s², body axes) on its propagated error, which it then propagates over
+    /// the period with the correction it applies. The correction is piecewise
     /// linear in time with its knots on the filter steps' boundaries: at each boundary the
     /// value for the next one is set from the latest estimate. The estimator integrates the
     /// commands with one RK4 step per filter step, which is exact for a linear input over the

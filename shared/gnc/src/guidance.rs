@@ -235,6 +235,13 @@ impl Guidance {
     }
 
     /// Desired tool pose relative to the base at `t_s`.
+    /// The planned base pose at `t_s`, `lvlh_from_base` (the pose of [`Guidance::base`]
+    /// without its rates).
+    pub fn base_pose_at(&self, t_s: f64) -> Isometry3<f64> {
+        let (p, r) = self.base_pose(t_s);
+        Isometry3::from_parts(p.into(), UnitQuaternion::from_rotation_matrix(&r))
+    }
+
     pub fn base_from_tool(&self, t_s: f64) -> Isometry3<f64> {
         let (p_base, r_base) = self.base_pose(t_s);
         let r_ee_base = self.ee_keypoints.at(t_s).p;

@@ -48,7 +48,6 @@ pub struct ClosedLoopTruth {
     grasp: smsnav_gnc::Grasp,
     monitor: smsnav_gnc::CaptureMonitor,
     track: ControlTrack,
-    period_s: f64,
     nav: bool,
 }
 
@@ -56,9 +55,8 @@ impl ClosedLoopTruth {
     /// The truth of `truth_scenario` flown in closed loop; `nav`: carry the truth's navigation
     /// state (for the bound).
     pub fn new(truth_scenario: &Scenario, nav: bool) -> Result<ClosedLoopTruth, RunError> {
-        let truth = TruthRun::new(truth_scenario, Options::default())
+        let mut truth = TruthRun::new(truth_scenario, Options::default())
             .map_err(|e| RunError::Truth(e.to_string()))?;
-        let mut truth = truth;
         let grasp = truth
             .controller_mut()
             .grasp()
@@ -73,7 +71,6 @@ impl ClosedLoopTruth {
             },
             grasp,
             truth,
-            period_s: truth_scenario.truth_period_ns as f64 * 1e-9,
             nav,
         })
     }
@@ -109,23 +106,25 @@ impl ClosedLoopTruth {
             .errors(&ee, &o.q_lvlh_from_target, &o.omega_target_body);
         let errs = [e.position_m, e.attitude_rad, e.speed_m_s, e.rate_rad_s];
         let t_s = o.t_ns as f64 * 1e-9;
+        // the goal of the controller's mission time (behind real time after a hold)
+        let tau = self.truth.controller_mut().mission_time_s().unwrap_or(t_s);
         let goal = self
             .grasp
-            .pose_lvlh(&o.q_lvlh_from_target, self.grasp.standoff_at(t_s));
+            .pose_lvlh(&o.q_lvlh_from_target, self.grasp.standoff_at(tau));
         let goal_errs = [
             (ee.pose.translation.vector - goal.translation.vector).norm(),
             goal.rotation.angle_to(&ee.pose.rotation),
         ];
         let t = &mut self.track;
-        t.base_impulse[0] += d.force_base_body.norm() * self.period_s;
-        t.base_impulse[1] += d.torque_base_body.norm() * self.period_s;
+        t.base_impulse[0] += d.force_base_body.norm() * t.truth_period_s;
+        t.base_impulse[1] += d.torque_base_body.norm() * t.truth_period_s;
         if d.mode == smsnav_gnc::control::MODE_HOLD {
             t.hold_samples += 1;
         }
         if o.t_ns.is_multiple_of(1_000_000_000) {
             t.rows.push((t_s, d.mode, goal_errs, errs));
         }
-        let on_handle = o.t_ns as f64 * 1e-9 >= self.grasp.times_s[2] && self.grasp.within(&e);
+        let on_handle = tau >= self.grasp.times_s[2] && self.grasp.within(&e);
         if self.monitor.update(o.t_ns, on_handle) {
             t.truth_captured_ns = Some(o.t_ns);
         }
@@ -134,7 +133,7 @@ impl ClosedLoopTruth {
         if t.captured_ns.is_none()
             && let Some(c) = controller.captured_ns()
         {
-            t.captured_ns = Some(o.t_ns.max(c));
+            t.captured_ns = Some(c);
             t.truth_at_capture = Some(errs);
         }
     }
