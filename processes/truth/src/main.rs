@@ -10,7 +10,6 @@
 
 use anyhow::{Context as _, anyhow};
 use clap::Parser;
-use iceoryx2::prelude::*;
 use smsnav_msgs::endpoints::Received;
 use smsnav_msgs::topics::{CommandsTopic, FLOW_WINDOW_SAMPLES, HealthTopic, TruthTopic};
 use smsnav_msgs::{Consumer, HealthState, Producer, Source};
@@ -110,12 +109,6 @@ fn run(args: &Args) -> Result<(), ProcessError> {
     let commands_out = Producer::<CommandsTopic>::create(&ctx.node)?;
     let health_in = Consumer::<HealthTopic>::create(&ctx.node)?;
     let mut reporter = HealthReporter::create(&ctx.node, Source::Truth)?;
-    let waitset = WaitSetBuilder::new()
-        .create::<ipc::Service>()
-        .map_err(|e| anyhow!("waitset: {e:?}"))?;
-    let _guard = waitset
-        .attach_notification(health_in.listener())
-        .map_err(|e| anyhow!("attach: {e:?}"))?;
     let mut gate = FlowGate::new(FLOW_WINDOW_SAMPLES, grace);
     let me = std::process::id();
     let period = scenario.truth_period_ns;
@@ -129,10 +122,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
 
     // Health reports into the gate; waits at most `timeout` for one.
     let pump = |gate: &mut FlowGate, timeout: Duration| -> Result<(), ProcessError> {
-        waitset
-            .wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, timeout)
-            .map_err(|e| anyhow!("wait: {e:?}"))?;
-        health_in.drain_wakeups()?;
+        health_in.wait_wakeups(timeout)?;
         while let Some(r) = health_in.try_recv()? {
             match r {
                 Received::Valid(s)
