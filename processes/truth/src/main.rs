@@ -10,6 +10,7 @@
 
 use anyhow::{Context as _, anyhow};
 use clap::Parser;
+use iceoryx2::prelude::*;
 use smsnav_msgs::endpoints::Received;
 use smsnav_msgs::topics::{CommandsTopic, FLOW_WINDOW_SAMPLES, HealthTopic, TruthTopic};
 use smsnav_msgs::{Consumer, HealthState, Producer, Source};
@@ -109,6 +110,12 @@ fn run(args: &Args) -> Result<(), ProcessError> {
     let commands_out = Producer::<CommandsTopic>::create(&ctx.node)?;
     let health_in = Consumer::<HealthTopic>::create(&ctx.node)?;
     let mut reporter = HealthReporter::create(&ctx.node, Source::Truth)?;
+    let waitset = WaitSetBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| anyhow!("waitset: {e:?}"))?;
+    let _guard = waitset
+        .attach_notification(health_in.listener())
+        .map_err(|e| anyhow!("attach: {e:?}"))?;
     let mut gate = FlowGate::new(FLOW_WINDOW_SAMPLES, grace);
     let me = std::process::id();
     let period = scenario.truth_period_ns;
@@ -122,7 +129,10 @@ fn run(args: &Args) -> Result<(), ProcessError> {
 
     // Health reports into the gate; waits at most `timeout` for one.
     let pump = |gate: &mut FlowGate, timeout: Duration| -> Result<(), ProcessError> {
-        health_in.wait_wakeups(timeout)?;
+        waitset
+            .wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, timeout)
+            .map_err(|e| anyhow!("wait: {e:?}"))?;
+        health_in.drain_wakeups()?;
         while let Some(r) = health_in.try_recv()? {
             match r {
                 Received::Valid(s)

@@ -329,17 +329,6 @@ impl<T: FixedTopic> Consumer<T> {
             }))
     }
 
-    /// Waits at most `timeout` for a wake-up of this topic and consumes those pending (for a
-    /// process that waits on this one input alone, without a WaitSet of its own).
-    pub fn wait_wakeups(&self, timeout: std::time::Duration) -> Result<(), MsgsError> {
-        self.listener
-            .timed_wait(|_| {}, timeout)
-            .map(|_| ())
-            .map_err(transport(|| {
-                format!("listener on {}", T::SPEC.event_name())
-            }))
-    }
-
     /// The next sample, validated; `None` when the buffer is empty.
     pub fn try_recv(&self) -> Result<Option<Received<FixedSample<T>>>, MsgsError> {
         let Some(sample) = self
