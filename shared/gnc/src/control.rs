@@ -587,11 +587,6 @@ impl Controller {
         &self.guidance
     }
 
-    /// The initial reference (the truth starts on it).
-    pub fn initial_reference(&self) -> Result<Reference, ControlError> {
-        Ok(self.guidance.initial_reference()?)
-    }
-
     /// Hands the controller a published estimate (in time order). It is used from the first
     /// tick after its time plus the compute latency; open loop ignores it.
     pub fn observe(&mut self, e: NavSample) {
