@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Pipeline overhead benchmark (issue: supervisor): the default scenario through the five
+# Pipeline overhead benchmark (issue: supervisor): the default scenario through the six
 # supervised processes next to `smsnav estimate` in-process, same build, same machine, in one
 # run, alternating, --repeats times each; then the per-hop latency (send → receive, from the
 # processes' "input latency" log lines) of the as-fast-as-possible runs and of one paced run

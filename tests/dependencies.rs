@@ -59,21 +59,32 @@ fn reach(graph: &BTreeMap<String, Vec<String>>, from: &str) -> BTreeSet<String> 
     seen
 }
 
-/// Setup: the workspace's manifests. Expected: `smsnav-estimator` reaches `smsnav-nav` (its
-/// filter) but none of the simulation crates; the truth process does reach the plant (the
-/// check sees transitive dependencies).
+/// Setup: the workspace's manifests. Expected: the flight software's processes —
+/// `smsnav-estimator` (reaching `smsnav-nav`, its filter) and `smsnav-controller` (reaching
+/// `smsnav-gnc`) — link none of the simulation crates, nor does `smsnav-gnc` itself; the truth
+/// process does reach the plant (the check sees transitive dependencies).
 #[test]
-fn the_estimator_links_no_simulation_crate() {
+fn the_flight_software_links_no_simulation_crate() {
     let g = workspace_graph();
-    let est = reach(&g, "smsnav-estimator");
-    assert!(est.contains("smsnav-nav"), "{est:?}");
-    for sim in [
-        "smsnav-plant",
-        "smsnav-runner",
-        "smsnav-pipeline",
-        "smsnav-recording",
+    for (who, own) in [
+        ("smsnav-estimator", "smsnav-nav"),
+        ("smsnav-controller", "smsnav-gnc"),
+        ("smsnav-gnc", "smsnav-multibody"),
     ] {
-        assert!(!est.contains(sim), "smsnav-estimator links {sim}: {est:?}");
+        let r = reach(&g, who);
+        assert!(r.contains(own), "{who}: {r:?}");
+        for sim in [
+            "smsnav-plant",
+            "smsnav-runner",
+            "smsnav-pipeline",
+            "smsnav-recording",
+            "smsnav-sensors",
+        ] {
+            assert!(
+                !r.contains(sim) || (who == "smsnav-estimator" && sim == "smsnav-sensors"),
+                "{who} links {sim}: {r:?}"
+            );
+        }
     }
     assert!(reach(&g, "smsnav-truth").contains("smsnav-plant"));
 }

@@ -70,10 +70,11 @@ fn the_estimator_process_publishes_the_in_process_estimates_bit_for_bit() {
     let mut estimator = run.spawn("estimator", &bin("smsnav-estimator"), &["--config", cfg]);
     let mut camera = run.spawn("camera", &bin("smsnav-camera"), &["--config", cfg]);
     let mut encoders = run.spawn("encoders", &bin("smsnav-encoders"), &["--config", cfg]);
+    let mut controller = run.spawn_controller(cfg);
     let mut truth = run.spawn(
         "truth",
         &bin("smsnav-truth"),
-        &["--config", cfg, "--consumers", "4"],
+        &["--config", cfg, "--consumers", "5"],
     );
     for p in [
         &mut truth,
@@ -97,5 +98,10 @@ fn the_estimator_process_publishes_the_in_process_estimates_bit_for_bit() {
     assert_eq!(json_u64(&line, "estimates"), Some(n), "{line}");
     assert_eq!(digest_of(&line), local, "IPC vs in-process estimates");
     drop((truth, camera, encoders, estimator, probe));
+    assert!(
+        controller.wait(LIMIT).success(),
+        "controller: {}",
+        controller.stderr()
+    );
     run.assert_clean();
 }

@@ -12,9 +12,11 @@ const LIMIT: Duration = Duration::from_secs(240);
 /// Starts truth, camera, encoders and the estimator of `run` on `cfg` (truth waits for
 /// `consumers` to report ready).
 fn pipeline(run: &TestRun, cfg: &str, consumers: usize, rtf: &str) -> Vec<Proc> {
-    let n = consumers.to_string();
+    // the controller counts among truth's consumers
+    let n = (consumers + 1).to_string();
     vec![
         run.spawn("estimator", &bin("smsnav-estimator"), &["--config", cfg]),
+        run.spawn_controller(cfg),
         run.spawn("camera", &bin("smsnav-camera"), &["--config", cfg]),
         run.spawn("encoders", &bin("smsnav-encoders"), &["--config", cfg]),
         run.spawn(

@@ -19,10 +19,11 @@ fn pipeline(tag: &str, scenario: &std::path::Path) -> String {
     );
     let mut camera = run.spawn("camera", &bin("smsnav-camera"), &["--config", cfg]);
     let mut encoders = run.spawn("encoders", &bin("smsnav-encoders"), &["--config", cfg]);
+    let mut controller = run.spawn_controller(cfg);
     let mut truth = run.spawn(
         "truth",
         &bin("smsnav-truth"),
-        &["--config", cfg, "--consumers", "3"],
+        &["--config", cfg, "--consumers", "4"],
     );
     for p in [&mut truth, &mut camera, &mut encoders, &mut check] {
         let status = p.wait(LIMIT);
@@ -35,6 +36,11 @@ fn pipeline(tag: &str, scenario: &std::path::Path) -> String {
         .unwrap_or_else(|| panic!("{out}"))
         .to_string();
     drop((truth, camera, encoders, check));
+    assert!(
+        controller.wait(LIMIT).success(),
+        "controller: {}",
+        controller.stderr()
+    );
     run.assert_clean();
     line
 }

@@ -4,50 +4,12 @@
 mod common;
 
 use common::{
-    TestRun, assert_recording_matches_in_process, bin, check_recording,
-    in_process_estimate as in_process, scenario_with, segments_of,
+    TestRun, assert_recording_matches_in_process, check_recording,
+    in_process_estimate as in_process, scenario_with, segments_of, supervise,
 };
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use std::time::{Duration, Instant};
-
-const LIMIT: Duration = Duration::from_secs(300);
-
-/// Runs the supervisor on `cfg` for `run` (its run id, output under the artefacts), bounded.
-fn supervise(run: &TestRun, cfg: &Path, extra: &[&str]) -> (Output, PathBuf) {
-    let out_root = run.artefacts.join("runs");
-    let mut child = Command::new(bin("smsnav-supervisor"))
-        .arg(cfg)
-        .args([
-            "--run-id",
-            &run.run_id,
-            "--progress",
-            "plain",
-            "--output-dir",
-        ])
-        .arg(&out_root)
-        .args(extra)
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .expect("supervisor");
-    let deadline = Instant::now() + LIMIT;
-    while child.try_wait().expect("try_wait").is_none() {
-        if Instant::now() > deadline {
-            let _ = child.kill();
-            let out = child.wait_with_output().unwrap();
-            panic!(
-                "supervisor did not finish within {LIMIT:?}: {}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    let out = child.wait_with_output().unwrap();
-    std::fs::write(run.artefacts.join("supervisor.out"), &out.stdout).unwrap();
-    std::fs::write(run.artefacts.join("supervisor.err"), &out.stderr).unwrap();
-    (out, out_root.join(&run.run_id))
-}
 
 /// The run's segments, and which of them were written by a killed logger (every one but
 /// the last: no footer).
@@ -108,9 +70,10 @@ fn a_supervised_run_completes_and_equals_the_in_process_run() {
 }
 
 /// Setup: a 45 s scenario whose faults SIGKILL, in turn, the estimator (8 s), the logger
-/// (15 s), the camera (21 s), the encoders (27 s) and truth (33 s). Expected recovery: the
-/// supervisor restarts each (truth with `--resume`, the estimator from its checkpoint, the
-/// logger into a new segment) and the run completes. Invariant: nothing is lost or
+/// (15 s), the camera (21 s), the encoders (27 s), truth (33 s) and the controller (39 s).
+/// Expected recovery: the supervisor restarts each (truth with `--resume` from its plant
+/// snapshot, the estimator from its checkpoint, the logger into a new segment, the controller
+/// from its journal) and the run completes. Invariant: nothing is lost or
 /// duplicated: the segments hold every estimate of the uninterrupted in-process run exactly
 /// once with identical values, and the summary's figures are the in-process ones.
 #[test]
@@ -122,6 +85,7 @@ fn every_process_killed_mid_run_is_restarted_and_nothing_is_lost() {
         ("camera", 21.0),
         ("encoders", 27.0),
         ("truth", 33.0),
+        ("controller", 39.0),
     ]
     .iter()
     .map(|(p, t)| {
@@ -135,7 +99,14 @@ fn every_process_killed_mid_run_is_restarted_and_nothing_is_lost() {
     let (out, dir) = supervise(&run, &scn, &["--real-time-factor", "4"]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{err}");
-    for p in ["estimator", "logger", "camera", "encoders", "truth"] {
+    for p in [
+        "estimator",
+        "logger",
+        "camera",
+        "encoders",
+        "truth",
+        "controller",
+    ] {
         assert!(
             err.contains(&format!("process_crash of {p}")),
             "no crash of {p}: {err}"

@@ -29,10 +29,11 @@ fn truth_publishes_every_sample_at_the_declared_rate_and_stops_cleanly() {
         &bin("smsnav"),
         &["ipc-probe", "tap", "--config", cfg],
     );
+    let mut controller = run.spawn_controller(cfg);
     let mut truth = run.spawn(
         "truth",
         &bin("smsnav-truth"),
-        &["--config", cfg, "--consumers", "1"],
+        &["--config", cfg, "--consumers", "2"],
     );
     assert!(truth.wait(LIMIT).success(), "truth: {}", truth.stderr());
     assert!(tap.wait(LIMIT).success(), "tap: {}", tap.stderr());
@@ -42,6 +43,11 @@ fn truth_publishes_every_sample_at_the_declared_rate_and_stops_cleanly() {
     assert_eq!(json_u64(&line, "errors"), Some(0), "{line}");
     let range = json_f64(&line, "min_range_m").unwrap();
     assert!((12.0..=20.0).contains(&range), "base at {range} m: {line}");
+    assert!(
+        controller.wait(LIMIT).success(),
+        "controller: {}",
+        controller.stderr()
+    );
     run.assert_clean();
 }
 
@@ -58,10 +64,11 @@ fn a_slow_consumer_loses_no_sample() {
         &bin("smsnav"),
         &["ipc-probe", "tap", "--config", cfg, "--delay-ms", "3"],
     );
+    let mut controller = run.spawn_controller(cfg);
     let mut truth = run.spawn(
         "truth",
         &bin("smsnav-truth"),
-        &["--config", cfg, "--consumers", "1"],
+        &["--config", cfg, "--consumers", "2"],
     );
     assert!(truth.wait(LIMIT).success(), "truth: {}", truth.stderr());
     assert!(
@@ -73,6 +80,11 @@ fn a_slow_consumer_loses_no_sample() {
     let line = tap_summary(&tap);
     assert_eq!(json_u64(&line, "truth"), Some(2001), "{line}");
     assert_eq!(json_u64(&line, "errors"), Some(0), "{line}");
+    assert!(
+        controller.wait(LIMIT).success(),
+        "controller: {}",
+        controller.stderr()
+    );
     run.assert_clean();
 }
 
@@ -94,10 +106,11 @@ fn a_hung_consumer_does_not_block_truth_forever() {
         &bin("smsnav"),
         &["ipc-probe", "tap", "--config", cfg, "--delay-ms", "3"],
     );
+    let mut controller = run.spawn_controller(cfg);
     let mut truth = run.spawn(
         "truth",
         &bin("smsnav-truth"),
-        &["--config", cfg, "--consumers", "1", "--grace-s", "2"],
+        &["--config", cfg, "--consumers", "2", "--grace-s", "2"],
     );
     // freeze the consumer once the run is under way (an observable event, not a fixed sleep)
     let deadline = Instant::now() + Duration::from_secs(60);
@@ -126,6 +139,11 @@ fn a_hung_consumer_does_not_block_truth_forever() {
     assert!(
         waited > 1.0 && waited < 10.0,
         "truth waited {waited} s for the frozen consumer (grace 2 s): {line}"
+    );
+    assert!(
+        controller.wait(LIMIT).success(),
+        "controller: {}",
+        controller.stderr()
     );
     run.assert_clean();
 }
@@ -177,6 +195,7 @@ fn paced_mode_publishes_every_sample_no_faster_than_the_real_time_factor() {
         &bin("smsnav"),
         &["ipc-probe", "tap", "--config", cfg],
     );
+    let mut controller = run.spawn_controller(cfg);
     let mut truth = run.spawn(
         "truth",
         &bin("smsnav-truth"),
@@ -184,7 +203,7 @@ fn paced_mode_publishes_every_sample_no_faster_than_the_real_time_factor() {
             "--config",
             cfg,
             "--consumers",
-            "1",
+            "2",
             "--real-time-factor",
             "20",
         ],
@@ -202,6 +221,11 @@ fn paced_mode_publishes_every_sample_no_faster_than_the_real_time_factor() {
     assert!(
         wall >= 0.099,
         "paced run took {wall} s of wall time, less than 2 s / 20"
+    );
+    assert!(
+        controller.wait(LIMIT).success(),
+        "controller: {}",
+        controller.stderr()
     );
     run.assert_clean();
 }
@@ -224,10 +248,11 @@ fn a_consumer_restarted_within_the_grace_period_loses_nothing() {
         &smsnav,
         &["ipc-probe", "tap", "--config", cfg, "--delay-ms", "3"],
     );
+    let mut controller = run.spawn_controller(cfg);
     let mut truth = run.spawn(
         "truth",
         &bin("smsnav-truth"),
-        &["--config", cfg, "--consumers", "1", "--grace-s", "10"],
+        &["--config", cfg, "--consumers", "2", "--grace-s", "10"],
     );
     // wait (bounded) until the first tap has reported some progress, then kill it
     let deadline = Instant::now() + Duration::from_secs(30);
@@ -274,5 +299,10 @@ fn a_consumer_restarted_within_the_grace_period_loses_nothing() {
     );
     assert_eq!(json_u64(&line, "errors"), Some(0), "{line}");
     assert_eq!(json_u64(&line, "truth"), Some(2001 - first), "{line}");
+    assert!(
+        controller.wait(LIMIT).success(),
+        "controller: {}",
+        controller.stderr()
+    );
     run.assert_clean();
 }

@@ -5,7 +5,7 @@
 
 use smsnav_msgs::{IpcDomain, RunId};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, ExitStatus, Stdio};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// Path of a workspace binary: `$SMSNAV_BIN_DIR/<name>`, else next to this test executable's
@@ -73,6 +73,12 @@ impl TestRun {
             name: name.to_string(),
             artefacts: self.artefacts.clone(),
         }
+    }
+
+    /// Spawns the controller of scenario `cfg` (the flight software truth waits for: count it
+    /// among truth's `--consumers`).
+    pub fn spawn_controller(&self, cfg: &str) -> Proc {
+        self.spawn("controller", &bin("smsnav-controller"), &["--config", cfg])
     }
 
     /// Waits (bounded by `timeout`) until a node of this run is alive.
@@ -228,6 +234,26 @@ pub fn scenario_with(tag: &str, duration_s: f64, extra: &str) -> PathBuf {
     path
 }
 
+/// `configs/closed_loop.toml` (with its robot and tuning scenario) copied under the test's
+/// scenarios with `edit` applied to its text.
+pub fn closed_loop_scenario(tag: &str, edit: impl FnOnce(String) -> String) -> PathBuf {
+    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join("scenarios")
+        .join(tag);
+    std::fs::create_dir_all(dir.join("robots")).unwrap();
+    std::fs::copy(
+        repo.join("configs/robots/chaser.urdf"),
+        dir.join("robots/chaser.urdf"),
+    )
+    .unwrap();
+    std::fs::copy(repo.join("configs/tuning.toml"), dir.join("tuning.toml")).unwrap();
+    let text = std::fs::read_to_string(repo.join("configs/closed_loop.toml")).unwrap();
+    let path = dir.join("scenario.toml");
+    std::fs::write(&path, edit(text)).unwrap();
+    path
+}
+
 /// `smsnav estimate` on `cfg` into `out` (no bound): the estimates the pipeline must publish
 /// (it equals the in-process run bit for bit) and the in-process `summary.json`.
 pub fn in_process_estimate(cfg: &Path, out: &Path) -> serde_json::Value {
@@ -326,4 +352,43 @@ pub fn assert_recording_matches_in_process(
         serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary_figures(&logged), summary_figures(&inproc), "{what}");
     logged
+}
+
+/// The longest a supervised test run may take.
+pub const SUPERVISE_LIMIT: Duration = Duration::from_secs(300);
+
+/// Runs the supervisor on `cfg` for `run` (its run id, output under the artefacts), bounded.
+pub fn supervise(run: &TestRun, cfg: &Path, extra: &[&str]) -> (Output, PathBuf) {
+    let out_root = run.artefacts.join("runs");
+    let mut child = Command::new(bin("smsnav-supervisor"))
+        .arg(cfg)
+        .args([
+            "--run-id",
+            &run.run_id,
+            "--progress",
+            "plain",
+            "--output-dir",
+        ])
+        .arg(&out_root)
+        .args(extra)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("supervisor");
+    let deadline = Instant::now() + SUPERVISE_LIMIT;
+    while child.try_wait().expect("try_wait").is_none() {
+        if Instant::now() > deadline {
+            let _ = child.kill();
+            let out = child.wait_with_output().unwrap();
+            panic!(
+                "supervisor did not finish within {SUPERVISE_LIMIT:?}: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let out = child.wait_with_output().unwrap();
+    std::fs::write(run.artefacts.join("supervisor.out"), &out.stdout).unwrap();
+    std::fs::write(run.artefacts.join("supervisor.err"), &out.stderr).unwrap();
+    (out, out_root.join(&run.run_id))
 }

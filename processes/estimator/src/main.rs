@@ -41,7 +41,7 @@ struct Args {
 }
 
 enum In {
-    Commands(Commands),
+    Commands(Box<Commands>),
     Joints(JointReadings),
     Frame(FeatureFrameHeader, Vec<Feature>),
 }
@@ -55,21 +55,10 @@ fn checkpoint_path(ctx: &Context) -> PathBuf {
     ctx.domain.root_path().join("estimator.checkpoint")
 }
 
-fn as_bytes(cp: &EstimatorCheckpoint) -> &[u8] {
-    // SAFETY: EstimatorCheckpoint is #[repr(C)], Copy, made of u32/u64/f64 fields and explicit
-    // padding fields only (layout asserted in msgs), so viewing it as bytes reads no
-    // uninitialized memory.
-    unsafe {
-        std::slice::from_raw_parts(
-            (cp as *const EstimatorCheckpoint).cast::<u8>(),
-            size_of::<EstimatorCheckpoint>(),
-        )
-    }
-}
-
 fn write_checkpoint(path: &Path, cp: &EstimatorCheckpoint) -> anyhow::Result<()> {
     let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, as_bytes(cp)).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::write(&tmp, smsnav_msgs::bytes_of(cp))
+        .with_context(|| format!("writing {}", tmp.display()))?;
     std::fs::rename(&tmp, path).with_context(|| format!("renaming to {}", path.display()))?;
     Ok(())
 }
@@ -83,16 +72,7 @@ fn read_checkpoint(path: &Path) -> Option<EstimatorCheckpoint> {
         );
         return None;
     }
-    let mut cp = EstimatorCheckpoint::default();
-    // SAFETY: as in `as_bytes`: every bit pattern is a valid value of every field; the sizes
-    // match (checked above). The result is validated before use.
-    unsafe {
-        std::ptr::copy_nonoverlapping(
-            bytes.as_ptr(),
-            (&mut cp as *mut EstimatorCheckpoint).cast::<u8>(),
-            bytes.len(),
-        );
-    }
+    let cp: EstimatorCheckpoint = smsnav_msgs::from_bytes(&bytes)?;
     match cp.validate() {
         Ok(()) => Some(cp),
         Err(e) => {
@@ -122,7 +102,8 @@ fn run(args: &Args) -> Result<(), ProcessError> {
     let innov_out = SliceProducer::<InnovationsTopic>::create(&ctx.node)?;
     let cp_out = Producer::<CheckpointTopic>::create(&ctx.node)?;
     let mut reporter = HealthReporter::create(&ctx.node, Source::Estimator)?;
-    let commands = Fixed::<CommandsTopic, In>::create(&ctx.node, "commands", |c| In::Commands(*c))?;
+    let commands =
+        Fixed::<CommandsTopic, In>::create(&ctx.node, "commands", |c| In::Commands(Box::new(*c)))?;
     let joints = Fixed::<JointsTopic, In>::create(&ctx.node, "joints", |j| In::Joints(*j))?;
     let frames = Slice::<FeaturesTopic, In>::create(&ctx.node, "features", |h, f| {
         In::Frame(*h, f.to_vec())

@@ -54,7 +54,7 @@ struct Args {
 
 enum In {
     Truth(Box<TruthState>),
-    Commands(Commands),
+    Commands(Box<Commands>),
     Joints(JointReadings),
     Frame(FeatureFrameHeader, Vec<Feature>),
     Estimate(Box<Estimate>),
@@ -100,7 +100,8 @@ fn run(args: &Args) -> Result<(), ProcessError> {
     tracing::info!("recording to {}", session.segment().display());
     let mut reporter = HealthReporter::create(&ctx.node, Source::Logger)?;
     let truth = Fixed::<TruthTopic, In>::create(&ctx.node, "truth", |s| In::Truth(Box::new(*s)))?;
-    let commands = Fixed::<CommandsTopic, In>::create(&ctx.node, "commands", |c| In::Commands(*c))?;
+    let commands =
+        Fixed::<CommandsTopic, In>::create(&ctx.node, "commands", |c| In::Commands(Box::new(*c)))?;
     let joints = Fixed::<JointsTopic, In>::create(&ctx.node, "joints", |j| In::Joints(*j))?;
     let frames = Slice::<FeaturesTopic, In>::create(&ctx.node, "features", |h, f| {
         In::Frame(*h, f.to_vec())
@@ -138,10 +139,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
             let mut s = session.borrow_mut();
             match input {
                 In::Truth(ts) => s.on_truth(&ts),
-                In::Commands(c) => {
-                    s.on_commands(&c);
-                    Ok(())
-                }
+                In::Commands(c) => s.on_commands(&c),
                 In::Joints(j) => {
                     s.on_joints(&j);
                     Ok(())

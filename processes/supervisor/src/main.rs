@@ -128,6 +128,7 @@ fn process_name(p: ProcessId) -> &'static str {
         ProcessId::Encoders => "encoders",
         ProcessId::Estimator => "estimator",
         ProcessId::Logger => "logger",
+        ProcessId::Controller => "controller",
     }
 }
 
@@ -170,14 +171,6 @@ fn run(args: &Args) -> Result<(), ProcessError> {
     install_signal_handlers();
     // 1. the scenario, before anything else
     let base = Scenario::load(&args.config)?;
-    if base.file.control.mode == smsnav_config::ControlMode::ClosedLoop {
-        // the pipeline has no controller process yet: its truth would fly the plan with no
-        // estimate and hold at once
-        return Err(ProcessError::BadInput(format!(
-            "{}: control.mode = \"closed_loop\" runs in-process for now (smsnav estimate, smsnav campaign); the pipeline's controller process is not built yet",
-            args.config.display()
-        )));
-    }
     let run_id = args.run_id.clone().unwrap_or_else(fresh_run_id);
     let id = RunId::new(&run_id)?;
     let out_root = args
@@ -290,12 +283,13 @@ fn supervise(
         last_health: now,
         log: logs.join(format!("{name}.log")),
     };
-    // consumers first, truth last (it waits for the four to report ready)
+    // consumers first, then the controller, truth last (it waits for the five to report ready)
     let mut procs = vec![
         mk("logger", Source::Logger),
         mk("estimator", Source::Estimator),
         mk("encoders", Source::Encoders),
         mk("camera", Source::Camera),
+        mk("controller", Source::Controller),
         mk("truth", Source::Truth),
     ];
     let deadline = Duration::from_secs_f64(sup.health_deadline_s);
@@ -320,7 +314,7 @@ fn supervise(
             .stderr(err);
         match p.name {
             "truth" => {
-                cmd.args(["--consumers", "4", "--grace-s", &format!("{grace}")]);
+                cmd.args(["--consumers", "5", "--grace-s", &format!("{grace}")]);
                 if p.restarts > 0 {
                     cmd.arg("--resume");
                 }
@@ -328,11 +322,15 @@ fn supervise(
             "logger" => {
                 cmd.arg("--output-dir").arg(out_root);
             }
+            "controller" => {
+                cmd.args(["--grace-s", &format!("{grace}")]);
+            }
             _ => {}
         }
-        if p.name != "truth" {
-            // truth is the pipeline's critical path (the consumers have its 10 s flow window
-            // of slack): on a machine with fewer cores than processes they yield to it
+        if p.name != "truth" && p.name != "controller" {
+            // truth and the controller whose commands it waits for are the pipeline's critical
+            // path (the consumers have truth's 10 s flow window of slack): on a machine with
+            // fewer cores than processes they yield to them
             // SAFETY: between fork and exec only the async-signal-safe setpriority is called
             unsafe {
                 cmd.pre_exec(|| {

@@ -656,6 +656,8 @@ pub enum ProcessId {
     Estimator,
     /// Logger.
     Logger,
+    /// Controller (flight software).
+    Controller,
 }
 
 /// A scenario fault, active over `[start_s, end_s)` (or at `at_s`).

@@ -695,6 +695,20 @@ pub(crate) fn check_control(
             k.latency_s,
             format!("a whole number of truth periods ({} s)", tp as f64 * 1e-9),
         );
+    } else if k.mode == ControlMode::ClosedLoop
+        && let Some(tp) = truth_period_ns
+        && ns(k.latency_s) < tp
+    {
+        // an estimate exists from its frame's truth sample on, and the commands of that sample
+        // are computed before the estimator can have processed it
+        c.issue(
+            "control.latency_s",
+            k.latency_s,
+            format!(
+                "at least one truth period ({} s) in closed loop",
+                tp as f64 * 1e-9
+            ),
+        );
     }
     let g = &k.closed_loop;
     let f = |s: &str| format!("control.closed_loop.{s}");

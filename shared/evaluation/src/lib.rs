@@ -4,6 +4,7 @@
 //! figures and text table, and the ensemble statistics of a campaign. It links no plant, no
 //! pipeline step and no campaign code, so the logger evaluates what it records without them.
 
+pub mod control;
 pub mod ensemble;
 pub mod evaluate;
 pub mod output;

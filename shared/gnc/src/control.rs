@@ -32,13 +32,13 @@ use smsnav_multibody::{Force, Model, Motion, State, Workspace};
 use smsnav_orbit::{Environment, Gravity, LvlhFrame, TargetAttitude};
 
 /// `DriveCommand::mode`: the plan's feed-forward alone.
-pub const MODE_OPEN_LOOP: u32 = 0;
+pub const MODE_OPEN_LOOP: u32 = smsnav_msgs::CONTROL_MODE_OPEN_LOOP;
 /// `DriveCommand::mode`: flying on the estimate.
-pub const MODE_CLOSED_LOOP: u32 = 1;
+pub const MODE_CLOSED_LOOP: u32 = smsnav_msgs::CONTROL_MODE_CLOSED_LOOP;
 /// `DriveCommand::mode`: holding (the estimate is not trusted).
-pub const MODE_HOLD: u32 = 2;
+pub const MODE_HOLD: u32 = smsnav_msgs::CONTROL_MODE_HOLD;
 /// `DriveCommand::flags`: the controller has declared capture.
-pub const CONTROL_FLAG_CAPTURED: u32 = 1 << 0;
+pub const CONTROL_FLAG_CAPTURED: u32 = smsnav_msgs::CONTROL_FLAG_CAPTURED;
 
 /// Errors of the controller.
 #[derive(Debug, thiserror::Error)]
@@ -77,6 +77,64 @@ pub struct DriveCommand {
     pub mode: u32,
     /// `CONTROL_FLAG_*`.
     pub flags: u32,
+    /// Why it holds (`smsnav_msgs::HOLD_REASON_*`; 0 unless holding).
+    pub hold_reason: u32,
+    /// The mission clock at this tick, s (real time in open loop).
+    pub mission_time_s: f64,
+    /// Time the controller declared capture (on its estimate), ns.
+    pub captured_ns: Option<u64>,
+}
+
+impl DriveCommand {
+    /// As the commands payload of tick `seq` (header `flags`).
+    pub fn to_msg(&self, seq: u64, flags: u32) -> smsnav_msgs::Commands {
+        use smsnav_msgs::MAX_JOINTS;
+        let joints = |v: &[f64]| {
+            let mut a = [0.0; MAX_JOINTS];
+            a[..v.len()].copy_from_slice(v);
+            a
+        };
+        let mut header = smsnav_msgs::Header::new(smsnav_msgs::Source::Controller, seq, self.t_ns);
+        header.flags = flags;
+        smsnav_msgs::Commands {
+            header,
+            torque_base_body_nm: self.torque_base_body.into(),
+            force_base_body_n: self.force_base_body.into(),
+            n_joints: self.tau_joint.len() as u32,
+            _pad: 0,
+            tau_joint_nm: joints(&self.tau_joint),
+            tau_ff_nm: joints(&self.tau_ff),
+            q_ref_rad: joints(&self.q_ref),
+            qd_ref_rad_s: joints(&self.qd_ref),
+            qdd_ref_rad_s2: joints(&self.qdd_ref),
+            mode: self.mode,
+            control_flags: self.flags,
+            hold_reason: self.hold_reason,
+            _pad2: 0,
+            mission_time_s: self.mission_time_s,
+            captured_t_ns: self.captured_ns.unwrap_or(0),
+        }
+    }
+
+    /// From a (validated) commands payload: the inverse of [`DriveCommand::to_msg`].
+    pub fn from_msg(c: &smsnav_msgs::Commands) -> DriveCommand {
+        let n = (c.n_joints as usize).min(smsnav_msgs::MAX_JOINTS);
+        DriveCommand {
+            t_ns: c.header.t_sim_ns,
+            torque_base_body: Vector3::from(c.torque_base_body_nm),
+            force_base_body: Vector3::from(c.force_base_body_n),
+            tau_joint: c.tau_joint_nm[..n].to_vec(),
+            tau_ff: c.tau_ff_nm[..n].to_vec(),
+            q_ref: c.q_ref_rad[..n].to_vec(),
+            qd_ref: c.qd_ref_rad_s[..n].to_vec(),
+            qdd_ref: c.qdd_ref_rad_s2[..n].to_vec(),
+            mode: c.mode,
+            flags: c.control_flags,
+            hold_reason: c.hold_reason,
+            mission_time_s: c.mission_time_s,
+            captured_ns: (c.control_flags & CONTROL_FLAG_CAPTURED != 0).then_some(c.captured_t_ns),
+        }
+    }
 }
 
 /// One published estimate as the controller uses it.
@@ -84,6 +142,9 @@ pub struct DriveCommand {
 pub struct NavSample {
     /// Time, ns.
     pub t_ns: u64,
+    /// Time it exists from (the frame whose processing published it), ns: it is used from the
+    /// first tick after this plus the compute latency.
+    pub t_frame_ns: u64,
     /// Base.
     pub base: BodyMotion,
     /// End-effector (tool frame).
@@ -115,6 +176,7 @@ impl NavSample {
         };
         Ok(NavSample {
             t_ns: e.header.t_sim_ns,
+            t_frame_ns: e.t_frame_ns,
             base: body(&e.base)?,
             ee: body(&e.ee)?,
             position_sigma3_m: [sig(es::BASE_POSITION), sig(es::EE_POSITION)],
@@ -250,6 +312,8 @@ struct ClosedLoop {
     /// The base's error, propagated; `None` before the first estimate.
     base_error: Option<BaseError>,
     mode: Mode,
+    /// `HOLD_REASON_*` of the current hold (0 flying).
+    hold_reason: u32,
     healthy_streak: u32,
     /// Mission clock, s (at the next tick), that of the last tick, and its rate (1 flying, 0
     /// held).
@@ -360,7 +424,7 @@ impl ClosedLoop {
     /// covariance bound guard the grasp and apply from the pre-grasp start (before it a camera
     /// starved for a few frames — the arm hiding the markers — or the centimetres of a distant
     /// monocular fix's depth do not endanger anything the slow station-keeping does).
-    fn unhealthy(&self, e: &NavSample) -> Option<String> {
+    fn unhealthy(&self, e: &NavSample) -> Option<(u32, String)> {
         let grasping = self.tau_s >= self.grasp.times_s[0];
         use smsnav_msgs::{EST_FLAG_DEGRADED, EST_FLAG_INCONSISTENT};
         let finite = |b: &BodyMotion| {
@@ -368,12 +432,22 @@ impl ClosedLoop {
                 && b.v_lvlh.iter().all(|x| x.is_finite())
                 && b.omega_body.iter().all(|x| x.is_finite())
         };
+        use smsnav_msgs::{
+            HOLD_REASON_COVARIANCE, HOLD_REASON_DEGRADED, HOLD_REASON_DIVERGED,
+            HOLD_REASON_NON_FINITE,
+        };
         if !finite(&e.base) || !finite(&e.ee) {
-            Some("a non-finite estimate".into())
+            Some((HOLD_REASON_NON_FINITE, "a non-finite estimate".into()))
         } else if e.flags & EST_FLAG_INCONSISTENT != 0 {
-            Some("the estimator flags divergence".into())
+            Some((
+                HOLD_REASON_DIVERGED,
+                "the estimator flags divergence".into(),
+            ))
         } else if grasping && self.hold.on_degraded && e.flags & EST_FLAG_DEGRADED != 0 {
-            Some("the estimator is degraded (a camera without accepted features)".into())
+            Some((
+                HOLD_REASON_DEGRADED,
+                "the estimator is degraded (a camera without accepted features)".into(),
+            ))
         } else {
             let bound = self.hold.max_position_sigma3_m;
             // a non-finite σ is never healthy; a large one only near the target
@@ -381,16 +455,22 @@ impl ClosedLoop {
             e.position_sigma3_m
                 .iter()
                 .find(|s| too_large(**s))
-                .map(|s| format!("position 3σ {:.1} mm above {:.1} mm", s * 1e3, bound * 1e3))
+                .map(|s| {
+                    (
+                        HOLD_REASON_COVARIANCE,
+                        format!("position 3σ {:.1} mm above {:.1} mm", s * 1e3, bound * 1e3),
+                    )
+                })
         }
     }
 
     /// Enters hold (once) at tick `t_ns`.
-    fn enter_hold(&mut self, t_ns: u64, why: String) {
+    fn enter_hold(&mut self, t_ns: u64, (reason, why): (u32, String)) {
         if self.mode == Mode::Hold {
             return;
         }
         self.mode = Mode::Hold;
+        self.hold_reason = reason;
         self.healthy_streak = 0;
         self.capture.reset();
         // frozen anew only when flying: entered again during a resume, the arm goes back
@@ -425,11 +505,15 @@ impl ClosedLoop {
             w: e.base.omega_body - b.omega_body,
         });
         let updated = e.flags & EST_FLAG_UPDATED != 0;
+        // a resume needs current estimates: an estimator catching up publishes healthy ones
+        // older than the silence deadline, on which the loop would hold again at once
+        let fresh = dt <= self.hold.estimate_silence_s;
         match self.mode {
-            Mode::Hold if updated => {
+            Mode::Hold if updated && fresh => {
                 self.healthy_streak += 1;
                 if self.healthy_streak >= self.hold.healthy_updates_to_resume {
                     self.mode = Mode::Closed;
+                    self.hold_reason = 0;
                     self.event(
                         t_ns,
                         format!("control: resume ({} healthy updates)", self.healthy_streak),
@@ -548,6 +632,7 @@ impl Controller {
                     last_estimate_ns: None,
                     base_error: None,
                     mode: Mode::Closed,
+                    hold_reason: 0,
                     healthy_streak: 0,
                     tau_s: 0.0,
                     tau_tick_s: 0.0,
@@ -587,8 +672,9 @@ impl Controller {
         &self.guidance
     }
 
-    /// Hands the controller a published estimate (in time order). It is used from the first
-    /// tick after its time plus the compute latency; open loop ignores it.
+    /// Hands the controller a published estimate (in publication order). It is used from the
+    /// first tick after the time it exists from (its frame's) plus the compute latency, or at
+    /// the next tick if that has passed (an estimator catching up); open loop ignores it.
     pub fn observe(&mut self, e: NavSample) {
         if let Some(c) = self.closed.as_mut() {
             // one at or before the newest received (a re-publication) is dropped
@@ -597,6 +683,17 @@ impl Controller {
                 c.pending.push_back(e);
             }
         }
+    }
+
+    /// The next tick expected, ns (the tick an estimate observed now is first usable at, if its
+    /// time has come).
+    pub fn next_tick_ns(&self) -> u64 {
+        self.next_tick_ns
+    }
+
+    /// The latency between an estimate's frame and its first use, ns (closed loop).
+    pub fn latency_ns(&self) -> Option<u64> {
+        self.closed.as_ref().map(|c| c.latency_ns)
     }
 
     /// The mission clock of the last tick commanded, s (real time unless the loop has held).
@@ -693,7 +790,7 @@ impl Controller {
             b.omega_dot_body = b.omega_dot_body * (rate * rate) + b.omega_body * rate_dot;
             b.omega_body *= rate;
         }
-        let (mut mode, mut flags) = (MODE_OPEN_LOOP, 0);
+        let (mut mode, mut flags, mut hold_reason, mut captured_ns) = (MODE_OPEN_LOOP, 0, 0, None);
         if let Some(c) = self.closed.as_mut() {
             let goal = {
                 let b = &reference.base;
@@ -702,7 +799,7 @@ impl Controller {
             };
             // the estimates usable at this tick
             while let Some(e) = c.pending.front().copied() {
-                if e.t_ns + c.latency_ns >= t_ns {
+                if e.t_frame_ns + c.latency_ns >= t_ns {
                     break;
                 }
                 c.pending.pop_front();
@@ -719,7 +816,7 @@ impl Controller {
                     ),
                     None => "no estimate yet".into(),
                 };
-                c.enter_hold(t_ns, why);
+                c.enter_hold(t_ns, (smsnav_msgs::HOLD_REASON_SILENCE, why));
             }
             c.last_tool = c.tool(&self.guidance, s_now, t_s);
             // The base's correction enters as a change of the base's desired acceleration, and
@@ -738,7 +835,9 @@ impl Controller {
             } else {
                 MODE_HOLD
             };
-            if c.capture.captured_ns.is_some() {
+            hold_reason = c.hold_reason;
+            captured_ns = c.capture.captured_ns;
+            if captured_ns.is_some() {
                 flags |= CONTROL_FLAG_CAPTURED;
             }
         }
@@ -763,6 +862,9 @@ impl Controller {
             qdd_ref: reference.qdd.clone(),
             mode,
             flags,
+            hold_reason,
+            mission_time_s: s_now,
+            captured_ns,
         };
         self.prev = reference;
         Ok(cmd)
@@ -925,6 +1027,7 @@ mod tests {
         };
         NavSample {
             t_ns,
+            t_frame_ns: t_ns,
             base: body,
             ee: body,
             position_sigma3_m: [0.01; 2],

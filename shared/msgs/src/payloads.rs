@@ -57,11 +57,13 @@ pub enum Source {
     Supervisor = 6,
     /// IPC probe (diagnostics and transport tests).
     Probe = 7,
+    /// Flight software: guidance and control.
+    Controller = 8,
 }
 
 impl Source {
     /// All sources, in code order.
-    pub const ALL: [Source; 7] = [
+    pub const ALL: [Source; 8] = [
         Source::Truth,
         Source::Camera,
         Source::Encoders,
@@ -69,6 +71,7 @@ impl Source {
         Source::Logger,
         Source::Supervisor,
         Source::Probe,
+        Source::Controller,
     ];
 
     /// Lower-case process name.
@@ -81,6 +84,7 @@ impl Source {
             Source::Logger => "logger",
             Source::Supervisor => "supervisor",
             Source::Probe => "probe",
+            Source::Controller => "controller",
         }
     }
 }
@@ -186,7 +190,7 @@ pub struct TruthState {
 /// open-loop functions of the guidance reference; see ARCHITECTURE.md "What each stream knows".
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("smsnav::Commands/v2")]
+#[type_name("smsnav::Commands/v3")]
 pub struct Commands {
     /// Common header; `t_sim_ns` is the time from which the command holds.
     pub header: Header,
@@ -194,14 +198,70 @@ pub struct Commands {
     pub torque_base_body_nm: [f64; 3],
     /// Force on the base at its CoM, N, base body axes.
     pub force_base_body_n: [f64; 3],
-    /// Number of valid entries in `tau_joint_nm`.
+    /// Number of valid entries in the joint arrays.
     pub n_joints: u32,
     /// Explicit padding (always 0).
     pub _pad: u32,
     /// Link-side joint torque commands, N·m: the drives' feed-forward (rigid model along the
-    /// reference, rotors reflected through the gears); each drive closes its own position loop
-    /// on its motor encoder around it.
+    /// reference, rotors reflected through the gears: `τ_ff + J_m N² q̈_ref`); each drive closes
+    /// its own position loop on its motor encoder around it.
     pub tau_joint_nm: [f64; MAX_JOINTS],
+    /// The rigid model's feed-forward link torques τ_ff, N·m (the drives' reference deflection).
+    pub tau_ff_nm: [f64; MAX_JOINTS],
+    /// The drives' joint reference at `t_sim_ns`, rad (ramped with its rate inside the period).
+    pub q_ref_rad: [f64; MAX_JOINTS],
+    /// Its rate, rad/s.
+    pub qd_ref_rad_s: [f64; MAX_JOINTS],
+    /// Its acceleration, rad/s².
+    pub qdd_ref_rad_s2: [f64; MAX_JOINTS],
+    /// The controller's mode, a `CONTROL_MODE_*` code.
+    pub mode: u32,
+    /// Bit set of `CONTROL_FLAG_*`.
+    pub control_flags: u32,
+    /// Why the loop holds (a `HOLD_REASON_*` code; 0 unless `mode` is hold).
+    pub hold_reason: u32,
+    /// Explicit padding (always 0).
+    pub _pad2: u32,
+    /// The mission clock at this tick, s (the plan's time; behind real time after a hold).
+    pub mission_time_s: f64,
+    /// Time the controller declared capture (on its estimate), ns; 0 before
+    /// (`CONTROL_FLAG_CAPTURED` says which).
+    pub captured_t_ns: u64,
+}
+
+/// Control mode: the plan's feed-forward alone (the paper's scenario).
+pub const CONTROL_MODE_OPEN_LOOP: u32 = 0;
+/// Control mode: closed on the published estimates.
+pub const CONTROL_MODE_CLOSED_LOOP: u32 = 1;
+/// Control mode: hold (the base keeps station on its last trusted estimate, the arm stops).
+pub const CONTROL_MODE_HOLD: u32 = 2;
+/// Control flag: capture declared (`captured_t_ns` holds its time).
+pub const CONTROL_FLAG_CAPTURED: u32 = 1 << 0;
+/// All control flags a valid command may carry.
+pub const CONTROL_FLAGS_KNOWN: u32 = CONTROL_FLAG_CAPTURED;
+/// Hold reason: no estimate for longer than the scenario's silence deadline.
+pub const HOLD_REASON_SILENCE: u32 = 1;
+/// Hold reason: the estimator flags divergence.
+pub const HOLD_REASON_DIVERGED: u32 = 2;
+/// Hold reason: the estimator flags a degraded estimate (a camera without accepted features).
+pub const HOLD_REASON_DEGRADED: u32 = 3;
+/// Hold reason: a position 3σ above the scenario's bound.
+pub const HOLD_REASON_COVARIANCE: u32 = 4;
+/// Hold reason: a non-finite estimate.
+pub const HOLD_REASON_NON_FINITE: u32 = 5;
+/// Largest hold-reason code.
+pub const HOLD_REASON_MAX: u32 = HOLD_REASON_NON_FINITE;
+
+/// What a hold-reason code means, for events and logs.
+pub fn hold_reason_text(code: u32) -> &'static str {
+    match code {
+        HOLD_REASON_SILENCE => "estimator silent",
+        HOLD_REASON_DIVERGED => "the estimator flags divergence",
+        HOLD_REASON_DEGRADED => "the estimator is degraded",
+        HOLD_REASON_COVARIANCE => "position 3σ above its bound",
+        HOLD_REASON_NON_FINITE => "a non-finite estimate",
+        _ => "unknown",
+    }
 }
 
 /// Joint encoder readings (published by `encoders`, 100 Hz default).
@@ -285,7 +345,7 @@ pub const EST_FLAGS_KNOWN: u32 = EST_FLAG_UPDATED
 /// The estimate published by `estimator` after every propagation/update.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("smsnav::Estimate/v1")]
+#[type_name("smsnav::Estimate/v2")]
 pub struct Estimate {
     /// Common header.
     pub header: Header,
@@ -305,6 +365,9 @@ pub struct Estimate {
     pub flags: u32,
     /// Explicit padding (always 0).
     pub _pad: u32,
+    /// Simulation time of the feature frame whose processing published this estimate, ns
+    /// (≥ `header.t_sim_ns`): it exists from then on (a closed loop uses it `latency_s` later).
+    pub t_frame_ns: u64,
 }
 
 /// User header of an innovation sample.
@@ -351,7 +414,7 @@ pub const CHECKPOINT_MAX_CHART: usize = 12 + CHECKPOINT_MAX_PARAMS;
 /// Everything a restarted estimator needs to resume (published after every update, history 1).
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("smsnav::EstimatorCheckpoint/v3")]
+#[type_name("smsnav::EstimatorCheckpoint/v4")]
 pub struct EstimatorCheckpoint {
     /// Common header; `t_sim_ns` is the time of the state.
     pub header: Header,
@@ -465,11 +528,11 @@ const _: () = {
     assert!(size_of::<BodyState>() == 104 && align_of::<BodyState>() == 8);
     assert!(size_of::<TruthState>() == 24 + 2 * 104 + 48 + 64 + 32 + 24 + 24 + 8 + 4 * 64);
     assert!(offset_of!(TruthState, q_link_rad) == 24 + 208 + 48 + 64 + 32 + 24 + 24 + 8);
-    assert!(size_of::<Commands>() == 24 + 48 + 8 + 64);
+    assert!(size_of::<Commands>() == 24 + 48 + 8 + 5 * 64 + 16 + 16);
     assert!(size_of::<JointReadings>() == 24 + 8 + 3 * 64);
     assert!(size_of::<FeatureFrameHeader>() == 32);
     assert!(size_of::<Feature>() == 24 && align_of::<Feature>() == 8);
-    assert!(size_of::<Estimate>() == 24 + 208 + 192 + 8 + 16);
+    assert!(size_of::<Estimate>() == 24 + 208 + 192 + 8 + 16 + 8);
     assert!(size_of::<InnovationHeader>() == 40);
     assert!(size_of::<Innovation>() == 8 + 16 + 24 + 8 + 8);
     assert!(
@@ -477,7 +540,7 @@ const _: () = {
             == 24
                 + 208
                 + 8 * ERROR_STATE_DIM * ERROR_STATE_DIM
-                + 144
+                + size_of::<Commands>()
                 + 224
                 + 16
                 + 16
@@ -513,3 +576,34 @@ has_header!(
     EstimatorCheckpoint,
     Health
 );
+
+/// Payloads stored as raw bytes in files (checkpoints, journals).
+///
+/// # Safety
+/// Implementors are `#[repr(C)]`, `Copy`, made of integer and float fields and explicit
+/// padding fields only (layouts asserted above), so their bytes hold no uninitialized memory
+/// and every bit pattern is a value (validate before use).
+pub unsafe trait Pod: Copy + Default + 'static {}
+// SAFETY: each is repr(C) of u32/u64/f64 fields and explicit padding (asserted above).
+unsafe impl Pod for Estimate {}
+// SAFETY: as above.
+unsafe impl Pod for EstimatorCheckpoint {}
+// SAFETY: as above.
+unsafe impl Pod for Commands {}
+
+/// The bytes of `x`.
+pub fn bytes_of<T: Pod>(x: &T) -> &[u8] {
+    // SAFETY: `Pod` guarantees every byte is initialized; the slice covers exactly `x`.
+    unsafe { std::slice::from_raw_parts((x as *const T).cast::<u8>(), size_of::<T>()) }
+}
+
+/// A value from exactly `size_of::<T>()` bytes (`None` for another length); not validated.
+pub fn from_bytes<T: Pod>(b: &[u8]) -> Option<T> {
+    if b.len() != size_of::<T>() {
+        return None;
+    }
+    let mut x = T::default();
+    // SAFETY: `Pod`: every bit pattern is a value of `T`; the lengths match (checked above).
+    unsafe { std::ptr::copy_nonoverlapping(b.as_ptr(), (&mut x as *mut T).cast::<u8>(), b.len()) };
+    Some(x)
+}

@@ -39,6 +39,16 @@ impl ServiceSpec {
 
 /// Most 100 Hz samples a producer may run ahead of its slowest live consumer.
 pub const FLOW_WINDOW_SAMPLES: u64 = 1024;
+/// Most commands the controller may run ahead of the truth (open loop): with truth's window
+/// behind it, the commands' history still covers what a restarted truth, estimator or logger
+/// needs (`CONTROL_WINDOW + FLOW_WINDOW` + one truth snapshot interval within the history).
+pub const CONTROL_WINDOW_SAMPLES: u64 = 512;
+/// Truth samples between the truth's plant snapshots (a restarted truth resumes from one).
+pub const TRUTH_SNAPSHOT_SAMPLES: u64 = 100;
+const _: () = assert!(
+    (CONTROL_WINDOW_SAMPLES + FLOW_WINDOW_SAMPLES + 2 * TRUTH_SNAPSHOT_SAMPLES) as usize
+        <= HIGH_RATE_BUFFER
+);
 const HIGH_RATE_BUFFER: usize = 2048;
 const _: () = assert!(FLOW_WINDOW_SAMPLES as usize * 2 <= HIGH_RATE_BUFFER);
 /// Frames and innovations: the transport probe sends a frame every 10 truth samples, so a full
@@ -97,11 +107,12 @@ impl FixedTopic for TruthTopic {
     const SPEC: ServiceSpec = high_rate("smsnav/truth/state");
 }
 
-/// Commands (base wrench, joint torques), from `truth`.
+/// Commands (base wrench, joint torques, the drives' reference, the control mode), 100 Hz,
+/// from `controller`.
 pub struct CommandsTopic;
 impl FixedTopic for CommandsTopic {
     type Payload = Commands;
-    const SPEC: ServiceSpec = high_rate("smsnav/truth/commands");
+    const SPEC: ServiceSpec = high_rate("smsnav/control/commands");
 }
 
 /// Joint encoder readings, 100 Hz, from `encoders`.

@@ -215,7 +215,41 @@ impl Validate for Commands {
         finite("torque_base_body_nm", &self.torque_base_body_nm)?;
         finite("force_base_body_n", &self.force_base_body_n)?;
         let n = count("n_joints", self.n_joints, MAX_JOINTS)?;
-        finite("tau_joint_nm", &self.tau_joint_nm[..n])
+        finite("tau_joint_nm", &self.tau_joint_nm[..n])?;
+        finite("tau_ff_nm", &self.tau_ff_nm[..n])?;
+        finite("q_ref_rad", &self.q_ref_rad[..n])?;
+        finite("qd_ref_rad_s", &self.qd_ref_rad_s[..n])?;
+        finite("qdd_ref_rad_s2", &self.qdd_ref_rad_s2[..n])?;
+        finite("mission_time_s", &[self.mission_time_s])?;
+        count("mode", self.mode, crate::CONTROL_MODE_HOLD as usize)?;
+        flags(
+            "control_flags",
+            self.control_flags,
+            crate::CONTROL_FLAGS_KNOWN,
+        )?;
+        let reason = count(
+            "hold_reason",
+            self.hold_reason,
+            crate::HOLD_REASON_MAX as usize,
+        )?;
+        if (reason != 0) != (self.mode == crate::CONTROL_MODE_HOLD) {
+            return Err(ValidationError::OutOfRange {
+                field: "hold_reason",
+                value: reason as f64,
+                allowed: "non-zero exactly in hold",
+            });
+        }
+        let captured = self.control_flags & crate::CONTROL_FLAG_CAPTURED != 0;
+        if captured && self.captured_t_ns > self.header.t_sim_ns
+            || !captured && self.captured_t_ns != 0
+        {
+            return Err(ValidationError::OutOfRange {
+                field: "captured_t_ns",
+                value: self.captured_t_ns as f64,
+                allowed: "0 before capture, at most the command's time after",
+            });
+        }
+        Ok(())
     }
 }
 
@@ -282,6 +316,13 @@ impl Validate for Estimate {
             });
         }
         finite("nis", &[self.nis])?;
+        if self.t_frame_ns < self.header.t_sim_ns {
+            return Err(ValidationError::OutOfRange {
+                field: "t_frame_ns",
+                value: self.t_frame_ns as f64,
+                allowed: "at least the estimate's time",
+            });
+        }
         flags("flags", self.flags, EST_FLAGS_KNOWN)
     }
 }
@@ -445,6 +486,29 @@ mod tests {
         assert!(c.validate().is_err());
         c.n_joints = 7;
         assert!(c.validate().is_ok());
+        // a hold carries its reason, and only a hold does; a capture its time, not after now
+        c.mode = crate::CONTROL_MODE_HOLD;
+        assert!(c.validate().is_err());
+        c.hold_reason = crate::HOLD_REASON_SILENCE;
+        assert!(c.validate().is_ok());
+        c.mode = crate::CONTROL_MODE_CLOSED_LOOP;
+        assert!(c.validate().is_err());
+        c.hold_reason = crate::HOLD_REASON_MAX + 1;
+        assert!(c.validate().is_err());
+        c.hold_reason = 0;
+        c.mode = 3;
+        assert!(c.validate().is_err());
+        c.mode = crate::CONTROL_MODE_CLOSED_LOOP;
+        c.header.t_sim_ns = 10;
+        c.captured_t_ns = 5;
+        assert!(c.validate().is_err(), "a capture time without the flag");
+        c.control_flags = crate::CONTROL_FLAG_CAPTURED;
+        assert!(c.validate().is_ok());
+        c.captured_t_ns = 11;
+        assert!(c.validate().is_err(), "a capture after the command");
+        c.captured_t_ns = 5;
+        c.q_ref_rad[6] = f64::NAN;
+        assert!(c.validate().is_err());
     }
 
     #[test]

@@ -211,7 +211,7 @@ impl Estimator {
                 flags |= EST_FLAG_RESUMED;
                 self.resumed = false;
             }
-            let est = self.estimate_msg(p, flags);
+            let est = self.estimate_msg(p, flags, t1);
             out.push(Output::Estimate(Box::new(est), Box::new(p.clone())));
         }
         self.published = published;
@@ -222,7 +222,7 @@ impl Estimator {
             .prune_before(t1.saturating_sub(crate::usque::JOINT_RATE_WINDOW_NS));
     }
 
-    fn estimate_msg(&mut self, p: &Published, flags: u32) -> Estimate {
+    fn estimate_msg(&mut self, p: &Published, flags: u32, t_frame_ns: u64) -> Estimate {
         let e = Estimate {
             header: Header::new(Source::Estimator, self.seq, p.t_ns),
             base: p.state.base.to_msg(),
@@ -233,6 +233,7 @@ impl Estimator {
             n_rejected: p.n_rejected,
             flags,
             _pad: 0,
+            t_frame_ns,
         };
         self.seq += 1;
         e

@@ -88,3 +88,53 @@ fn truth_run_numbers_its_samples_and_flags_the_last() {
         .collect();
     assert_eq!(seen, expected);
 }
+
+/// Setup: the default scenario's truth over 1.5 s three ways: in-process with its own flight
+/// software; driven by those commands through their payloads (the truth process's path); and
+/// driven, snapshotted at sample 50, written to bytes, read back into a fresh plant and
+/// continued (a restarted truth). Expected: the same states to the bit every sample
+/// (DriveCommand ↔ Commands round trip exact, restore continues the integration exactly).
+#[test]
+fn a_driven_truth_and_a_restored_snapshot_reproduce_the_in_process_truth() {
+    let s = scenario(|t| t);
+    let mut own = truth::TruthRun::new(&s, Options::default()).unwrap();
+    let mut samples = Vec::new();
+    for _ in 0..150 {
+        let (_, state, cmd, drive) = own.next_sample().unwrap().unwrap();
+        cmd.validate().unwrap();
+        assert_eq!(smsnav_gnc::DriveCommand::from_msg(&cmd), drive);
+        samples.push((state, cmd));
+    }
+    let mut driven = truth::TruthRun::driven(&s, Options::default()).unwrap();
+    let mut saved = None;
+    for (k, (state, cmd)) in samples.iter().enumerate() {
+        let (_, st) = driven.next_state().unwrap().unwrap();
+        assert_eq!(st, *state, "driven truth at sample {k}");
+        if k == 50 {
+            saved = Some(driven.snapshot().unwrap().to_bytes());
+        }
+        driven.apply(cmd).unwrap();
+    }
+    let snap = truth::TruthSnapshot::from_bytes(&saved.unwrap()).expect("a whole snapshot");
+    assert_eq!(snap.seq, 50);
+    let mut restored = truth::TruthRun::driven(&s, Options::default()).unwrap();
+    restored.restore(&snap).unwrap();
+    assert!(
+        restored.next_state().is_some_and(|r| r.is_err()),
+        "commands of 50 first"
+    );
+    let mut restored = truth::TruthRun::driven(&s, Options::default()).unwrap();
+    restored.restore(&snap).unwrap();
+    for (k, (state, cmd)) in samples.iter().enumerate().skip(50) {
+        if k > 50 {
+            let (_, st) = restored.next_state().unwrap().unwrap();
+            assert_eq!(st, *state, "restored truth at sample {k}");
+        }
+        restored.apply(cmd).unwrap();
+    }
+    assert!(
+        restored.apply(&samples[10].1).is_err(),
+        "commands of another sample"
+    );
+    assert!(truth::TruthSnapshot::from_bytes(&[0u8; 40]).is_none());
+}

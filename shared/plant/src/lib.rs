@@ -6,7 +6,7 @@
 
 pub mod plant;
 
-pub use plant::{DriveCommand, Options, Plant, PlantError, TruthOut};
+pub use plant::{DriveCommand, Options, Plant, PlantError, PlantSnapshot, TruthOut};
 pub use smsnav_gnc::{Guidance, Reference, guidance, minjerk};
 
 #[cfg(test)]

@@ -190,6 +190,17 @@ struct Scratch {
     x0: DVector<f64>,
 }
 
+/// The plant's integrated state at a truth sample ([`Plant::snapshot`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlantSnapshot {
+    /// Time, ns.
+    pub t_ns: u64,
+    /// The state vector.
+    pub x: Vec<f64>,
+    /// Its Kahan compensation.
+    pub comp: Vec<f64>,
+}
+
 /// The truth plant of one scenario.
 pub struct Plant {
     truth: Model,
@@ -416,6 +427,39 @@ impl Plant {
             Translation3::new(x[0], x[1], x[2]),
             UnitQuaternion::new_normalize(quat),
         )
+    }
+
+    /// The integrated state at a truth sample, before that sample's commands: what
+    /// [`Plant::restore`] continues from bit for bit (the gravity wrenches are recomputed at
+    /// each control period's start, so nothing else carries over).
+    pub fn snapshot(&self) -> PlantSnapshot {
+        PlantSnapshot {
+            t_ns: self.t_ns,
+            x: self.x.as_slice().to_vec(),
+            comp: self.comp.as_slice().to_vec(),
+        }
+    }
+
+    /// Continues from `s` (a snapshot of this scenario's plant); the commands of its sample
+    /// must be applied next.
+    pub fn restore(&mut self, s: &PlantSnapshot) -> Result<(), PlantError> {
+        if s.x.len() != self.x.len()
+            || s.comp.len() != self.comp.len()
+            || !s.t_ns.is_multiple_of(self.control_period_ns)
+        {
+            return Err(PlantError::Scenario(format!(
+                "a snapshot of {} states at {} ns for a plant of {} states and a {} ns period",
+                s.x.len(),
+                s.t_ns,
+                self.x.len(),
+                self.control_period_ns
+            )));
+        }
+        self.x.copy_from_slice(&s.x);
+        self.comp.copy_from_slice(&s.comp);
+        self.t_ns = s.t_ns;
+        self.commands = None;
+        Ok(())
     }
 
     /// Time of the current state, ns.

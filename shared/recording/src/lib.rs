@@ -488,6 +488,14 @@ impl Recorder {
             t,
             &c.tau_joint_nm[..n],
         );
+        // the controller's mode (0 open loop, 1 closed loop, 2 hold) and its mission clock
+        self.push(
+            "/commands/control",
+            &["mode", "mission clock lag s"],
+            Style::Lines,
+            t,
+            &[c.mode as f64, t as f64 * 1e-9 - c.mission_time_s],
+        );
     }
 
     /// An encoder reading (every 0.1 s).

@@ -116,6 +116,11 @@ pub struct Session {
     last_truth_t: Option<u64>,
     health: BTreeMap<u32, (u32, u32, u32)>,
     last_flags: u32,
+    /// The newest commands received (the closed loop's events are its changes).
+    last_commands: Option<Commands>,
+    /// The closed loop judged on the truth; not carried across a restart (its figures are
+    /// then left out of the summary).
+    judge: Option<smsnav_evaluation::control::ControlJudge>,
     last_commit_wall: Instant,
     /// A producer was restarted: commit at the next batch (what its dead predecessor
     /// published is in no history any more, only in this session's buffers).
@@ -207,6 +212,12 @@ impl Session {
             last_truth_t: None,
             health: BTreeMap::new(),
             last_flags: 0,
+            last_commands: None,
+            judge: if restarted {
+                None
+            } else {
+                smsnav_evaluation::control::ControlJudge::new(scenario)
+            },
             last_commit_wall: Instant::now(),
             commit_soon: false,
             flush_interval,
@@ -267,6 +278,9 @@ impl Session {
             return Ok(());
         }
         self.recorder.truth(ts)?;
+        if let Some(j) = self.judge.as_mut() {
+            j.on_truth(ts);
+        }
         // a fault time belongs to the one truth sample that reaches it (exactly once, also
         // across a restart)
         let t0 = t1.checked_sub(self.truth_period_ns);
@@ -290,10 +304,20 @@ impl Session {
     }
 
     /// A commands sample.
-    pub fn on_commands(&mut self, c: &Commands) {
+    pub fn on_commands(&mut self, c: &Commands) -> Result<(), SessionError> {
+        let prev = self.last_commands.replace(*c);
         if self.is_new(COMMANDS, c.header.seq) {
             self.recorder.commands(c);
+            if let Some(j) = self.judge.as_mut() {
+                j.on_commands(c);
+            }
+            // the closed loop's transitions and capture (re-published samples before the
+            // watermark only set `prev`, so a restarted logger does not repeat them)
+            for (level, text) in smsnav_evaluation::control::control_events(prev.as_ref(), c) {
+                self.event(c.header.t_sim_ns, level, text)?;
+            }
         }
+        Ok(())
     }
 
     /// An encoder reading.
@@ -560,7 +584,7 @@ impl Session {
             bounds: None,
             // the logger has only the published 3σ, not the full covariance
             nees: Vec::new(),
-            control: None,
+            control: self.judge.as_ref().map(|j| j.track().clone()),
         };
         let mut summary = smsnav_evaluation::summarize(&out, &self.grp);
         summary.events = c

@@ -4,7 +4,6 @@
 use crate::RunError;
 use crate::evaluate::Evaluator;
 use crate::initial::initial_filter;
-use nalgebra::Isometry3;
 use smsnav_config::{FilterVariant, ProcessModel, Scenario};
 pub use smsnav_evaluation::output::{
     CalibrationTrack, ControlTrack, Row, RunOutput, nees, write_bound_csv, write_calibration_csv,
@@ -45,9 +44,7 @@ pub struct RunOptions {
 /// The in-process closed loop: the truth and its flight software, the estimates fed back.
 pub struct ClosedLoopTruth {
     truth: TruthRun,
-    grasp: smsnav_gnc::Grasp,
-    monitor: smsnav_gnc::CaptureMonitor,
-    track: ControlTrack,
+    judge: smsnav_evaluation::control::ControlJudge,
     nav: bool,
 }
 
@@ -55,24 +52,11 @@ impl ClosedLoopTruth {
     /// The truth of `truth_scenario` flown in closed loop; `nav`: carry the truth's navigation
     /// state (for the bound).
     pub fn new(truth_scenario: &Scenario, nav: bool) -> Result<ClosedLoopTruth, RunError> {
-        let mut truth = TruthRun::new(truth_scenario, Options::default())
+        let truth = TruthRun::new(truth_scenario, Options::default())
             .map_err(|e| RunError::Truth(e.to_string()))?;
-        let grasp = truth
-            .controller_mut()
-            .grasp()
-            .cloned()
+        let judge = smsnav_evaluation::control::ControlJudge::new(truth_scenario)
             .ok_or_else(|| RunError::Truth("not a closed-loop scenario".into()))?;
-        Ok(ClosedLoopTruth {
-            monitor: smsnav_gnc::CaptureMonitor::new(grasp.hold_ns),
-            track: ControlTrack {
-                grasp_times_s: grasp.times_s,
-                truth_period_s: truth_scenario.truth_period_ns as f64 * 1e-9,
-                ..ControlTrack::default()
-            },
-            grasp,
-            truth,
-            nav,
-        })
+        Ok(ClosedLoopTruth { truth, judge, nav })
     }
 
     /// The next truth sample, its commands computed by the controller from the estimates fed
@@ -81,8 +65,9 @@ impl ClosedLoopTruth {
         let r = self.truth.next_sample()?;
         Some(match r {
             Err(e) => Err(RunError::Truth(e.to_string())),
-            Ok((o, ts, cmd, drive)) => {
-                self.judge(&o, &drive);
+            Ok((o, ts, cmd, _)) => {
+                self.judge.on_truth(&ts);
+                self.judge.on_commands(&cmd);
                 Ok((ts, cmd, self.nav.then(|| truth_state(&o))))
             }
         })
@@ -95,52 +80,9 @@ impl ClosedLoopTruth {
         }
     }
 
-    fn judge(&mut self, o: &smsnav_plant::TruthOut, d: &smsnav_gnc::DriveCommand) {
-        let ee = smsnav_gnc::BodyMotion {
-            pose: Isometry3::from_parts(o.ee.r_lvlh.into(), o.ee.q_lvlh_from_body),
-            v_lvlh: o.ee.v_lvlh,
-            omega_body: o.ee.omega_body,
-        };
-        let e = self
-            .grasp
-            .errors(&ee, &o.q_lvlh_from_target, &o.omega_target_body);
-        let errs = [e.position_m, e.attitude_rad, e.speed_m_s, e.rate_rad_s];
-        let t_s = o.t_ns as f64 * 1e-9;
-        // the goal of the controller's mission time (behind real time after a hold)
-        let tau = self.truth.controller_mut().mission_time_s().unwrap_or(t_s);
-        let goal = self
-            .grasp
-            .pose_lvlh(&o.q_lvlh_from_target, self.grasp.standoff_at(tau));
-        let goal_errs = [
-            (ee.pose.translation.vector - goal.translation.vector).norm(),
-            goal.rotation.angle_to(&ee.pose.rotation),
-        ];
-        let t = &mut self.track;
-        t.base_impulse[0] += d.force_base_body.norm() * t.truth_period_s;
-        t.base_impulse[1] += d.torque_base_body.norm() * t.truth_period_s;
-        if d.mode == smsnav_gnc::control::MODE_HOLD {
-            t.hold_samples += 1;
-        }
-        if o.t_ns.is_multiple_of(1_000_000_000) {
-            t.rows.push((t_s, d.mode, goal_errs, errs));
-        }
-        let on_handle = tau >= self.grasp.times_s[2] && self.grasp.within(&e);
-        if self.monitor.update(o.t_ns, on_handle) {
-            t.truth_captured_ns = Some(o.t_ns);
-        }
-        let controller = self.truth.controller_mut();
-        t.events.extend(controller.take_events());
-        if t.captured_ns.is_none()
-            && let Some(c) = controller.captured_ns()
-        {
-            t.captured_ns = Some(c);
-            t.truth_at_capture = Some(errs);
-        }
-    }
-
     /// The track so far.
     pub fn track(&self) -> &ControlTrack {
-        &self.track
+        self.judge.track()
     }
 }
 
@@ -235,7 +177,7 @@ pub fn run_closed_loop(
     let truth = std::cell::RefCell::new(ClosedLoopTruth::new(truth_scenario, opts.bound)?);
     let samples = std::iter::from_fn(|| truth.borrow_mut().next_item());
     let mut out = run_with_feedback(s, opts, samples, wall0, &mut |e| truth.borrow_mut().feed(e))?;
-    out.control = Some(truth.into_inner().track);
+    out.control = Some(truth.into_inner().track().clone());
     Ok(out)
 }
 

@@ -74,7 +74,7 @@ fn estimator_silence_holds_the_approach_and_capture_follows_the_resume() {
     let hold = c
         .events
         .iter()
-        .find(|e| e.text.contains("hold (no estimate"))
+        .find(|e| e.text.contains("hold (estimator silent)"))
         .expect("a hold on silence");
     let t_hold = hold.t_ns as f64 * 1e-9;
     assert!((497.0..498.5).contains(&t_hold), "hold at {t_hold}");

@@ -17,7 +17,7 @@ fn scenario(edit: impl FnOnce(String) -> String) -> smsnav_config::Scenario {
 
 /// The inputs of a run, in the order the pipeline produces them.
 enum Input {
-    Commands(smsnav_msgs::Commands),
+    Commands(Box<smsnav_msgs::Commands>),
     Joints(smsnav_msgs::JointReadings),
     Frame(FeatureFrameHeader, Vec<Feature>),
 }
@@ -29,7 +29,7 @@ fn inputs(s: &smsnav_config::Scenario) -> Vec<Input> {
     while let Some(x) = truth.next_sample() {
         let (_, ts, c, _) = x.unwrap();
         let last = ts.header.flags & FLAG_END_OF_RUN != 0;
-        v.push(Input::Commands(c));
+        v.push(Input::Commands(Box::new(c)));
         if let Some(j) = enc.on_truth(&ts, last).unwrap() {
             v.push(Input::Joints(j));
         }

@@ -6,11 +6,13 @@ pub mod flow;
 pub mod follow;
 pub mod health;
 pub mod inputs;
+pub mod wait;
 
 pub use flow::FlowGate;
 pub use follow::{Followed, follow_truth};
 pub use health::HealthReporter;
 pub use inputs::{FollowedInputs, InputStream, follow_inputs};
+pub use wait::with_waiter;
 
 use smsnav_config::{ConfigError, EXIT_BAD_CONFIG, Scenario};
 use smsnav_msgs::{IpcDomain, MsgsError, RunId};
@@ -157,4 +159,15 @@ impl Context {
 /// Loads and validates the scenario (before any IPC); errors map to exit code 2.
 pub fn load_scenario(args: &CommonArgs) -> Result<Scenario, ProcessError> {
     Ok(Scenario::load(&args.config)?)
+}
+
+/// A command-line duration in seconds, `(0, 3600]` (the error names the option `--name`).
+pub fn duration_arg(name: &str, v: f64) -> Result<std::time::Duration, ProcessError> {
+    if v.is_finite() && v > 0.0 && v <= 3600.0 {
+        Ok(std::time::Duration::from_secs_f64(v))
+    } else {
+        Err(ProcessError::BadInput(format!(
+            "--{name} = {v}: allowed (0, 3600]"
+        )))
+    }
 }
