@@ -81,8 +81,8 @@ fn a_killed_controller_resumes_from_its_journal_and_the_capture_is_unchanged() {
     run.assert_clean();
 }
 
-/// Setup: the same run with a restart backoff (4 s) longer than the controller's wait for a
-/// silent estimator (2 s of wall time). Fault: the estimator is SIGKILLed at 480 s,
+/// Setup: the same run with a restart backoff (6 s) longer than the controller's wait for a
+/// silent estimator (3 s of wall time). Fault: the estimator is SIGKILLed at 480 s,
 /// mid-approach. Expected recovery: the controller flies on without it, holds once the newest
 /// estimate is older than the scenario's silence deadline (2.5 s), resumes after healthy
 /// updates of the restarted estimator (from its checkpoint), and captures: the true EE then
@@ -92,7 +92,7 @@ fn a_killed_controller_resumes_from_its_journal_and_the_capture_is_unchanged() {
 fn a_killed_estimator_holds_the_approach_and_the_capture_follows_its_restart() {
     let run = TestRun::new("cl-est-kill");
     let scn = closed_loop_scenario("cl-est-kill", |t| {
-        t.replace("backoff_s = 0.5 ", "backoff_s = 4.0 ") + &crash("estimator", 480.0)
+        t.replace("backoff_s = 0.5 ", "backoff_s = 6.0 ") + &crash("estimator", 480.0)
     });
     let (out, dir) = supervise(&run, &scn, &[]);
     let err = String::from_utf8_lossy(&out.stderr);

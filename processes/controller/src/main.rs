@@ -21,7 +21,9 @@ use clap::Parser;
 use smsnav_config::ControlMode;
 use smsnav_gnc::{Controller, NavSample};
 use smsnav_msgs::endpoints::Received;
-use smsnav_msgs::topics::{CONTROL_WINDOW_SAMPLES, CommandsTopic, EstimateTopic, HealthTopic};
+use smsnav_msgs::topics::{
+    CONTROL_WINDOW_SAMPLES, CommandsTopic, EstimateTopic, HealthTopic, TRUTH_SNAPSHOT_SAMPLES,
+};
 use smsnav_msgs::{
     Consumer, Estimate, FLAG_END_OF_RUN, FLAG_RESTARTED, HealthState, Producer, Source,
 };
@@ -47,7 +49,7 @@ struct Args {
     common: CommonArgs,
     /// Fly on without the estimator after this long without a health report from it, s of
     /// wall time (it is dead, hung or restarting).
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 3.0)]
     estimator_silence_s: f64,
     /// A consumer silent for this long no longer holds the controller back, s.
     #[arg(long, default_value_t = 5.0)]
@@ -98,9 +100,10 @@ fn run(args: &Args) -> Result<(), ProcessError> {
         .append(true)
         .open(&journal_path)
         .with_context(|| format!("opening {}", journal_path.display()))?;
-    if !resuming {
-        journal.set_len(0).context("truncating the journal")?;
-    }
+    // a record cut by the crash (or anything after an invalid one) goes: appends stay aligned
+    journal
+        .set_len((replay.len() * inputs::RECORD) as u64)
+        .context("truncating the journal")?;
     let out = Producer::<CommandsTopic>::create(&ctx.node)?;
     let estimates = Consumer::<EstimateTopic>::create(&ctx.node)?;
     let health = Consumer::<HealthTopic>::create(&ctx.node)?;
@@ -164,7 +167,13 @@ fn run(args: &Args) -> Result<(), ProcessError> {
             while Instant::now() < until {
                 pump(Duration::from_millis(50), &mut st)?;
             }
-            st.needs.first_needed(Instant::now()).unwrap_or(0).min(last)
+            // and two truth snapshot intervals before it: a truth restarted soon after finds
+            // the commands since its snapshot in this history (consumers skip duplicates)
+            st.needs
+                .first_needed(Instant::now())
+                .unwrap_or(0)
+                .min(last)
+                .saturating_sub(2 * TRUTH_SNAPSHOT_SAMPLES)
         } else {
             0
         };
@@ -175,7 +184,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
                 "resuming: ticks before {start} replayed from the journal, not published"
             );
         }
-        let mut late = false;
+        let (mut late, mut late_ticks) = (false, 0u64);
         for k in 0..=last {
             let t = k * period;
             if closed && k >= start {
@@ -201,6 +210,9 @@ fn run(args: &Args) -> Result<(), ProcessError> {
                     out.update_connections()?;
                     pump(Duration::from_millis(20), &mut st)?;
                     reporter.report(HealthState::Running, progress(k, period))?;
+                }
+                if late {
+                    late_ticks += 1;
                 }
                 if late && need.is_none_or(|n| st.est_progress.is_some_and(|p| p >= n)) {
                     tracing::info!(t_s = t as f64 * 1e-9, "estimator caught up");
@@ -237,7 +249,13 @@ fn run(args: &Args) -> Result<(), ProcessError> {
                 }
                 continue;
             }
-            for e in std::mem::take(&mut st.fresh).into_iter().filter(|_| closed) {
+            // the new estimates only once the journal's are all observed (they came after)
+            let fresh = if replay.is_empty() {
+                std::mem::take(&mut st.fresh)
+            } else {
+                Vec::new()
+            };
+            for e in fresh.into_iter().filter(|_| closed) {
                 inputs::append(&mut journal, k, &e).context("writing the journal")?;
                 observe(&mut controller, &e)?;
             }
@@ -267,14 +285,22 @@ fn run(args: &Args) -> Result<(), ProcessError> {
         // the history stays while the commands' consumers still read it (one silent for the
         // grace period is no longer waited for); truth counts the controller among its
         // consumers, so it is told `Finished` only then
+        let mut truth_gone = None::<Instant>;
         while st.needs.live(Instant::now()) > 0 {
+            // bounded once the truth has finished: its own drain waits no longer
+            if st.flow.live(Instant::now()) == 0
+                && truth_gone.get_or_insert_with(Instant::now).elapsed() > grace
+            {
+                tracing::warn!("consumers of the commands still running after the truth's end");
+                break;
+            }
             out.update_connections()?;
             pump(Duration::from_millis(50), &mut st)?;
             reporter.report(HealthState::Running, progress(last, period))?;
         }
         reporter.report(HealthState::Finished, progress(last, period))?;
         println!(
-            "{{\"role\":\"controller\",\"ticks\":{},\"first_published\":{start},\"estimates\":{},\"captured_s\":{}}}",
+            "{{\"role\":\"controller\",\"ticks\":{},\"first_published\":{start},\"estimates\":{},\"ticks_without_the_estimator\":{late_ticks},\"captured_s\":{}}}",
             last + 1,
             st.last_seq.map_or(0, |s| s + 1),
             controller

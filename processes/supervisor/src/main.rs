@@ -1,20 +1,26 @@
 //! `smsnav-supervisor`: one command runs a whole mission. It validates the scenario (exit 2,
-//! nothing started), gives the run a fresh id and its own iceoryx2 domain, starts the logger,
-//! estimator, encoders, camera and truth, watches them (child exits, iceoryx2 dead nodes,
-//! health deadlines), restarts them by the scenario's `[supervisor]` policy (truth with
-//! `--resume`, the others from their checkpoints and the publishers' history), carries out
+//! nothing started), gives the run a fresh id and its own iceoryx2 domain, starts the processes
+//! of `spec::SPECS` (logger, estimator, encoders, camera, controller, truth), watches them
+//! (child exits, iceoryx2 dead nodes, health deadlines), restarts them by the scenario's
+//! `[supervisor]` policy (`policy::decide`; truth with `--resume`, the others from their
+//! checkpoints, journals and the publishers' history), carries out
 //! `process_crash` faults, ends the run when truth and every consumer have finished, and
 //! leaves nothing of the run in shared memory. Thin shell: no physics; the restart state lives in the processes.
 
+mod policy;
+mod progress;
+mod spec;
+
 use clap::{Parser, ValueEnum};
-use smsnav_config::schema::{ProcessId, RestartPolicy};
+use policy::{Action, Exit};
+use progress::{Live, observe};
 use smsnav_config::{Fault, Scenario};
 use smsnav_msgs::endpoints::Received;
 use smsnav_msgs::topics::{EstimateTopic, FeaturesTopic, HealthTopic, TruthTopic};
-use smsnav_msgs::{Consumer, HealthState, IpcDomain, RunId, SliceConsumer, Source};
+use smsnav_msgs::{Consumer, HealthState, IpcDomain, RunId, SliceConsumer};
 use smsnav_runtime::health::RESTARTS_ENV;
 use smsnav_runtime::{ProcessError, exit_code, init_logging, install_signal_handlers};
-use std::collections::VecDeque;
+use spec::{ProcessSpec, SPECS, process_name};
 use std::io::{IsTerminal, Write};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -35,10 +41,10 @@ enum ProgressMode {
 #[command(
     name = "smsnav-supervisor",
     version,
-    about = "Runs a scenario through the whole pipeline (truth, camera, encoders, estimator, logger), restarting crashed or hung processes",
+    about = "Runs a scenario through the whole pipeline (truth, controller, camera, encoders, estimator, logger), restarting crashed or hung processes",
     long_about = "Runs a scenario through the whole pipeline: validates it (exit 2 on a bad scenario, \
-nothing started), creates a fresh run id with its own shared-memory domain, starts truth, camera, \
-encoders, estimator and logger, restarts crashed or hung ones by the scenario's [supervisor] policy, \
+nothing started), creates a fresh run id with its own shared-memory domain, starts truth, the \
+controller, camera, encoders, estimator and logger, restarts crashed or hung ones by the scenario's [supervisor] policy, \
 carries out its process_crash faults, and ends when every process has finished. The recording and \
 summary go to <output dir>/<run id>/. Exit 0: the run completed; 1: it could not (the failing process \
 and why are printed, with its last error); 2: bad input; 3: a process's environment refuses and a \
@@ -74,8 +80,8 @@ struct Args {
 
 /// One supervised process.
 struct Proc {
+    spec: &'static ProcessSpec,
     name: &'static str,
-    source: Source,
     child: Option<Child>,
     restarts: u32,
     finished: bool,
@@ -113,24 +119,8 @@ fn fresh_run_id() -> String {
     )
 }
 
-/// Niceness of every process but truth (raising one's own niceness needs no privilege).
-/// Measured on 2 cores, default scenario: without it the pipeline took 1.10–1.17× the
-/// in-process run, truth being preempted by its consumers.
-const CONSUMER_NICENESS: libc::c_int = 5;
-
 /// How often the supervisor looks for dead iceoryx2 nodes of its run.
 const DEAD_NODE_SCAN: Duration = Duration::from_secs(1);
-
-fn process_name(p: ProcessId) -> &'static str {
-    match p {
-        ProcessId::Truth => "truth",
-        ProcessId::Camera => "camera",
-        ProcessId::Encoders => "encoders",
-        ProcessId::Estimator => "estimator",
-        ProcessId::Logger => "logger",
-        ProcessId::Controller => "controller",
-    }
-}
 
 /// The scenario as this run uses it: overrides applied, the robot path absolute, written into
 /// the run directory (every process reads this copy).
@@ -157,13 +147,6 @@ fn run_scenario(args: &Args, dir: &Path) -> Result<(Scenario, PathBuf), ProcessE
     // validated again as the processes will read it (overrides included)
     let s = Scenario::load(&path)?;
     Ok((s, path))
-}
-
-struct Live {
-    truth_t_ns: u64,
-    truth_ee: VecDeque<(u64, [f64; 3])>,
-    markers: [u32; 2],
-    ee_error_mm: Option<(f64, f64)>,
 }
 
 fn run(args: &Args) -> Result<(), ProcessError> {
@@ -197,14 +180,8 @@ fn run(args: &Args) -> Result<(), ProcessError> {
             .and_then(|e| e.parent().map(Path::to_path_buf))
             .unwrap_or_else(|| PathBuf::from(".")),
     };
-    for b in [
-        "smsnav-truth",
-        "smsnav-camera",
-        "smsnav-encoders",
-        "smsnav-estimator",
-        "smsnav-logger",
-    ] {
-        if !bin_dir.join(b).exists() {
+    for b in SPECS.iter().map(ProcessSpec::binary) {
+        if !bin_dir.join(&b).exists() {
             return Err(ProcessError::BadInput(format!(
                 "{} not found in {} (build with cargo build --release, or pass --bin-dir)",
                 b,
@@ -272,26 +249,21 @@ fn supervise(
     let est_in = Consumer::<EstimateTopic>::create(&node)?;
     let frames_in = SliceConsumer::<FeaturesTopic>::create(&node)?;
     let now = Instant::now();
-    let mk = |name: &'static str, source: Source| Proc {
-        name,
-        source,
-        child: None,
-        restarts: 0,
-        finished: false,
-        restart_at: Some(now),
-        started: now,
-        last_health: now,
-        log: logs.join(format!("{name}.log")),
-    };
-    // consumers first, then the controller, truth last (it waits for the five to report ready)
-    let mut procs = vec![
-        mk("logger", Source::Logger),
-        mk("estimator", Source::Estimator),
-        mk("encoders", Source::Encoders),
-        mk("camera", Source::Camera),
-        mk("controller", Source::Controller),
-        mk("truth", Source::Truth),
-    ];
+    // in the table's start order
+    let mut procs: Vec<Proc> = SPECS
+        .iter()
+        .map(|spec| Proc {
+            spec,
+            name: spec.name(),
+            child: None,
+            restarts: 0,
+            finished: false,
+            restart_at: Some(now),
+            started: now,
+            last_health: now,
+            log: logs.join(format!("{}.log", spec.name())),
+        })
+        .collect();
     let deadline = Duration::from_secs_f64(sup.health_deadline_s);
     // truth waits for a silent consumer until the supervisor has restarted it
     let grace = (sup.health_deadline_s + 15.0 + sup.backoff_s * 8.0).min(3600.0);
@@ -305,36 +277,20 @@ fn supervise(
         let err = log
             .try_clone()
             .map_err(|e| ProcessError::Runtime(e.into()))?;
-        let mut cmd = Command::new(bin_dir.join(format!("smsnav-{}", p.name)));
+        let mut cmd = Command::new(bin_dir.join(p.spec.binary()));
         cmd.args(["--config", &config, "--run-id", domain.run_id().as_str()])
             .args(["--log-level", &args.log_level])
+            .args(p.spec.args(grace, out_root, p.restarts))
             .env(RESTARTS_ENV, p.restarts.to_string())
             .stdin(Stdio::null())
             .stdout(log)
             .stderr(err);
-        match p.name {
-            "truth" => {
-                cmd.args(["--consumers", "5", "--grace-s", &format!("{grace}")]);
-                if p.restarts > 0 {
-                    cmd.arg("--resume");
-                }
-            }
-            "logger" => {
-                cmd.arg("--output-dir").arg(out_root);
-            }
-            "controller" => {
-                cmd.args(["--grace-s", &format!("{grace}")]);
-            }
-            _ => {}
-        }
-        if p.name != "truth" && p.name != "controller" {
-            // truth and the controller whose commands it waits for are the pipeline's critical
-            // path (the consumers have truth's 10 s flow window of slack): on a machine with
-            // fewer cores than processes they yield to them
+        let niceness = p.spec.niceness;
+        if niceness != 0 {
             // SAFETY: between fork and exec only the async-signal-safe setpriority is called
             unsafe {
-                cmd.pre_exec(|| {
-                    if libc::setpriority(libc::PRIO_PROCESS, 0, CONSUMER_NICENESS) != 0 {
+                cmd.pre_exec(move || {
+                    if libc::setpriority(libc::PRIO_PROCESS, 0, niceness) != 0 {
                         return Err(std::io::Error::last_os_error());
                     }
                     Ok(())
@@ -367,12 +323,7 @@ fn supervise(
             _ => None,
         })
         .collect();
-    let mut live = Live {
-        truth_t_ns: 0,
-        truth_ee: VecDeque::new(),
-        markers: [0, 0],
-        ee_error_mm: None,
-    };
+    let mut live = Live::default();
     let tty = args.progress == ProgressMode::Auto && std::io::stderr().is_terminal();
     let wall0 = Instant::now();
     let mut last_line = Instant::now();
@@ -386,7 +337,7 @@ fn supervise(
             if let Received::Valid(h) = r {
                 let h = *h.payload();
                 for p in procs.iter_mut() {
-                    if p.source as u32 == h.header.source
+                    if p.spec.source as u32 == h.header.source
                         && p.child.as_ref().is_some_and(|c| c.id() == h.pid)
                     {
                         p.last_health = Instant::now();
@@ -436,60 +387,61 @@ fn supervise(
                 match c.try_wait() {
                     Ok(Some(status)) => {
                         p.child = None;
-                        if status.success() {
-                            p.finished = true;
-                            tracing::info!("{} finished", p.name);
-                            if p.name == "truth" {
-                                truth_done = Some(Instant::now());
-                            }
-                            continue;
-                        }
+                        let exit = Exit::from(status);
                         let last = last_error(&p.log)
                             .map_or(String::new(), |e| format!("; its last error: {e}"));
-                        let why = match status.code() {
-                            Some(2) => {
-                                fatal = Some(ProcessError::BadInput(format!(
-                                    "{} refused its input (exit 2){last}; see {}",
-                                    p.name,
-                                    p.log.display()
-                                )));
-                                break;
-                            }
-                            Some(code) if code == smsnav_runtime::EXIT_ENVIRONMENT => {
-                                fatal = Some(ProcessError::Environment(format!(
-                                    "{} stopped: its environment refuses, a restart would not help (exit {code}){last}; see {}",
-                                    p.name,
-                                    p.log.display()
-                                )));
-                                break;
-                            }
-                            Some(code) => format!("exit code {code}"),
-                            None => "killed by a signal".to_string(),
+                        let why = match exit {
+                            Exit::Code(code) => format!("exit code {code}"),
+                            _ => "killed by a signal".to_string(),
                         };
-                        if sup.restart == RestartPolicy::Never || p.restarts >= sup.max_restarts {
-                            fatal = Some(
-                                anyhow::anyhow!(
-                                    "{} failed ({why}) and has no restarts left ({} of {}){last}; see {}",
-                                    p.name,
-                                    p.restarts,
-                                    sup.max_restarts,
-                                    p.log.display()
-                                )
-                                .into(),
-                            );
-                            break;
+                        let log = p.log.display();
+                        match policy::decide(sup, exit, p.restarts) {
+                            Action::Finished => {
+                                p.finished = true;
+                                tracing::info!("{} finished", p.name);
+                                if p.spec.id == smsnav_config::schema::ProcessId::Truth {
+                                    truth_done = Some(Instant::now());
+                                }
+                            }
+                            Action::StopBadInput => {
+                                fatal = Some(ProcessError::BadInput(format!(
+                                    "{} refused its input (exit 2){last}; see {log}",
+                                    p.name
+                                )));
+                                break;
+                            }
+                            Action::StopEnvironment => {
+                                fatal = Some(ProcessError::Environment(format!(
+                                    "{} stopped: its environment refuses, a restart would not help ({why}){last}; see {log}",
+                                    p.name
+                                )));
+                                break;
+                            }
+                            Action::StopNoRestartsLeft => {
+                                fatal = Some(
+                                    anyhow::anyhow!(
+                                        "{} failed ({why}) and has no restarts left ({} of {}){last}; see {log}",
+                                        p.name,
+                                        p.restarts,
+                                        sup.max_restarts
+                                    )
+                                    .into(),
+                                );
+                                break;
+                            }
+                            Action::Restart(backoff) => {
+                                p.restarts += 1;
+                                tracing::warn!(
+                                    restart = p.restarts,
+                                    backoff_s = backoff.as_secs_f64(),
+                                    "{} failed ({why}): restarting",
+                                    p.name
+                                );
+                                // a dead node's stale resources go before its successor starts
+                                let _ = domain.clean_dead_nodes();
+                                p.restart_at = Some(Instant::now() + backoff);
+                            }
                         }
-                        let backoff = sup.backoff_s * f64::from(1u32 << p.restarts.min(10));
-                        p.restarts += 1;
-                        tracing::warn!(
-                            restart = p.restarts,
-                            backoff_s = backoff,
-                            "{} failed ({why}): restarting",
-                            p.name
-                        );
-                        // a dead node's stale resources go before its successor starts
-                        let _ = domain.clean_dead_nodes();
-                        p.restart_at = Some(Instant::now() + Duration::from_secs_f64(backoff));
                     }
                     Ok(None) => {
                         if p.last_health.elapsed() > deadline {
@@ -543,16 +495,8 @@ fn supervise(
         let every = if tty { 0.25 } else { 5.0 };
         if args.progress != ProgressMode::Off && last_line.elapsed().as_secs_f64() >= every {
             last_line = Instant::now();
-            let t = live.truth_t_ns as f64 * 1e-9;
-            let rtf = t / wall0.elapsed().as_secs_f64().max(1e-9);
-            let ee = live.ee_error_mm.map_or("—".to_string(), |(e, s)| {
-                format!("{e:.1} mm (3σ {s:.1} mm)")
-            });
             let restarts: u32 = procs.iter().map(|p| p.restarts).sum();
-            let line = format!(
-                "t {t:6.1} / {duration_s:.0} s  {rtf:5.1}× real time  markers base {} EE {}  EE error {ee}  restarts {restarts}",
-                live.markers[0], live.markers[1]
-            );
+            let line = live.line(duration_s, wall0.elapsed().as_secs_f64(), restarts);
             let mut e = std::io::stderr();
             if tty {
                 let _ = write!(e, "\r\x1b[2K{line}");
@@ -597,49 +541,6 @@ fn stop(procs: &mut [Proc]) {
             let _ = c.wait();
         }
     }
-}
-
-/// Drains the supervisor's look at the pipeline: truth time, markers per camera in the last
-/// frame, the EE position error of the latest estimate against the truth of its time.
-fn observe(
-    truth_in: &Consumer<TruthTopic>,
-    est_in: &Consumer<EstimateTopic>,
-    frames_in: &SliceConsumer<FeaturesTopic>,
-    live: &mut Live,
-) -> Result<(), ProcessError> {
-    truth_in.drain_wakeups()?;
-    while let Some(r) = truth_in.try_recv()? {
-        if let Received::Valid(s) = r {
-            let s = s.payload();
-            live.truth_t_ns = live.truth_t_ns.max(s.header.t_sim_ns);
-            live.truth_ee.push_back((s.header.t_sim_ns, s.ee.r_lvlh_m));
-            while live.truth_ee.len() > 4096 {
-                live.truth_ee.pop_front();
-            }
-        }
-    }
-    frames_in.drain_wakeups()?;
-    while let Some(r) = frames_in.try_recv()? {
-        if let Received::Valid(s) = r {
-            let f = s.payload();
-            live.markers = [0, 1].map(|c| f.iter().filter(|x| x.camera == c).count() as u32);
-        }
-    }
-    est_in.drain_wakeups()?;
-    while let Some(r) = est_in.try_recv()? {
-        if let Received::Valid(s) = r {
-            let e = s.payload();
-            if let Some((_, tr)) = live.truth_ee.iter().find(|(t, _)| *t == e.header.t_sim_ns) {
-                let d: f64 = (0..3)
-                    .map(|k| (tr[k] - e.ee.r_lvlh_m[k]).powi(2))
-                    .sum::<f64>()
-                    .sqrt();
-                let s3: f64 = (15..18).map(|k| e.sigma3[k].powi(2)).sum::<f64>().sqrt();
-                live.ee_error_mm = Some((d * 1e3, s3 * 1e3));
-            }
-        }
-    }
-    Ok(())
 }
 
 /// The last error a child wrote to its log (the line after the last `error: ` or ` ERROR `, of

@@ -54,8 +54,8 @@ struct Args {
     /// loses nothing).
     #[arg(long, default_value_t = 5.0)]
     grace_s: f64,
-    /// Fail when the controller's commands for a sample do not come within this long, s (a
-    /// restarted controller takes its restart and replay).
+    /// Fail when neither the controller's commands for a sample nor a health report of the
+    /// controller come within this long, s.
     #[arg(long, default_value_t = 60.0)]
     commands_timeout_s: f64,
     /// Continue a run whose truth process died: from the newest plant snapshot before the first
@@ -116,6 +116,8 @@ fn run(args: &Args) -> Result<(), ProcessError> {
         received: 0,
         rejected: 0,
     };
+    // when the controller last reported (a restarted one replaying is not a dead one)
+    let controller_heard = std::cell::Cell::new(Instant::now());
     with_waiter(&[health_in.listener(), commands_in.listener()], |wait| {
         // health reports into the gate and commands into the queue, after a wait of at most
         // `timeout`
@@ -132,6 +134,9 @@ fn run(args: &Args) -> Result<(), ProcessError> {
                         if s.payload().pid != me
                             && s.payload().header.source != Source::Truth as u32 =>
                     {
+                        if s.payload().header.source == Source::Controller as u32 {
+                            controller_heard.set(Instant::now());
+                        }
                         gate.observe(s.payload(), Instant::now())
                     }
                     Received::Valid(_) => {}
@@ -210,9 +215,9 @@ fn run(args: &Args) -> Result<(), ProcessError> {
                         None => {}
                     }
                     truth_out.flush()?;
-                    if since.elapsed() > commands_timeout {
+                    if since.max(controller_heard.get()).elapsed() > commands_timeout {
                         return Err(anyhow!(
-                            "no commands for sample {needed} within {:.1} s",
+                            "no commands for sample {needed} and no word from the controller within {:.1} s",
                             commands_timeout.as_secs_f64()
                         )
                         .into());

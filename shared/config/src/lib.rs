@@ -120,6 +120,7 @@ impl Scenario {
             truth_period,
             filter_timing,
             [cam_b, cam_e],
+            enc,
         );
         let n_joints = urdf.as_ref().map(|u| u.actuated_joints);
         check_faults(&mut c, &file.faults, file.run.duration_s, n_joints);

@@ -429,3 +429,33 @@ fn the_link_radius_is_a_scenario_key_with_a_range() {
     assert_eq!(bad.len(), 1, "{bad:?}");
     assert_eq!(bad[0].field, "chaser.link_radius_m");
 }
+
+/// A closed loop needs every camera frame on an encoder reading (else the frame's estimates
+/// wait for a reading whose truth sample waits for commands that wait for them) and a compute
+/// latency of at least one truth period.
+#[test]
+fn a_closed_loop_needs_frames_on_encoder_readings_and_a_latency() {
+    let path = default_path().with_file_name("closed_loop.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let edited = |edit: &dyn Fn(&mut toml::Table)| {
+        let mut table: toml::Table = toml::from_str(&text).unwrap();
+        edit(&mut table);
+        issues(Scenario::from_toml(
+            &toml::to_string(&table).unwrap(),
+            &path,
+        ))
+    };
+    assert!(Scenario::load(&path).is_ok());
+    // encoders every 30 ms: the 1 s frames fall between readings
+    let found = edited(&|t| set(t, "sensors.encoders.rate_hz", (100.0 / 3.0).into()));
+    let fields: Vec<&str> = found.iter().map(|i| i.field.as_str()).collect();
+    assert_eq!(
+        fields,
+        ["sensors.cameras.base.rate_hz", "sensors.cameras.ee.rate_hz"],
+        "{found:?}"
+    );
+    let found = edited(&|t| set(t, "control.latency_s", 0.0.into()));
+    assert_eq!(found.len(), 1, "{found:?}");
+    assert_eq!(found[0].field, "control.latency_s");
+    assert!(found[0].allowed.contains("one truth period"), "{found:?}");
+}

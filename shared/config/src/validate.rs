@@ -855,9 +855,27 @@ pub(crate) fn check_closed_loop_timing(
     truth_period_ns: Option<u64>,
     filter_timing: Option<(u64, u64)>,
     camera_period_ns: [Option<u64>; 2],
+    encoder_period_ns: Option<u64>,
 ) {
     if k.mode != ControlMode::ClosedLoop {
         return;
+    }
+    // a frame's estimates exist from its sample on only if the encoders read at that sample
+    // too (otherwise the frame waits for the next reading, whose truth sample waits for the
+    // commands that wait for the frame)
+    for (cam, p) in ["base", "ee"].iter().zip(camera_period_ns) {
+        if let (Some(p), Some(e)) = (p, encoder_period_ns)
+            && !p.is_multiple_of(e)
+        {
+            c.issue(
+                format!("sensors.cameras.{cam}.rate_hz"),
+                1e9 / p as f64,
+                format!(
+                    "a period that is a multiple of the encoders' ({} s) in closed loop",
+                    e as f64 * 1e-9
+                ),
+            );
+        }
     }
     if let (Some(tp), Some((step, _))) = (truth_period_ns, filter_timing)
         && !step.is_multiple_of(tp)

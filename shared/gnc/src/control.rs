@@ -799,7 +799,7 @@ impl Controller {
             };
             // the estimates usable at this tick
             while let Some(e) = c.pending.front().copied() {
-                if e.t_frame_ns + c.latency_ns >= t_ns {
+                if e.t_frame_ns.saturating_add(c.latency_ns) >= t_ns {
                     break;
                 }
                 c.pending.pop_front();

@@ -221,6 +221,16 @@ impl Validate for Commands {
         finite("qd_ref_rad_s", &self.qd_ref_rad_s[..n])?;
         finite("qdd_ref_rad_s2", &self.qdd_ref_rad_s2[..n])?;
         finite("mission_time_s", &[self.mission_time_s])?;
+        // the mission clock stops in a hold, it never runs (much) ahead of the real one
+        if self.mission_time_s < 0.0
+            || self.mission_time_s > self.header.t_sim_ns as f64 * 1e-9 + 1.0
+        {
+            return Err(ValidationError::OutOfRange {
+                field: "mission_time_s",
+                value: self.mission_time_s,
+                allowed: "[0, the command's time]",
+            });
+        }
         count("mode", self.mode, crate::CONTROL_MODE_HOLD as usize)?;
         flags(
             "control_flags",
@@ -316,11 +326,14 @@ impl Validate for Estimate {
             });
         }
         finite("nis", &[self.nis])?;
-        if self.t_frame_ns < self.header.t_sim_ns {
+        // a filter step is at most a few camera periods: a day is beyond any
+        if self.t_frame_ns < self.header.t_sim_ns
+            || self.t_frame_ns - self.header.t_sim_ns > 86_400_000_000_000
+        {
             return Err(ValidationError::OutOfRange {
                 field: "t_frame_ns",
                 value: self.t_frame_ns as f64,
-                allowed: "at least the estimate's time",
+                allowed: "from the estimate's time to a day after it",
             });
         }
         flags("flags", self.flags, EST_FLAGS_KNOWN)
