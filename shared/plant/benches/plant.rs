@@ -1,5 +1,7 @@
-//! Real-time factor of the truth plant alone, default scenario, one core: simulated seconds per
-//! wall-clock second (guidance, control, flexible-joint multibody, orbit; no IPC).
+//! Real-time factor of the truth plant, default scenario, one core: simulated seconds per
+//! wall-clock second, with its flight software (guidance, control: the in-process run) and
+//! alone under recorded commands (the truth process's work); flexible-joint multibody, orbit;
+//! no IPC.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use smsnav_gnc::Controller;
@@ -42,8 +44,31 @@ fn bench(c: &mut Criterion) {
         .collect();
     factors.sort_by(f64::total_cmp);
     println!(
-        "default scenario, 600 s, 5 passes: real-time factor median {:.0}x (min {:.0}x, max {:.0}x)",
+        "default scenario, 600 s, 5 passes, plant and its flight software (in-process): real-time factor median {:.0}x (min {:.0}x, max {:.0}x)",
         factors[2], factors[0], factors[4]
+    );
+    // the truth process's share: the plant alone under the commands the controller process
+    // computed (recorded once)
+    let nominal = Plant::new(&scenario, Options::default()).unwrap();
+    let mut control = Controller::new(&scenario, nominal.nominal_model(), true).unwrap();
+    let commands: Vec<_> = (0..=samples)
+        .map(|k| control.command(k * scenario.truth_period_ns).unwrap())
+        .collect();
+    let mut alone: Vec<f64> = (0..5)
+        .map(|_| {
+            let mut plant = Plant::new(&scenario, Options::default()).unwrap();
+            let t0 = Instant::now();
+            for c in &commands[..samples as usize] {
+                plant.advance_with(c.clone()).unwrap();
+                std::hint::black_box(plant.output());
+            }
+            sim / t0.elapsed().as_secs_f64()
+        })
+        .collect();
+    alone.sort_by(f64::total_cmp);
+    println!(
+        "default scenario, 600 s, 5 passes, the plant alone under recorded commands (the truth process): real-time factor median {:.0}x (min {:.0}x, max {:.0}x)",
+        alone[2], alone[0], alone[4]
     );
     // and criterion's view of one truth sample (10 integration steps + one control update + output)
     let (mut plant, mut control) = flown(&scenario);
