@@ -212,31 +212,22 @@ pub fn scenario_with_duration(tag: &str, duration_s: f64) -> PathBuf {
 
 /// Like [`scenario_with_duration`], with `extra` TOML appended (e.g. `[[faults]]`).
 pub fn scenario_with(tag: &str, duration_s: f64, extra: &str) -> PathBuf {
-    let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join("scenarios")
-        .join(tag);
-    std::fs::create_dir_all(dir.join("robots")).unwrap();
-    std::fs::copy(
-        repo.join("configs/robots/chaser.urdf"),
-        dir.join("robots/chaser.urdf"),
-    )
-    .unwrap();
-    let text = std::fs::read_to_string(repo.join("configs/default.toml")).unwrap();
-    let old = "duration_s = 600.0 ";
-    assert!(text.contains(old), "default.toml changed its duration line");
-    let path = dir.join("scenario.toml");
-    std::fs::write(
-        &path,
-        text.replace(old, &format!("duration_s = {duration_s:.1} ")) + extra,
-    )
-    .unwrap();
-    path
+    scenario_copy(tag, "default.toml", |text| {
+        let old = "duration_s = 600.0 ";
+        assert!(text.contains(old), "default.toml changed its duration line");
+        text.replace(old, &format!("duration_s = {duration_s:.1} ")) + extra
+    })
 }
 
-/// `configs/closed_loop.toml` (with its robot and tuning scenario) copied under the test's
-/// scenarios with `edit` applied to its text.
+/// `configs/closed_loop.toml` copied under the test's scenarios with `edit` applied to its
+/// text.
 pub fn closed_loop_scenario(tag: &str, edit: impl FnOnce(String) -> String) -> PathBuf {
+    scenario_copy(tag, "closed_loop.toml", edit)
+}
+
+/// `configs/<name>` with `edit` applied to its text, its robot and the tuning scenario it may
+/// name beside it, under the target's temporary directory; returns its path.
+fn scenario_copy(tag: &str, name: &str, edit: impl FnOnce(String) -> String) -> PathBuf {
     let repo = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
         .join("scenarios")
@@ -248,7 +239,7 @@ pub fn closed_loop_scenario(tag: &str, edit: impl FnOnce(String) -> String) -> P
     )
     .unwrap();
     std::fs::copy(repo.join("configs/tuning.toml"), dir.join("tuning.toml")).unwrap();
-    let text = std::fs::read_to_string(repo.join("configs/closed_loop.toml")).unwrap();
+    let text = std::fs::read_to_string(repo.join("configs").join(name)).unwrap();
     let path = dir.join("scenario.toml");
     std::fs::write(&path, edit(text)).unwrap();
     path
