@@ -110,9 +110,10 @@ fn run(args: &Args) -> Result<(), ProcessError> {
         rtf,
         "truth starting"
     );
-    let applied = |next: u64| Progress {
-        t_ns: next.saturating_sub(2) * period,
-        seq: next.checked_sub(2),
+    // truth's progress: the commands it has applied (`n` of them: ticks 0 … n − 1)
+    let applied = |n: u64| Progress {
+        t_ns: n.saturating_sub(1) * period,
+        seq: n.checked_sub(1),
         received: 0,
         rejected: 0,
     };
@@ -225,7 +226,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
                     pump(&mut gate, &mut commands, Duration::from_millis(50))?;
                     if beat.elapsed() >= Duration::from_secs(1) {
                         beat = Instant::now();
-                        reporter.report(HealthState::Running, applied(seq))?;
+                        reporter.report(HealthState::Running, applied(seq - 1))?;
                     }
                 };
                 truth
@@ -250,7 +251,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
                 // waiting is not hanging: keep telling the supervisor truth is alive
                 if last_report.elapsed() >= Duration::from_secs(1) {
                     last_report = Instant::now();
-                    reporter.report(HealthState::Running, applied(seq + 1))?;
+                    reporter.report(HealthState::Running, applied(seq))?;
                 }
             }
             max_flow_wait = max_flow_wait.max(wait_start.elapsed());
@@ -298,7 +299,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
             if seq.is_multiple_of(100) {
                 // non-blocking look at the health service keeps the gate fresh between waits
                 pump(&mut gate, &mut commands, Duration::ZERO)?;
-                reporter.report(HealthState::Running, applied(seq + 1))?;
+                reporter.report(HealthState::Running, applied(seq))?;
             }
         }
         truth_out.flush()?;
@@ -308,7 +309,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
             wall_s = wall,
             "truth finished; waiting for consumers to drain"
         );
-        reporter.report(HealthState::Finished, applied(last + 2))?;
+        reporter.report(HealthState::Finished, applied(last + 1))?;
         // give live consumers the chance to consume the end of the run (bounded by the grace
         // period)
         let drain_deadline = Instant::now() + grace;
