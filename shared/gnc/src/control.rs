@@ -31,14 +31,9 @@ use smsnav_config::{ControlMode, Scenario};
 use smsnav_multibody::{Force, Model, Motion, State, Workspace};
 use smsnav_orbit::{Environment, Gravity, LvlhFrame, TargetAttitude};
 
-/// `DriveCommand::mode`: the plan's feed-forward alone.
-pub const MODE_OPEN_LOOP: u32 = smsnav_msgs::CONTROL_MODE_OPEN_LOOP;
-/// `DriveCommand::mode`: flying on the estimate.
-pub const MODE_CLOSED_LOOP: u32 = smsnav_msgs::CONTROL_MODE_CLOSED_LOOP;
-/// `DriveCommand::mode`: holding (the estimate is not trusted).
-pub const MODE_HOLD: u32 = smsnav_msgs::CONTROL_MODE_HOLD;
-/// `DriveCommand::flags`: the controller has declared capture.
-pub const CONTROL_FLAG_CAPTURED: u32 = smsnav_msgs::CONTROL_FLAG_CAPTURED;
+use smsnav_msgs::{
+    CONTROL_FLAG_CAPTURED, CONTROL_MODE_CLOSED_LOOP, CONTROL_MODE_HOLD, CONTROL_MODE_OPEN_LOOP,
+};
 
 /// Errors of the controller.
 #[derive(Debug, thiserror::Error)]
@@ -73,9 +68,9 @@ pub struct DriveCommand {
     pub qd_ref: Vec<f64>,
     /// Its acceleration, rad/s².
     pub qdd_ref: Vec<f64>,
-    /// `MODE_*`.
+    /// `smsnav_msgs::CONTROL_MODE_*`.
     pub mode: u32,
-    /// `CONTROL_FLAG_*`.
+    /// `smsnav_msgs::CONTROL_FLAG_*`.
     pub flags: u32,
     /// Why it holds (`smsnav_msgs::HOLD_REASON_*`; 0 unless holding).
     pub hold_reason: u32,
@@ -790,7 +785,8 @@ impl Controller {
             b.omega_dot_body = b.omega_dot_body * (rate * rate) + b.omega_body * rate_dot;
             b.omega_body *= rate;
         }
-        let (mut mode, mut flags, mut hold_reason, mut captured_ns) = (MODE_OPEN_LOOP, 0, 0, None);
+        let (mut mode, mut flags, mut hold_reason, mut captured_ns) =
+            (CONTROL_MODE_OPEN_LOOP, 0, 0, None);
         if let Some(c) = self.closed.as_mut() {
             let goal = {
                 let b = &reference.base;
@@ -831,9 +827,9 @@ impl Controller {
             reference.base.a_lvlh += acc;
             reference.base.omega_dot_body += alpha;
             mode = if c.mode == Mode::Closed {
-                MODE_CLOSED_LOOP
+                CONTROL_MODE_CLOSED_LOOP
             } else {
-                MODE_HOLD
+                CONTROL_MODE_HOLD
             };
             hold_reason = c.hold_reason;
             captured_ns = c.capture.captured_ns;
@@ -1074,11 +1070,11 @@ mod tests {
             modes.push((t, c.command(t).unwrap().mode));
         }
         let mode_at = |t_s: f64| modes[(t_s * 100.0) as usize].1;
-        assert_eq!(mode_at(5.0), MODE_CLOSED_LOOP);
-        assert_eq!(mode_at(12.0), MODE_CLOSED_LOOP);
-        assert_eq!(mode_at(13.0), MODE_HOLD);
-        assert_eq!(mode_at(19.9), MODE_HOLD);
-        assert_eq!(mode_at(22.0), MODE_CLOSED_LOOP);
+        assert_eq!(mode_at(5.0), CONTROL_MODE_CLOSED_LOOP);
+        assert_eq!(mode_at(12.0), CONTROL_MODE_CLOSED_LOOP);
+        assert_eq!(mode_at(13.0), CONTROL_MODE_HOLD);
+        assert_eq!(mode_at(19.9), CONTROL_MODE_HOLD);
+        assert_eq!(mode_at(22.0), CONTROL_MODE_CLOSED_LOOP);
         let events = c.take_events();
         assert_eq!(events.len(), 2, "{events:?}");
         assert!(events[0].text.contains("no estimate for"), "{events:?}");
