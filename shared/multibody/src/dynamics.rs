@@ -10,9 +10,12 @@
 
 use crate::model::{BaseKind, JointKind, Model};
 use crate::spatial::{
-    Force, Motion, SpatialInertia, Transform, ang, cross_force, cross_motion, join, lin, skew,
+    Force, Motion, SpatialInertia, Transform, add_shifted_inertia, ang, cross_force, cross_motion,
+    join, lin, rotate_inertia_about_axis, skew, solve_spd6,
 };
-use nalgebra::{Isometry3, Matrix6, Matrix6xX, Translation3, UnitQuaternion, Vector3, Vector6};
+use nalgebra::{
+    Isometry3, Matrix3, Matrix6, Matrix6xX, Translation3, UnitQuaternion, Vector3, Vector6,
+};
 
 /// Configuration and velocity of the whole system.
 #[derive(Debug, Clone, Copy)]
@@ -34,6 +37,11 @@ pub struct Workspace {
     x_up: Vec<Transform>,
     world_from_body: Vec<Isometry3<f64>>,
     s: Vec<Motion>,
+    /// `Some(k)` where the motion subspace `S` is exactly the unit vector `e_k` (every URDF joint
+    /// about or along a body axis): `S·x` and `Sᵀf` are then reads, not products.
+    s_axis: Vec<Option<usize>>,
+    /// `(sin q, cos q)` of the revolute joints about a body axis, from the last kinematics.
+    joint_sc: Vec<(f64, f64)>,
     v: Vec<Motion>,
     c: Vec<Motion>,
     a: Vec<Motion>,
@@ -83,7 +91,7 @@ impl Workspace {
     pub fn new(model: &Model) -> Workspace {
         let n = model.bodies.len();
         Workspace {
-            x_up: vec![Transform::identity(); n],
+            x_up: vec![Transform::identity(); n], // [0] unused: the root has no parent
             world_from_body: vec![Isometry3::identity(); n],
             s: (0..n)
                 .map(|i| match &model.bodies[i].joint {
@@ -94,6 +102,19 @@ impl Workspace {
                     None => Motion::zeros(),
                 })
                 .collect(),
+            s_axis: (0..n)
+                .map(|i| {
+                    let j = model.bodies[i].joint.as_ref()?;
+                    let a = j.axis.into_inner();
+                    let k = (0..3)
+                        .find(|&k| a[k] == 1.0 && a[(k + 1) % 3] == 0.0 && a[(k + 2) % 3] == 0.0)?;
+                    Some(match j.kind {
+                        JointKind::Revolute => k,
+                        JointKind::Prismatic => k + 3,
+                    })
+                })
+                .collect(),
+            joint_sc: vec![(0.0, 1.0); n],
             v: vec![Motion::zeros(); n],
             c: vec![Motion::zeros(); n],
             a: vec![Motion::zeros(); n],
@@ -132,7 +153,6 @@ impl Workspace {
         check("q", st.q.len(), n)?;
         check("qd", st.qd.len(), n)?;
         self.world_from_body[0] = *st.base_pose;
-        self.x_up[0] = Transform::from_placement(st.base_pose);
         self.v[0] = if self.floating {
             *st.base_twist
         } else {
@@ -148,27 +168,52 @@ impl Workspace {
                 .joint
                 .as_ref()
                 .expect("non-root bodies have a joint (Model invariant)");
-            let qi = st.q[i - 1];
-            let joint_from_body = match j.kind {
+            let qi = st.q[i - 1] + j.offset;
+            // one sine and cosine per joint, of the half angle: the joint's quaternion takes them
+            // as they are, its rotation matrix their double-angle forms
+            let (sh, ch) = match j.kind {
+                JointKind::Revolute => (0.5 * qi).sin_cos(),
+                JointKind::Prismatic => (0.0, 1.0),
+            };
+            let joint_from_body = || match j.kind {
                 JointKind::Revolute => Isometry3::from_parts(
                     Translation3::identity(),
-                    UnitQuaternion::from_axis_angle(&j.axis, qi),
+                    UnitQuaternion::new_unchecked(nalgebra::Quaternion::from_parts(
+                        ch,
+                        j.axis.into_inner() * sh,
+                    )),
                 ),
                 JointKind::Prismatic => Isometry3::from_parts(
                     Translation3::from(j.axis.into_inner() * qi),
                     UnitQuaternion::identity(),
                 ),
             };
-            self.x_up[i] = Transform::from_placement(&joint_from_body).compose(&b.x_tree);
+            self.x_up[i] = match self.s_axis[i] {
+                Some(k) if k < 3 => {
+                    let (sn, cs) = (2.0 * sh * ch, (ch - sh) * (ch + sh));
+                    self.joint_sc[i] = (sn, cs);
+                    b.x_tree.rotated_about_axis(k, sn, cs)
+                }
+                _ => Transform::from_placement(&joint_from_body()).compose(&b.x_tree),
+            };
             if world {
                 self.world_from_body[i] =
-                    self.world_from_body[p] * b.parent_from_joint * joint_from_body;
+                    self.world_from_body[p] * b.parent_from_joint * joint_from_body();
             }
             let vj = self.s[i] * st.qd[i - 1];
             self.v[i] = self.x_up[i].apply_motion(&self.v[p]) + vj;
             self.c[i] = cross_motion(&self.v[i], &vj);
         }
         Ok(())
+    }
+
+    /// `Sᵢᵀ f`: the joint-axis component of a force on body `i`.
+    #[inline]
+    fn s_dot(&self, i: usize, f: &Force) -> f64 {
+        match self.s_axis[i] {
+            Some(k) => f[k],
+            None => self.s[i].dot(f),
+        }
     }
 
     /// Pose of body `i` in the world (after [`Workspace::kinematics`]).
@@ -194,6 +239,9 @@ impl Workspace {
 
     /// Uniform gravity as a spatial acceleration in base coordinates, `[0; R0ᵀ g]`.
     fn gravity_base(&self, model: &Model) -> Motion {
+        if model.gravity_world == Vector3::zeros() {
+            return Motion::zeros(); // free flight: orbital gravity comes as external wrenches
+        }
         let g = self.world_from_body[0].rotation.inverse() * model.gravity_world;
         join(&Vector3::zeros(), &g)
     }
@@ -243,7 +291,7 @@ impl Workspace {
         for i in (1..model.bodies.len()).rev() {
             let p = model.bodies[i].parent.expect("Model invariant");
             tau_out[off + i - 1] =
-                self.s[i].dot(&self.f[i]) + model.armature_of(i - 1) * qdd[i - 1];
+                self.s_dot(i, &self.f[i]) + model.armature_of(i - 1) * qdd[i - 1];
             let fp = self.x_up[i].inv_apply_force(&self.f[i]);
             self.f[p] += fp;
         }
@@ -314,7 +362,7 @@ impl Workspace {
         for i in 1..model.bodies.len() {
             let mut force = self.ic[i].mul(&self.s[i]);
             let gi = off + i - 1;
-            h_out[(gi, gi)] = self.s[i].dot(&force) + model.armature_of(i - 1);
+            h_out[(gi, gi)] = self.s_dot(i, &force) + model.armature_of(i - 1);
             let mut j = i;
             while let Some(p) = model.bodies[j].parent {
                 force = self.x_up[j].inv_apply_force(&force);
@@ -328,7 +376,7 @@ impl Workspace {
                     }
                 } else {
                     let gj = off + j - 1;
-                    let hij = self.s[j].dot(&force);
+                    let hij = self.s_dot(j, &force);
                     h_out[(gi, gj)] = hij;
                     h_out[(gj, gi)] = hij;
                 }
@@ -390,7 +438,7 @@ impl Workspace {
         let nb = model.bodies.len();
         for i in 0..nb {
             let inertia = &model.bodies[i].inertia;
-            self.ia[i] = inertia.to_matrix();
+            inertia.write_matrix(&mut self.ia[i]);
             self.pa[i] = cross_force(&self.v[i], &inertia.mul(&self.v[i]));
             if !fext.is_empty() {
                 self.pa[i] -= fext[i];
@@ -399,26 +447,46 @@ impl Workspace {
         let off = model.base_dof();
         for i in (1..nb).rev() {
             let p = model.bodies[i].parent.expect("Model invariant");
-            let u = self.ia[i] * self.s[i];
-            let d = self.s[i].dot(&u) + model.armature_of(i - 1);
+            let u = match self.s_axis[i] {
+                Some(k) => self.ia[i].column(k).into_owned(),
+                None => self.ia[i] * self.s[i],
+            };
+            let d = self.s_dot(i, &u) + model.armature_of(i - 1);
             if d.is_nan() || d.abs() <= 1e-300 {
                 return Err(DynamicsError::Singular(i));
             }
-            let uu = tau[off + i - 1] - self.s[i].dot(&self.pa[i]);
+            let uu = tau[off + i - 1] - self.s_dot(i, &self.pa[i]);
             self.u_col[i] = u;
             self.d[i] = d;
             self.uu[i] = uu;
-            let ia = self.ia[i] - u * u.transpose() / d;
-            let pa = self.pa[i] + ia * self.c[i] + u * (uu / d);
-            self.ia[p] += self.x_up[i].transform_inertia_to_a(&ia);
+            // Iᵃ − U Uᵀ/D in place (Iᵃ of body i is not needed after this), exactly symmetric
+            let ud = u / d;
+            let ia = &mut self.ia[i];
+            for c in 0..6 {
+                for r in 0..=c {
+                    let v = ia[(r, c)] - u[r] * ud[c];
+                    ia[(r, c)] = v;
+                    ia[(c, r)] = v;
+                }
+            }
+            let pa = self.pa[i] + *ia * self.c[i] + u * (uu / d);
+            // to the parent: Xᵀ Iᵃ X with X = X_J(q) X_tree; for a joint about a body axis on a
+            // translation-only placement (most URDF joints), two plane rotations and a shift
+            let (before, from_i) = self.ia.split_at_mut(i);
+            let (ia, ia_p) = (&mut from_i[0], &mut before[p]);
+            match self.s_axis[i] {
+                Some(k) if k < 3 && model.bodies[i].x_tree.rot == Matrix3::identity() => {
+                    let (sn, cs) = self.joint_sc[i];
+                    rotate_inertia_about_axis(ia, k, sn, cs);
+                    add_shifted_inertia(ia, &model.bodies[i].x_tree.trans, ia_p);
+                }
+                _ => *ia_p += self.x_up[i].transform_inertia_to_a(ia),
+            }
             self.pa[p] += self.x_up[i].inv_apply_force(&pa);
         }
         let a0 = if self.floating {
             let wrench = Force::from_column_slice(&tau[..6]);
-            self.ia[0]
-                .cholesky()
-                .ok_or(DynamicsError::Singular(0))?
-                .solve(&(wrench - self.pa[0]))
+            solve_spd6(&self.ia[0], &(wrench - self.pa[0])).ok_or(DynamicsError::Singular(0))?
         } else {
             -self.gravity_base(model)
         };

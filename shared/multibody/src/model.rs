@@ -47,6 +47,9 @@ pub struct Joint {
     pub axis: Unit<Vector3<f64>>,
     /// Lower and upper limits (rad or m); infinite for continuous joints.
     pub limits: (f64, f64),
+    /// Zero offset (rad or m): the joint moves the child by `q + offset` from its placement, so
+    /// a calibration turns the joint's zero without touching the tree (zero from the URDF).
+    pub offset: f64,
 }
 
 /// A rigid body of the tree.
@@ -158,8 +161,9 @@ fn link_inertia(link: &urdf_rs::Link) -> Result<SpatialInertia, ModelError> {
 
 impl Model {
     /// This model with joint calibration offsets: joint `i` (joint order) has its zero turned
-    /// by `zero_offsets_rad[i]` about its own axis and its origin moved by `origin_offsets_m[i]`
-    /// (parent body axes): `parent_from_joint ← (t + δp, R) · Rot(axis, δ)`. Reading the same
+    /// by `zero_offsets_rad[i]` about its own axis ([`Joint::offset`]) and its origin moved by
+    /// `origin_offsets_m[i]` (parent body axes): the child at `(t + δp, R) · Rot(axis, δ + q)`,
+    /// the rotation staying a rotation about the joint axis in the tree. Reading the same
     /// joint coordinates, the offset model is the calibrated robot (the truth's robot, or a
     /// filter's estimate of it). Missing entries count as zero.
     pub fn with_joint_offsets(
@@ -176,13 +180,11 @@ impl Model {
                     .copied()
                     .unwrap_or_else(Vector3::zeros),
             );
-            let Some(joint) = b.joint.as_ref() else {
+            let Some(joint) = b.joint.as_mut() else {
                 continue;
             };
-            b.parent_from_joint = Isometry3::from_parts(
-                Translation3::from(b.parent_from_joint.translation.vector + dp),
-                b.parent_from_joint.rotation,
-            ) * UnitQuaternion::from_axis_angle(&joint.axis, dz);
+            joint.offset += dz;
+            b.parent_from_joint.translation.vector += dp;
             b.x_tree = Transform::from_placement(&b.parent_from_joint);
         }
         m
@@ -312,6 +314,7 @@ impl Model {
                                 kind,
                                 axis,
                                 limits,
+                                offset: 0.0,
                             }),
                             parent_from_joint: placement,
                             x_tree: Transform::from_placement(&placement),

@@ -79,6 +79,7 @@ fn random_model(seed: u64, n: usize, base: BaseKind, branch_at_root: bool) -> Mo
                 kind,
                 axis: unit(&mut rng),
                 limits: (-1.0, 1.0),
+                offset: 0.0,
             }),
             parent_from_joint: placement,
             x_tree: Transform::from_placement(&placement),

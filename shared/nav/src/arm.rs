@@ -48,12 +48,22 @@ pub fn join_params(zero_offsets_rad: &[f64], origin_offsets_m: &[Vector3<f64>]) 
     v
 }
 
+/// One joint of the chain as the nominal robot has it.
+#[derive(Debug, Clone, PartialEq)]
+struct ChainJoint {
+    /// Index in joint order.
+    index: usize,
+    parent_from_joint: Isometry3<f64>,
+    axis: Unit<Vector3<f64>>,
+    /// `Joint::offset` (zero for a URDF robot).
+    offset: f64,
+}
+
 /// The serial chain from the base to the tool, read once from the nominal robot.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ArmKinematics {
-    /// Per joint on the chain (base to tool): its index in joint order, the nominal
-    /// `parent_from_joint` and its axis.
-    chain: Vec<(usize, Isometry3<f64>, Unit<Vector3<f64>>)>,
+    /// The joints on the chain, base to tool.
+    chain: Vec<ChainJoint>,
     /// `body_from_tool` of the tool's body.
     body_from_tool: Isometry3<f64>,
     n_joints: usize,
@@ -87,7 +97,12 @@ impl ArmKinematics {
                     j.name
                 )));
             }
-            chain.push((b - 1, body.parent_from_joint, j.axis));
+            chain.push(ChainJoint {
+                index: b - 1,
+                parent_from_joint: body.parent_from_joint,
+                axis: j.axis,
+                offset: j.offset,
+            });
             b = p;
         }
         chain.reverse();
@@ -118,11 +133,17 @@ impl ArmKinematics {
         // joint axes and origins in base axes, for the twist
         let mut w = Vector3::zeros();
         let mut axes = [(Vector3::zeros(), Vector3::zeros(), 0.0); MAX_JOINTS];
-        for (k, (i, pj, axis)) in self.chain.iter().enumerate() {
+        for (k, joint) in self.chain.iter().enumerate() {
+            let (i, pj, axis, offset) = (
+                &joint.index,
+                &joint.parent_from_joint,
+                &joint.axis,
+                joint.offset,
+            );
             let dp = Vector3::new(par(n + 3 * i), par(n + 3 * i + 1), par(n + 3 * i + 2));
             let joint = Isometry3::from_parts(
                 Translation3::from(pj.translation.vector + dp),
-                pj.rotation * UnitQuaternion::from_axis_angle(axis, par(*i) + q[*i]),
+                pj.rotation * UnitQuaternion::from_axis_angle(axis, offset + par(*i) + q[*i]),
             );
             t *= joint;
             let a = t.rotation * axis.into_inner();

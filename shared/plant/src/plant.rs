@@ -222,6 +222,8 @@ pub struct Plant {
     scratch: Scratch,
     tool: (usize, Isometry3<f64>),
     cam_frames: [(usize, Isometry3<f64>); 2],
+    /// Per joint: the rotor's stator (the parent body) and the rotor axis in its axes.
+    stators: Vec<(usize, Vector3<f64>)>,
 }
 
 fn joint_fields(scenario: &Scenario, n: usize) -> Result<Drives, PlantError> {
@@ -356,6 +358,18 @@ impl Plant {
             tmp: DVector::zeros(dim),
             x0: DVector::zeros(dim),
         };
+        let stators = truth.bodies[1..]
+            .iter()
+            .map(|body| {
+                let p = body.parent.expect("non-root bodies have a parent");
+                let axis = body
+                    .joint
+                    .as_ref()
+                    .expect("non-root bodies have a joint")
+                    .axis;
+                (p, body.parent_from_joint.rotation * axis.into_inner())
+            })
+            .collect();
         let mut plant = Plant {
             truth,
             nominal,
@@ -374,6 +388,7 @@ impl Plant {
             scratch,
             tool,
             cam_frames,
+            stators,
         };
         plant.initialize(&reference);
         Ok(plant)
@@ -600,7 +615,9 @@ impl Plant {
             *t = self.motor_torque(i, x, dt_s);
         }
         let s = &mut self.scratch;
-        s.ws.kinematics(&self.truth, &st)
+        // twists and ^iX_parent only: the derivative reads no world pose (the gravity wrenches
+        // are the step's, built from a full pass in `update_gravity`)
+        s.ws.kinematics_local(&self.truth, &st)
             .map_err(|e| PlantError::Dynamics(e.to_string()))?;
         match (&self.commands, self.options.control) {
             (Some(c), true) => {
@@ -627,10 +644,7 @@ impl Plant {
             let jm = self.drives.rotor_inertia[i];
             let thdd = (tm[i] - motor[i] / self.drives.gear[i]) / jm;
             rotor_acc[i] = thdd;
-            let body = &self.truth.bodies[i + 1];
-            let p = body.parent.expect("non-root bodies have a parent");
-            let axis_p = body.parent_from_joint.rotation
-                * body.joint.as_ref().expect("joint").axis.into_inner();
+            let (p, axis_p) = self.stators[i];
             let wp = s.ws.body_twist(p);
             let wp = Vector3::new(wp[0], wp[1], wp[2]);
             let reaction = -(axis_p * (jm * thdd) + wp.cross(&axis_p) * (jm * x[l.thd() + i]));
@@ -846,11 +860,8 @@ impl Plant {
             let defl = self.x[l.th() + i] / d.gear[i] - qi;
             e += 0.5 * d.stiffness[i] * defl * defl;
             // rotor spin angular momentum J_m θ̇ a (world axes); a pure couple, origin-free
-            let body = &self.truth.bodies[i + 1];
-            let p_idx = body.parent.expect("parent");
-            let axis_w = ws.world_from_body(p_idx).rotation
-                * (body.parent_from_joint.rotation
-                    * body.joint.as_ref().expect("joint").axis.into_inner());
+            let (p_idx, axis_p) = self.stators[i];
+            let axis_w = ws.world_from_body(p_idx).rotation * axis_p;
             h += axis_w * (d.rotor_inertia[i] * thd);
         }
         (p, h, e, self.x[l.work()])
