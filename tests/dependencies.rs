@@ -1,4 +1,5 @@
-//! DESIGN invariant 7: flight software links no simulation; and the logger no campaign code.
+//! DESIGN invariant 7: flight software links no simulation; the logger no campaign code; only
+//! the runtime (and the payloads' derive) name iceoryx2.
 //! Workspace dependencies followed transitively through the manifests (`cargo metadata
 //! --no-deps`, normal dependencies only): the estimator process reaches neither the truth plant
 //! nor the runner, the pipeline's truth steps or the recording; the logger neither the plant,
@@ -6,8 +7,8 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 
-/// Workspace package → its normal (non-dev, non-build) dependencies that are workspace packages.
-fn workspace_graph() -> BTreeMap<String, Vec<String>> {
+/// Workspace package → its normal (non-dev, non-build) dependencies, external ones included.
+fn direct_dependencies() -> BTreeMap<String, Vec<String>> {
     let out = std::process::Command::new(env!("CARGO"))
         .args([
             "metadata",
@@ -25,12 +26,9 @@ fn workspace_graph() -> BTreeMap<String, Vec<String>> {
         String::from_utf8_lossy(&out.stderr)
     );
     let meta: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let packages = meta["packages"].as_array().unwrap();
-    let names: BTreeSet<String> = packages
-        .iter()
-        .map(|p| p["name"].as_str().unwrap().to_string())
-        .collect();
-    packages
+    meta["packages"]
+        .as_array()
+        .unwrap()
         .iter()
         .map(|p| {
             let deps = p["dependencies"]
@@ -39,11 +37,41 @@ fn workspace_graph() -> BTreeMap<String, Vec<String>> {
                 .iter()
                 .filter(|d| d["kind"].is_null())
                 .map(|d| d["name"].as_str().unwrap().to_string())
-                .filter(|d| names.contains(d))
                 .collect();
             (p["name"].as_str().unwrap().to_string(), deps)
         })
         .collect()
+}
+
+/// Workspace package → its normal dependencies that are workspace packages.
+fn workspace_graph() -> BTreeMap<String, Vec<String>> {
+    let all = direct_dependencies();
+    let names: BTreeSet<String> = all.keys().cloned().collect();
+    all.into_iter()
+        .map(|(p, deps)| (p, deps.into_iter().filter(|d| names.contains(d)).collect()))
+        .collect()
+}
+
+/// Setup: the workspace's manifests. Expected: iceoryx2 is a direct dependency of `runtime`
+/// (the transport) and of `msgs` (its payloads derive `ZeroCopySend`) only; no process — the
+/// `smsnav` tool included — names it, they reach it through `runtime`.
+#[test]
+fn only_the_runtime_and_the_payloads_name_iceoryx2() {
+    let direct = direct_dependencies();
+    let users: BTreeSet<&str> = direct
+        .iter()
+        .filter(|(_, deps)| deps.iter().any(|d| d.starts_with("iceoryx2")))
+        .map(|(p, _)| p.as_str())
+        .collect();
+    assert_eq!(
+        users,
+        BTreeSet::from(["smsnav-msgs", "smsnav-runtime"]),
+        "crates depending on iceoryx2 directly"
+    );
+    let g = workspace_graph();
+    for process in ["smsnav-truth", "smsnav-camera", "smsnav-logger", "smsnav-cli"] {
+        assert!(reach(&g, process).contains("smsnav-runtime"), "{process}");
+    }
 }
 
 fn reach(graph: &BTreeMap<String, Vec<String>>, from: &str) -> BTreeSet<String> {

@@ -131,7 +131,7 @@ fn sigterm_shuts_a_waiting_process_down_cleanly() {
     assert!(sub.stderr().contains("interrupted"), "{}", sub.stderr());
     assert_eq!(
         run.domain.clean_dead_nodes().unwrap(),
-        smsnav_msgs::DeadNodeCleanup::default(),
+        smsnav_runtime::DeadNodeCleanup::default(),
         "the process left a dead node behind"
     );
     run.assert_clean();

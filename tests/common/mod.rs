@@ -3,7 +3,7 @@
 
 #![allow(dead_code)]
 
-use smsnav_msgs::{IpcDomain, RunId};
+use smsnav_runtime::{IpcDomain, RunId};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};

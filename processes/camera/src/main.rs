@@ -5,8 +5,8 @@
 
 use anyhow::anyhow;
 use clap::Parser;
+use smsnav_msgs::Source;
 use smsnav_msgs::topics::FeaturesTopic;
-use smsnav_msgs::{SliceProducer, Source};
 use smsnav_pipeline::CameraStep;
 use smsnav_runtime::{
     CommonArgs, Context, HealthReporter, ProcessError, exit_code, follow_truth, init_logging,
@@ -35,7 +35,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
     // the arm's capsules for occlusion: the scenario's chaser.link_radius_m
     let mut step = CameraStep::new(&scenario).map_err(|e| anyhow!("camera rig: {e}"))?;
     let ctx = Context::start("camera", &args.common)?;
-    let out = SliceProducer::<FeaturesTopic>::create(&ctx.node)?;
+    let out = smsnav_runtime::Producer::<FeaturesTopic>::create(&ctx.node)?;
     let mut reporter = HealthReporter::create(&ctx.node, Source::Camera)?;
     let mut total = 0u64;
     let followed = follow_truth(
@@ -45,7 +45,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
         scenario.n_joints,
         |t, last| {
             if let Some((header, features)) = step.on_truth(t, last).map_err(|e| anyhow!("{e}"))? {
-                out.send(&header, features)?;
+                out.send_with(&header, features)?;
                 total += features.len() as u64;
             }
             Ok(())

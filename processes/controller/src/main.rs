@@ -20,18 +20,16 @@ use anyhow::{Context as _, anyhow};
 use clap::Parser;
 use smsnav_config::ControlMode;
 use smsnav_gnc::{Controller, NavSample};
-use smsnav_msgs::endpoints::Received;
 use smsnav_msgs::topics::{
     CONTROL_WINDOW_SAMPLES, CommandsTopic, EstimateTopic, HealthTopic, TRUTH_SNAPSHOT_SAMPLES,
 };
-use smsnav_msgs::{
-    Consumer, Estimate, FLAG_END_OF_RUN, FLAG_RESTARTED, HealthState, Producer, Source,
-};
+use smsnav_msgs::{Estimate, FLAG_END_OF_RUN, FLAG_RESTARTED, HealthState, Source};
 use smsnav_runtime::health::Progress;
 use smsnav_runtime::{
     CommonArgs, Context, FlowGate, HealthReporter, ProcessError, duration_arg, exit_code,
     init_logging, load_scenario, shutdown_requested, with_waiter,
 };
+use smsnav_runtime::{Consumer, Producer, Received};
 use std::process::ExitCode;
 
 mod inputs;

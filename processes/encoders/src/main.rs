@@ -4,9 +4,10 @@
 
 use anyhow::anyhow;
 use clap::Parser;
+use smsnav_msgs::Source;
 use smsnav_msgs::topics::JointsTopic;
-use smsnav_msgs::{Producer, Source};
 use smsnav_pipeline::EncoderStep;
+use smsnav_runtime::Producer;
 use smsnav_runtime::{
     CommonArgs, Context, HealthReporter, ProcessError, exit_code, follow_truth, init_logging,
     load_scenario,

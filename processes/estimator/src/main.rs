@@ -14,11 +14,12 @@ use smsnav_msgs::topics::{
 };
 use smsnav_msgs::{
     Commands, EstimatorCheckpoint, FLAG_END_OF_RUN, Feature, FeatureFrameHeader, JointReadings,
-    Producer, SliceProducer, Source, Validate,
+    Source, Validate,
 };
 use smsnav_nav::Estimator;
 use smsnav_nav::estimator::Output;
-use smsnav_runtime::inputs::{Fixed, Slice};
+use smsnav_runtime::Producer;
+use smsnav_runtime::inputs::Stream;
 use smsnav_runtime::{
     CommonArgs, Context, HealthReporter, ProcessError, exit_code, follow_inputs, init_logging,
     load_scenario,
@@ -99,13 +100,14 @@ fn run(args: &Args) -> Result<(), ProcessError> {
         _ => Estimator::new(filter),
     };
     let est_out = Producer::<EstimateTopic>::create(&ctx.node)?;
-    let innov_out = SliceProducer::<InnovationsTopic>::create(&ctx.node)?;
+    let innov_out = Producer::<InnovationsTopic>::create(&ctx.node)?;
     let cp_out = Producer::<CheckpointTopic>::create(&ctx.node)?;
     let mut reporter = HealthReporter::create(&ctx.node, Source::Estimator)?;
-    let commands =
-        Fixed::<CommandsTopic, In>::create(&ctx.node, "commands", |c| In::Commands(Box::new(*c)))?;
-    let joints = Fixed::<JointsTopic, In>::create(&ctx.node, "joints", |j| In::Joints(*j))?;
-    let frames = Slice::<FeaturesTopic, In>::create(&ctx.node, "features", |h, f| {
+    let commands = Stream::<CommandsTopic, In>::create(&ctx.node, "commands", |_, c| {
+        In::Commands(Box::new(*c))
+    })?;
+    let joints = Stream::<JointsTopic, In>::create(&ctx.node, "joints", |_, j| In::Joints(*j))?;
+    let frames = Stream::<FeaturesTopic, In>::create(&ctx.node, "features", |h, f| {
         In::Frame(*h, f.to_vec())
     })?;
     let mut outputs = Vec::new();
@@ -160,7 +162,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
                         if end_t.get() == Some(h.header.t_sim_ns) {
                             h.header.flags |= FLAG_END_OF_RUN;
                         }
-                        innov_out.send(&h, &items)?;
+                        innov_out.send_with(&h, &items)?;
                     }
                     Output::Checkpoint(cp) => {
                         cp_out.send(&cp)?;

@@ -22,7 +22,7 @@ use smsnav_msgs::{
     JointReadings, Source, TruthState,
 };
 use smsnav_recording::session::{Session, SessionError};
-use smsnav_runtime::inputs::{Auxiliary, Fixed, InputStream, Slice};
+use smsnav_runtime::inputs::{Auxiliary, InputStream, Stream};
 use smsnav_runtime::{
     CommonArgs, Context, HealthReporter, ProcessError, exit_code, follow_inputs, init_logging,
     load_scenario,
@@ -99,19 +99,22 @@ fn run(args: &Args) -> Result<(), ProcessError> {
     .map_err(err)?;
     tracing::info!("recording to {}", session.segment().display());
     let mut reporter = HealthReporter::create(&ctx.node, Source::Logger)?;
-    let truth = Fixed::<TruthTopic, In>::create(&ctx.node, "truth", |s| In::Truth(Box::new(*s)))?;
-    let commands =
-        Fixed::<CommandsTopic, In>::create(&ctx.node, "commands", |c| In::Commands(Box::new(*c)))?;
-    let joints = Fixed::<JointsTopic, In>::create(&ctx.node, "joints", |j| In::Joints(*j))?;
-    let frames = Slice::<FeaturesTopic, In>::create(&ctx.node, "features", |h, f| {
+    let truth =
+        Stream::<TruthTopic, In>::create(&ctx.node, "truth", |_, s| In::Truth(Box::new(*s)))?;
+    let commands = Stream::<CommandsTopic, In>::create(&ctx.node, "commands", |_, c| {
+        In::Commands(Box::new(*c))
+    })?;
+    let joints = Stream::<JointsTopic, In>::create(&ctx.node, "joints", |_, j| In::Joints(*j))?;
+    let frames = Stream::<FeaturesTopic, In>::create(&ctx.node, "features", |h, f| {
         In::Frame(*h, f.to_vec())
     })?;
-    let estimates =
-        Fixed::<EstimateTopic, In>::create(&ctx.node, "estimates", |e| In::Estimate(Box::new(*e)))?;
-    let innovations = Slice::<InnovationsTopic, In>::create(&ctx.node, "innovations", |h, i| {
+    let estimates = Stream::<EstimateTopic, In>::create(&ctx.node, "estimates", |_, e| {
+        In::Estimate(Box::new(*e))
+    })?;
+    let innovations = Stream::<InnovationsTopic, In>::create(&ctx.node, "innovations", |h, i| {
         In::Innovations(*h, i.to_vec())
     })?;
-    let health = Auxiliary::<HealthTopic, In>::create(&ctx.node, |h| In::Health(*h))?;
+    let health = Auxiliary::<HealthTopic, In>::create(&ctx.node, |_, h| In::Health(*h))?;
     let pacing: [&dyn InputStream<In>; 6] = [
         &truth,
         &commands,

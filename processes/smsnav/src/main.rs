@@ -97,8 +97,8 @@ fn run(command: Command) -> Result<(), ProcessError> {
         Command::Campaign(cmd) => campaign_tool::run(&cmd),
         Command::IpcClean { common } => {
             init_logging(&common.log_level)?;
-            let run_id = smsnav_msgs::RunId::new(&common.run_id)?;
-            let domain = smsnav_msgs::IpcDomain::new(&run_id)?;
+            let run_id = smsnav_runtime::RunId::new(&common.run_id)?;
+            let domain = smsnav_runtime::IpcDomain::new(&run_id)?;
             let removal = domain.remove()?;
             let dead = &removal.dead_nodes;
             println!(

@@ -7,12 +7,11 @@
 
 use anyhow::{Context as _, anyhow};
 use clap::{Args, Subcommand};
-use iceoryx2::prelude::*;
-use smsnav_msgs::endpoints::Received;
 use smsnav_msgs::topics::{FLOW_WINDOW_SAMPLES, FeaturesTopic, HealthTopic, TruthTopic};
 use smsnav_msgs::*;
 use smsnav_runtime::health::Progress;
 use smsnav_runtime::{CommonArgs, Context, FlowGate, HealthReporter, ProcessError, init_logging};
+use smsnav_runtime::{Consumer, Producer, Received};
 use std::time::{Duration, Instant};
 
 /// A feature frame accompanies every FRAME_EVERY-th truth sample.
@@ -215,85 +214,80 @@ fn publish(a: &PublishArgs) -> Result<(), ProcessError> {
     }
     let ctx = Context::start("probe-publisher", &a.common)?;
     let truth = Producer::<TruthTopic>::create(&ctx.node)?;
-    let frames = SliceProducer::<FeaturesTopic>::create(&ctx.node)?;
+    let frames = Producer::<FeaturesTopic>::create(&ctx.node)?;
     let health_in = Consumer::<HealthTopic>::create(&ctx.node)?;
     let mut reporter = HealthReporter::create(&ctx.node, Source::Probe)?;
-    let waitset = WaitSetBuilder::new()
-        .create::<ipc::Service>()
-        .map_err(|e| anyhow!("create waitset: {e:?}"))?;
-    let _guard = waitset
-        .attach_notification(health_in.listener())
-        .map_err(|e| anyhow!("attach health listener: {e:?}"))?;
-    let mut gate = FlowGate::new(FLOW_WINDOW_SAMPLES, Duration::from_secs_f64(a.grace_s));
-    let me = std::process::id();
-    let deadline = Instant::now() + timeout;
-    let (count, salt) = (a.traffic.count, a.traffic.salt);
+    smsnav_runtime::with_waiter(&[health_in.listener()], |wait| {
+        let mut gate = FlowGate::new(FLOW_WINDOW_SAMPLES, Duration::from_secs_f64(a.grace_s));
+        let me = std::process::id();
+        let deadline = Instant::now() + timeout;
+        let (count, salt) = (a.traffic.count, a.traffic.salt);
 
-    // Pumps health reports into the gate, waiting at most POLL for one to arrive.
-    let pump = |gate: &mut FlowGate| -> Result<(), ProcessError> {
-        waitset
-            .wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, POLL)
-            .map_err(|e| anyhow!("wait: {e:?}"))?;
-        health_in.drain_wakeups()?;
-        while let Some(r) = health_in.try_recv()? {
-            match r {
-                Received::Valid(s) if s.payload().pid != me => {
-                    gate.observe(s.payload(), Instant::now())
+        // Pumps health reports into the gate, waiting at most POLL for one to arrive.
+        let mut pump = |gate: &mut FlowGate| -> Result<(), ProcessError> {
+            wait(POLL)?;
+            health_in.drain_wakeups()?;
+            while let Some(r) = health_in.try_recv()? {
+                match r {
+                    Received::Valid(s) if s.payload().pid != me => {
+                        gate.observe(s.payload(), Instant::now())
+                    }
+                    Received::Valid(_) => {}
+                    Received::Invalid(e) => tracing::warn!("rejected health report: {e}"),
                 }
-                Received::Valid(_) => {}
-                Received::Invalid(e) => tracing::warn!("rejected health report: {e}"),
+            }
+            if smsnav_runtime::shutdown_requested() {
+                return Err(anyhow!("interrupted by a termination signal").into());
+            }
+            if Instant::now() > deadline {
+                return Err(anyhow!("timed out after {:.1} s", timeout.as_secs_f64()).into());
+            }
+            Ok(())
+        };
+
+        reporter.report(HealthState::Ready, Progress::NONE)?;
+        while gate.live(Instant::now()) < a.consumers {
+            pump(&mut gate).context("waiting for subscribers")?;
+        }
+        tracing::info!(subscribers = gate.live(Instant::now()), count, "publishing");
+        let mut frame = 0u64;
+        for seq in 0..count {
+            while let smsnav_runtime::flow::Verdict::Wait { .. } = gate.verdict(seq, Instant::now())
+            {
+                pump(&mut gate)?;
+            }
+            let last = seq + 1 == count;
+            truth.send(&truth_sample(seq, salt, last))?;
+            if has_frame(seq, count) {
+                let (h, f) = frame_sample(frame, seq, salt, last);
+                frames.send_with(&h, &f)?;
+                frame += 1;
+            }
+            if seq % 1000 == 0 {
+                let p = Progress {
+                    t_ns: seq * TRUTH_PERIOD_NS,
+                    seq: Some(seq),
+                    received: 0,
+                    rejected: 0,
+                };
+                reporter.report(HealthState::Running, p)?;
             }
         }
-        if smsnav_runtime::shutdown_requested() {
-            return Err(anyhow!("interrupted by a termination signal").into());
+        let p = Progress {
+            t_ns: (count - 1) * TRUTH_PERIOD_NS,
+            seq: Some(count - 1),
+            received: 0,
+            rejected: 0,
+        };
+        reporter.report(HealthState::Finished, p)?;
+        // Stay until every live subscriber has consumed the end of the run (or left), so nothing is
+        // lost when this node goes away.
+        while gate.live(Instant::now()) > 0 {
+            pump(&mut gate).context("waiting for subscribers to finish")?;
         }
-        if Instant::now() > deadline {
-            return Err(anyhow!("timed out after {:.1} s", timeout.as_secs_f64()).into());
-        }
+        println!("{{\"role\":\"publisher\",\"truth\":{count},\"frames\":{frame}}}");
         Ok(())
-    };
-
-    reporter.report(HealthState::Ready, Progress::NONE)?;
-    while gate.live(Instant::now()) < a.consumers {
-        pump(&mut gate).context("waiting for subscribers")?;
-    }
-    tracing::info!(subscribers = gate.live(Instant::now()), count, "publishing");
-    let mut frame = 0u64;
-    for seq in 0..count {
-        while let smsnav_runtime::flow::Verdict::Wait { .. } = gate.verdict(seq, Instant::now()) {
-            pump(&mut gate)?;
-        }
-        let last = seq + 1 == count;
-        truth.send(&truth_sample(seq, salt, last))?;
-        if has_frame(seq, count) {
-            let (h, f) = frame_sample(frame, seq, salt, last);
-            frames.send(&h, &f)?;
-            frame += 1;
-        }
-        if seq % 1000 == 0 {
-            let p = Progress {
-                t_ns: seq * TRUTH_PERIOD_NS,
-                seq: Some(seq),
-                received: 0,
-                rejected: 0,
-            };
-            reporter.report(HealthState::Running, p)?;
-        }
-    }
-    let p = Progress {
-        t_ns: (count - 1) * TRUTH_PERIOD_NS,
-        seq: Some(count - 1),
-        received: 0,
-        rejected: 0,
-    };
-    reporter.report(HealthState::Finished, p)?;
-    // Stay until every live subscriber has consumed the end of the run (or left), so nothing is
-    // lost when this node goes away.
-    while gate.live(Instant::now()) > 0 {
-        pump(&mut gate).context("waiting for subscribers to finish")?;
-    }
-    println!("{{\"role\":\"publisher\",\"truth\":{count},\"frames\":{frame}}}");
-    Ok(())
+    })
 }
 
 #[derive(Default)]
@@ -320,92 +314,84 @@ fn subscribe(a: &SubscribeArgs) -> Result<(), ProcessError> {
     let timeout = check_timeout(&a.traffic)?;
     let ctx = Context::start("probe-subscriber", &a.common)?;
     let truth_in = Consumer::<TruthTopic>::create(&ctx.node)?;
-    let frames_in = SliceConsumer::<FeaturesTopic>::create(&ctx.node)?;
+    let frames_in = Consumer::<FeaturesTopic>::create(&ctx.node)?;
     let mut reporter = HealthReporter::create(&ctx.node, Source::Probe)?;
-    let waitset = WaitSetBuilder::new()
-        .create::<ipc::Service>()
-        .map_err(|e| anyhow!("create waitset: {e:?}"))?;
-    let _g1 = waitset
-        .attach_notification(truth_in.listener())
-        .map_err(|e| anyhow!("attach truth listener: {e:?}"))?;
-    let _g2 = waitset
-        .attach_notification(frames_in.listener())
-        .map_err(|e| anyhow!("attach feature listener: {e:?}"))?;
     let (count, salt) = (a.traffic.count, a.traffic.salt);
     let deadline = Instant::now() + timeout;
     let mut c = Check::default();
     reporter.report(HealthState::Ready, Progress::NONE)?;
 
-    let outcome = loop {
-        waitset
-            .wait_and_process_once_with_timeout(|_| CallbackProgression::Stop, POLL)
-            .map_err(|e| anyhow!("wait: {e:?}"))?;
-        truth_in.drain_wakeups()?;
-        frames_in.drain_wakeups()?;
-        while let Some(r) = truth_in.try_recv()? {
-            match r {
-                Received::Valid(s) => {
-                    let got = s.payload();
-                    let expected = truth_sample(c.truth, salt, c.truth + 1 == count);
-                    if *got != expected {
-                        c.error(format!(
-                            "truth #{}: got seq {} with other contents",
-                            c.truth, got.header.seq
-                        ));
+    let listeners = [truth_in.listener(), frames_in.listener()];
+    let outcome = smsnav_runtime::with_waiter(&listeners, |wait| {
+        Ok(loop {
+            wait(POLL)?;
+            truth_in.drain_wakeups()?;
+            frames_in.drain_wakeups()?;
+            while let Some(r) = truth_in.try_recv()? {
+                match r {
+                    Received::Valid(s) => {
+                        let got = s.payload();
+                        let expected = truth_sample(c.truth, salt, c.truth + 1 == count);
+                        if *got != expected {
+                            c.error(format!(
+                                "truth #{}: got seq {} with other contents",
+                                c.truth, got.header.seq
+                            ));
+                        }
+                        c.truth_end |= got.header.flags & FLAG_END_OF_RUN != 0;
+                        c.truth += 1;
                     }
-                    c.truth_end |= got.header.flags & FLAG_END_OF_RUN != 0;
-                    c.truth += 1;
+                    Received::Invalid(e) => c.error(format!("invalid truth sample: {e}")),
                 }
-                Received::Invalid(e) => c.error(format!("invalid truth sample: {e}")),
             }
-        }
-        while let Some(r) = frames_in.try_recv()? {
-            match r {
-                Received::Valid(s) => {
-                    let (h, items) = (&s.user_header().header, s.payload());
-                    let seq = h.header.t_sim_ns / TRUTH_PERIOD_NS;
-                    let last = seq + 1 == count;
-                    let (eh, ef) = frame_sample(c.frames, seq, salt, last);
-                    if *h != eh || items != ef.as_slice() || !has_frame(seq, count) {
-                        c.error(format!(
-                            "frame #{}: got frame seq {} with other contents",
-                            c.frames, h.header.seq
-                        ));
+            while let Some(r) = frames_in.try_recv()? {
+                match r {
+                    Received::Valid(s) => {
+                        let (h, items) = (&s.user_header().header, s.payload());
+                        let seq = h.header.t_sim_ns / TRUTH_PERIOD_NS;
+                        let last = seq + 1 == count;
+                        let (eh, ef) = frame_sample(c.frames, seq, salt, last);
+                        if *h != eh || items != ef.as_slice() || !has_frame(seq, count) {
+                            c.error(format!(
+                                "frame #{}: got frame seq {} with other contents",
+                                c.frames, h.header.seq
+                            ));
+                        }
+                        c.frames_end |= h.header.flags & FLAG_END_OF_RUN != 0;
+                        c.features += items.len() as u64;
+                        c.frames += 1;
                     }
-                    c.frames_end |= h.header.flags & FLAG_END_OF_RUN != 0;
-                    c.features += items.len() as u64;
-                    c.frames += 1;
+                    Received::Invalid(e) => c.error(format!("invalid feature frame: {e}")),
                 }
-                Received::Invalid(e) => c.error(format!("invalid feature frame: {e}")),
             }
-        }
-        let progress = Progress {
-            t_ns: c.truth.saturating_sub(1) * TRUTH_PERIOD_NS,
-            seq: c.truth.checked_sub(1),
-            received: truth_in.received() + frames_in.received(),
-            rejected: truth_in.rejected() + frames_in.rejected(),
-        };
-        if c.truth_end && c.frames_end {
-            reporter.report(HealthState::Finished, progress)?;
-            break Ok(());
-        }
-        reporter.report(HealthState::Running, progress)?;
-        if smsnav_runtime::shutdown_requested() {
-            reporter.report(HealthState::Failed, progress)?;
-            break Err(anyhow!(
-                "interrupted by a termination signal after {} truth samples",
-                c.truth
-            ));
-        }
-        if Instant::now() > deadline {
-            reporter.report(HealthState::Failed, progress)?;
-            break Err(anyhow!(
-                "timed out after {:.1} s with {} of {count} truth samples",
-                timeout.as_secs_f64(),
-                c.truth
-            ));
-        }
-    };
+            let progress = Progress {
+                t_ns: c.truth.saturating_sub(1) * TRUTH_PERIOD_NS,
+                seq: c.truth.checked_sub(1),
+                received: truth_in.received() + frames_in.received(),
+                rejected: truth_in.rejected() + frames_in.rejected(),
+            };
+            if c.truth_end && c.frames_end {
+                reporter.report(HealthState::Finished, progress)?;
+                break Ok(());
+            }
+            reporter.report(HealthState::Running, progress)?;
+            if smsnav_runtime::shutdown_requested() {
+                reporter.report(HealthState::Failed, progress)?;
+                break Err(anyhow!(
+                    "interrupted by a termination signal after {} truth samples",
+                    c.truth
+                ));
+            }
+            if Instant::now() > deadline {
+                reporter.report(HealthState::Failed, progress)?;
+                break Err(anyhow!(
+                    "timed out after {:.1} s with {} of {count} truth samples",
+                    timeout.as_secs_f64(),
+                    c.truth
+                ));
+            }
+        })
+    })?;
     let expected_frames = (0..count).filter(|s| has_frame(*s, count)).count() as u64;
     println!(
         "{{\"role\":\"subscriber\",\"truth\":{},\"frames\":{},\"features\":{},\"expected_truth\":{count},\"expected_frames\":{expected_frames},\"errors\":{}}}",
@@ -437,7 +423,7 @@ enum TapIn {
 
 fn tap(a: &TapArgs) -> Result<(), ProcessError> {
     use smsnav_msgs::topics::CommandsTopic;
-    use smsnav_runtime::inputs::Fixed;
+    use smsnav_runtime::inputs::Stream;
     if !(a.delay_ms.is_finite() && (0.0..=1000.0).contains(&a.delay_ms)) {
         return Err(ProcessError::BadInput(format!(
             "--delay-ms = {}: allowed [0, 1000]",
@@ -447,10 +433,10 @@ fn tap(a: &TapArgs) -> Result<(), ProcessError> {
     let (scenario, timeout, ctx) = start_probe(&a.common, a.timeout_s, "probe-tap")?;
     let period = scenario.truth_period_ns;
     let expected = scenario.duration_ns / period + 1;
-    let truth_in = Fixed::<TruthTopic, TapIn>::create(&ctx.node, "truth", |t| {
+    let truth_in = Stream::<TruthTopic, TapIn>::create(&ctx.node, "truth", |_, t| {
         TapIn::Truth(t.header, t.base.r_lvlh_m)
     })?;
-    let commands_in = Fixed::<CommandsTopic, TapIn>::create(&ctx.node, "commands", |c| {
+    let commands_in = Stream::<CommandsTopic, TapIn>::create(&ctx.node, "commands", |_, c| {
         TapIn::Commands(c.header)
     })?;
     let mut reporter = HealthReporter::create(&ctx.node, Source::Probe)?;
@@ -550,12 +536,12 @@ enum SensorIn {
 
 fn sensors(a: &SensorsArgs) -> Result<(), ProcessError> {
     use smsnav_msgs::topics::JointsTopic;
-    use smsnav_runtime::inputs::{Fixed, Slice};
+    use smsnav_runtime::inputs::Stream;
     let (scenario, timeout, ctx) = start_probe(&a.common, a.timeout_s, "probe-sensors")?;
     let (enc_period, cam_period) = (scenario.encoder_period_ns, scenario.camera_period_ns);
     let joints_in =
-        Fixed::<JointsTopic, SensorIn>::create(&ctx.node, "joints", |j| SensorIn::Joints(*j))?;
-    let frames_in = Slice::<FeaturesTopic, SensorIn>::create(&ctx.node, "features", |h, f| {
+        Stream::<JointsTopic, SensorIn>::create(&ctx.node, "joints", |_, j| SensorIn::Joints(*j))?;
+    let frames_in = Stream::<FeaturesTopic, SensorIn>::create(&ctx.node, "features", |h, f| {
         SensorIn::Frame(*h, f.to_vec())
     })?;
     let mut reporter = HealthReporter::create(&ctx.node, Source::Probe)?;
@@ -621,10 +607,10 @@ fn sensors(a: &SensorsArgs) -> Result<(), ProcessError> {
 
 fn estimates(a: &SensorsArgs) -> Result<(), ProcessError> {
     use smsnav_msgs::topics::EstimateTopic;
-    use smsnav_runtime::inputs::Fixed;
+    use smsnav_runtime::inputs::Stream;
     let (scenario, timeout, ctx) = start_probe(&a.common, a.timeout_s, "probe-estimates")?;
     let input =
-        Fixed::<EstimateTopic, smsnav_msgs::Estimate>::create(&ctx.node, "estimates", |e| *e)?;
+        Stream::<EstimateTopic, smsnav_msgs::Estimate>::create(&ctx.node, "estimates", |_, e| *e)?;
     let mut reporter = HealthReporter::create(&ctx.node, Source::Probe)?;
     let mut digest = smsnav_pipeline::EstimateDigest::default();
     let (mut n, mut updates, mut last_t) = (0u64, 0u64, 0u64);

@@ -16,7 +16,7 @@ mod watch;
 
 use clap::{Parser, ValueEnum};
 use smsnav_config::Scenario;
-use smsnav_msgs::{IpcDomain, RunId};
+use smsnav_runtime::{IpcDomain, RunId};
 use smsnav_runtime::{ProcessError, exit_code, init_logging, install_signal_handlers};
 use spec::{ProcessSpec, SPECS};
 use std::path::{Path, PathBuf};

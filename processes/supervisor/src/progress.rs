@@ -2,10 +2,9 @@
 //! camera in the last frame, the EE position error of the latest estimate against the truth
 //! of its time.
 
-use smsnav_msgs::endpoints::Received;
 use smsnav_msgs::topics::{EstimateTopic, FeaturesTopic, TruthTopic};
-use smsnav_msgs::{Consumer, SliceConsumer};
 use smsnav_runtime::ProcessError;
+use smsnav_runtime::{Consumer, Received};
 use std::collections::VecDeque;
 
 /// What the progress line shows.
@@ -37,7 +36,7 @@ impl Live {
 pub fn observe(
     truth_in: &Consumer<TruthTopic>,
     est_in: &Consumer<EstimateTopic>,
-    frames_in: &SliceConsumer<FeaturesTopic>,
+    frames_in: &Consumer<FeaturesTopic>,
     live: &mut Live,
 ) -> Result<(), ProcessError> {
     truth_in.drain_wakeups()?;

@@ -7,11 +7,11 @@ use crate::progress::{Live, observe};
 use crate::spec::{ProcessSpec, SPECS, process_name};
 use crate::{Args, ProgressMode, children};
 use smsnav_config::{Fault, Scenario};
-use smsnav_msgs::endpoints::Received;
+use smsnav_msgs::HealthState;
 use smsnav_msgs::topics::{EstimateTopic, FeaturesTopic, HealthTopic, TruthTopic};
-use smsnav_msgs::{Consumer, HealthState, IpcDomain, SliceConsumer};
 use smsnav_runtime::ProcessError;
 use smsnav_runtime::health::RESTARTS_ENV;
+use smsnav_runtime::{Consumer, IpcDomain, Received};
 use std::io::{IsTerminal, Write};
 use std::os::unix::process::CommandExt;
 use std::path::{Path, PathBuf};
@@ -49,7 +49,7 @@ pub fn supervise(
     let health = Consumer::<HealthTopic>::create(&node)?;
     let truth_in = Consumer::<TruthTopic>::create(&node)?;
     let est_in = Consumer::<EstimateTopic>::create(&node)?;
-    let frames_in = SliceConsumer::<FeaturesTopic>::create(&node)?;
+    let frames_in = Consumer::<FeaturesTopic>::create(&node)?;
     let now = Instant::now();
     // in the table's start order
     let mut procs: Vec<Proc> = SPECS

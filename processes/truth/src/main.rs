@@ -15,11 +15,10 @@ mod snapshots;
 
 use anyhow::{Context as _, anyhow};
 use clap::Parser;
-use smsnav_msgs::endpoints::Received;
 use smsnav_msgs::topics::{
     CommandsTopic, FLOW_WINDOW_SAMPLES, HealthTopic, TRUTH_SNAPSHOT_SAMPLES, TruthTopic,
 };
-use smsnav_msgs::{Commands, Consumer, HealthState, Producer, Source};
+use smsnav_msgs::{Commands, HealthState, Source};
 use smsnav_pipeline::truth::TruthRun;
 use smsnav_plant::Options;
 use smsnav_runtime::health::Progress;
@@ -27,6 +26,7 @@ use smsnav_runtime::{
     CommonArgs, Context, FlowGate, HealthReporter, ProcessError, duration_arg, exit_code,
     init_logging, load_scenario, with_waiter,
 };
+use smsnav_runtime::{Consumer, Producer, Received};
 use std::collections::VecDeque;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};

@@ -11,7 +11,7 @@
 use crate::payloads::*;
 use crate::validate::{self, Validate, ValidationError};
 use core::fmt::Debug;
-use iceoryx2::prelude::ZeroCopySend;
+use iceoryx2::prelude::{IceoryxSend, ZeroCopySend};
 
 /// QoS of one publish–subscribe service.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -78,108 +78,130 @@ const fn low_rate(name: &'static str) -> ServiceSpec {
     }
 }
 
-/// A service with a fixed-size payload.
-pub trait FixedTopic: 'static {
-    /// Payload type.
-    type Payload: Debug + Copy + ZeroCopySend + Validate + 'static;
-    /// Name and QoS.
-    const SPEC: ServiceSpec;
-}
-
-/// A service with a user header and a slice of items.
-pub trait SliceTopic: 'static {
-    /// User header type.
+/// A service: the payload that crosses it and its name and QoS, and the validation every
+/// consumer runs on every sample. A fixed-size payload is a `Payload` with `Header = ()`; a
+/// frame of items is `Payload = [Item]` with the frame's own `Header` (both carried in one
+/// shared-memory sample, the header in iceoryx2's user header next to the transport's stamp).
+pub trait Topic: 'static {
+    /// The frame header of a slice topic, `()` for a fixed-size one.
     type Header: Debug + Copy + Default + ZeroCopySend + 'static;
-    /// Slice item type.
-    type Item: Debug + Copy + ZeroCopySend + 'static;
+    /// The payload: a `#[repr(C)]` struct, or `[Item]`.
+    type Payload: Debug + IceoryxSend + ?Sized + 'static;
     /// Name and QoS.
     const SPEC: ServiceSpec;
-    /// Most items one sample holds.
-    const MAX_LEN: usize;
+    /// Most items one sample holds (1 for a fixed-size payload).
+    const MAX_LEN: usize = 1;
     /// Structural validation of a received sample.
-    fn validate(header: &Self::Header, items: &[Self::Item]) -> Result<(), ValidationError>;
+    fn validate(header: &Self::Header, payload: &Self::Payload) -> Result<(), ValidationError>;
+    /// The sample's sequence header (order, time, end of run).
+    fn seq_header<'a>(header: &'a Self::Header, payload: &'a Self::Payload) -> &'a Header;
 }
 
-/// Truth state, 100 Hz, from `truth`.
-pub struct TruthTopic;
-impl FixedTopic for TruthTopic {
-    type Payload = TruthState;
-    const SPEC: ServiceSpec = high_rate("smsnav/truth/state");
+/// A fixed-size topic: header `()`, the payload validates itself and carries its header.
+macro_rules! fixed_topic {
+    ($(#[$doc:meta])* $topic:ident, $payload:ty, $spec:expr) => {
+        $(#[$doc])*
+        pub struct $topic;
+        impl Topic for $topic {
+            type Header = ();
+            type Payload = $payload;
+            const SPEC: ServiceSpec = $spec;
+            fn validate(_: &(), payload: &$payload) -> Result<(), ValidationError> {
+                Validate::validate(payload)
+            }
+            fn seq_header<'a>(_: &'a (), payload: &'a $payload) -> &'a Header {
+                payload.header()
+            }
+        }
+    };
 }
 
-/// Commands (base wrench, joint torques, the drives' reference, the control mode), 100 Hz,
-/// from `controller`.
-pub struct CommandsTopic;
-impl FixedTopic for CommandsTopic {
-    type Payload = Commands;
-    const SPEC: ServiceSpec = high_rate("smsnav/control/commands");
-}
+fixed_topic!(
+    /// Truth state, 100 Hz, from `truth`.
+    TruthTopic,
+    TruthState,
+    high_rate("smsnav/truth/state")
+);
 
-/// Joint encoder readings, 100 Hz, from `encoders`.
-pub struct JointsTopic;
-impl FixedTopic for JointsTopic {
-    type Payload = JointReadings;
-    const SPEC: ServiceSpec = high_rate("smsnav/encoders/joints");
-}
+fixed_topic!(
+    /// Commands (base wrench, joint torques, the drives' reference, the control mode), 100 Hz,
+    /// from `controller`.
+    CommandsTopic,
+    Commands,
+    high_rate("smsnav/control/commands")
+);
+
+fixed_topic!(
+    /// Joint encoder readings, 100 Hz, from `encoders`.
+    JointsTopic,
+    JointReadings,
+    high_rate("smsnav/encoders/joints")
+);
 
 /// Feature frames, 1 Hz, from `camera`.
 pub struct FeaturesTopic;
-impl SliceTopic for FeaturesTopic {
+impl Topic for FeaturesTopic {
     type Header = FeatureFrameHeader;
-    type Item = Feature;
+    type Payload = [Feature];
     const SPEC: ServiceSpec = low_rate("smsnav/camera/features");
     const MAX_LEN: usize = MAX_FEATURES;
     fn validate(header: &FeatureFrameHeader, items: &[Feature]) -> Result<(), ValidationError> {
         validate::validate_feature_frame(header, items)
     }
+    fn seq_header<'a>(header: &'a FeatureFrameHeader, _: &'a [Feature]) -> &'a Header {
+        header.header()
+    }
 }
 
-/// State estimate and 3σ, from `estimator`.
-pub struct EstimateTopic;
-impl FixedTopic for EstimateTopic {
-    type Payload = Estimate;
-    const SPEC: ServiceSpec = high_rate("smsnav/estimator/estimate");
-}
+fixed_topic!(
+    /// State estimate and 3σ, from `estimator`.
+    EstimateTopic,
+    Estimate,
+    high_rate("smsnav/estimator/estimate")
+);
 
 /// Per-feature innovations of each update, from `estimator`.
 pub struct InnovationsTopic;
-impl SliceTopic for InnovationsTopic {
+impl Topic for InnovationsTopic {
     type Header = InnovationHeader;
-    type Item = Innovation;
+    type Payload = [Innovation];
     const SPEC: ServiceSpec = low_rate("smsnav/estimator/innovations");
     const MAX_LEN: usize = MAX_INNOVATIONS;
     fn validate(header: &InnovationHeader, items: &[Innovation]) -> Result<(), ValidationError> {
         validate::validate_innovations(header, items)
     }
+    fn seq_header<'a>(header: &'a InnovationHeader, _: &'a [Innovation]) -> &'a Header {
+        header.header()
+    }
 }
 
-/// Estimator checkpoint; history 1 so a restarted estimator finds the latest.
-pub struct CheckpointTopic;
-impl FixedTopic for CheckpointTopic {
-    type Payload = EstimatorCheckpoint;
-    const SPEC: ServiceSpec = ServiceSpec {
+fixed_topic!(
+    /// Estimator checkpoint; history 1 so a restarted estimator finds the latest.
+    CheckpointTopic,
+    EstimatorCheckpoint,
+    ServiceSpec {
         name: "smsnav/estimator/checkpoint",
         history: 1,
         subscriber_buffer: 4,
         max_publishers: 2,
         max_subscribers: 4,
         max_nodes: 16,
-    };
-}
+    }
+);
 
-/// Heartbeats and progress of every process.
-pub struct HealthTopic;
-impl FixedTopic for HealthTopic {
-    type Payload = Health;
-    const SPEC: ServiceSpec = ServiceSpec {
+fixed_topic!(
+    /// Heartbeats and progress of every process.
+    HealthTopic,
+    Health,
+    ServiceSpec {
         name: "smsnav/health",
         history: 1,
         subscriber_buffer: 256,
         max_publishers: 16,
         max_subscribers: 8,
         max_nodes: 16,
-    };
-}
+    }
+);
 
 /// Every service spec, for listings and tests.
 pub const ALL_SPECS: [ServiceSpec; 8] = [

@@ -3,7 +3,7 @@
 
 use crate::ProcessError;
 use crate::health::HealthReporter;
-use crate::inputs::{Fixed, follow_inputs};
+use crate::inputs::{Stream, follow_inputs};
 use iceoryx2::prelude::*;
 use smsnav_msgs::topics::TruthTopic;
 use smsnav_msgs::{FLAG_END_OF_RUN, TruthState};
@@ -34,7 +34,7 @@ pub fn follow_truth(
     mut handle: impl FnMut(&TruthState, bool) -> Result<(), ProcessError>,
     mut after_batch: impl FnMut() -> Result<(), ProcessError>,
 ) -> Result<Followed, ProcessError> {
-    let truth = Fixed::<TruthTopic, TruthState>::create(node, "truth", |t| *t)?;
+    let truth = Stream::<TruthTopic, TruthState>::create(node, "truth", |_, t| *t)?;
     let mut wrong_arm = 0u64;
     let followed = follow_inputs(
         reporter,

@@ -2,8 +2,9 @@
 
 use std::time::{Duration, Instant};
 
+use crate::transport::{Producer, TransportError};
 use smsnav_msgs::topics::HealthTopic;
-use smsnav_msgs::{Header, Health, HealthState, MsgsError, Producer, Source};
+use smsnav_msgs::{Header, Health, HealthState, Source};
 
 /// Environment variable through which the supervisor tells a process how often it was
 /// restarted in this run (absent or unparsable: 0).
@@ -69,7 +70,7 @@ impl HealthReporter {
     pub fn create(
         node: &iceoryx2::node::Node<iceoryx2::prelude::ipc::Service>,
         source: Source,
-    ) -> Result<HealthReporter, MsgsError> {
+    ) -> Result<HealthReporter, TransportError> {
         Ok(HealthReporter {
             producer: Producer::create(node)?,
             source,
@@ -85,7 +86,7 @@ impl HealthReporter {
     /// within [`MIN_REPORT_INTERVAL`] of it in the same state (then it is held back: call
     /// again, with the same or newer progress, once [`HealthReporter::unsent_due_in`] has
     /// passed). A change of state is always published at once.
-    pub fn report(&mut self, state: HealthState, p: Progress) -> Result<(), MsgsError> {
+    pub fn report(&mut self, state: HealthState, p: Progress) -> Result<(), TransportError> {
         let now = Instant::now();
         if let Some((s, t_ns, seq, at)) = self.last
             && s == state

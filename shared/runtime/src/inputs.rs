@@ -5,14 +5,11 @@
 //! one input and lost the other's samples).
 
 use crate::health::{HealthReporter, Progress};
+use crate::transport::{Consumer, LatencySummary, Received, Shape};
 use crate::{ProcessError, shutdown_requested};
 use anyhow::anyhow;
 use iceoryx2::prelude::*;
-use smsnav_msgs::endpoints::Received;
-use smsnav_msgs::payloads::HasHeader;
-use smsnav_msgs::{
-    Consumer, FLAG_END_OF_RUN, FixedTopic, HealthState, LatencySummary, SliceConsumer, SliceTopic,
-};
+use smsnav_msgs::{FLAG_END_OF_RUN, HealthState, Topic};
 use std::time::Duration;
 
 /// Per-stream counters.
@@ -91,66 +88,29 @@ impl Order {
     }
 }
 
-/// Receives until the buffer is empty: valid, in-order samples become `(t_ns, E)` through
-/// `convert` (header and mapped value), the others are counted (both stream kinds).
-fn drain_into<S, E>(
-    order: &mut Order,
-    name: &str,
-    mut next: impl FnMut() -> Result<Option<Received<S>>, smsnav_msgs::MsgsError>,
-    convert: impl Fn(&S) -> (smsnav_msgs::Header, E),
-    out: &mut Vec<(u64, E)>,
-) -> Result<(), ProcessError> {
-    while let Some(r) = next()? {
-        match r {
-            Received::Valid(s) => {
-                let (h, e) = convert(&s);
-                if order.accept(name, &h) {
-                    out.push((h.t_sim_ns, e));
-                }
-            }
-            Received::Invalid(e) => {
-                order.counts.rejected += 1;
-                tracing::warn!(stream = name, "rejected sample: {e}");
-            }
-        }
-    }
-    Ok(())
-}
-
-/// The per-stream bookkeeping both stream kinds share.
-macro_rules! order_accessors {
-    () => {
-        fn last_t_ns(&self) -> Option<u64> {
-            self.order.borrow().last_t
-        }
-        fn ended(&self) -> bool {
-            self.order.borrow().end
-        }
-        fn counts(&self) -> StreamCounts {
-            self.order.borrow().counts
-        }
-    };
-}
-
-/// A fixed-size stream mapped by `map`.
-pub struct Fixed<T: FixedTopic, E> {
+/// One stream of topic `T` whose valid, in-order samples become `E` through `map` (the
+/// topic's header — `()` for a fixed-size payload — and payload).
+pub struct Stream<T: Topic, E>
+where
+    T::Payload: Shape<T::Header>,
+{
     name: &'static str,
     consumer: Consumer<T>,
-    map: fn(&T::Payload) -> E,
+    map: fn(&T::Header, &T::Payload) -> E,
     order: std::cell::RefCell<Order>,
 }
 
-impl<T: FixedTopic, E> Fixed<T, E>
+impl<T: Topic, E> Stream<T, E>
 where
-    T::Payload: HasHeader,
+    T::Payload: Shape<T::Header>,
 {
     /// Subscribes to `T` on `node`.
     pub fn create(
         node: &Node<ipc::Service>,
         name: &'static str,
-        map: fn(&T::Payload) -> E,
+        map: fn(&T::Header, &T::Payload) -> E,
     ) -> Result<Self, ProcessError> {
-        Ok(Fixed {
+        Ok(Stream {
             name,
             consumer: Consumer::<T>::create(node)?,
             map,
@@ -159,24 +119,42 @@ where
     }
 }
 
-impl<T: FixedTopic, E> InputStream<E> for Fixed<T, E>
+impl<T: Topic, E> InputStream<E> for Stream<T, E>
 where
-    T::Payload: HasHeader,
+    T::Payload: Shape<T::Header>,
 {
     fn listener(&self) -> &iceoryx2::port::listener::Listener<ipc::Service> {
         self.consumer.listener()
     }
     fn drain(&self, out: &mut Vec<(u64, E)>) -> Result<(), ProcessError> {
         self.consumer.drain_wakeups()?;
-        drain_into(
-            &mut self.order.borrow_mut(),
-            self.name,
-            || self.consumer.try_recv(),
-            |s| (*s.payload().header(), (self.map)(s.payload())),
-            out,
-        )
+        let mut order = self.order.borrow_mut();
+        while let Some(r) = self.consumer.try_recv()? {
+            match r {
+                Received::Valid(s) => {
+                    let (h, p) = Consumer::<T>::parts(&s);
+                    let seq = T::seq_header(h, p);
+                    if order.accept(self.name, seq) {
+                        out.push((seq.t_sim_ns, (self.map)(h, p)));
+                    }
+                }
+                Received::Invalid(e) => {
+                    order.counts.rejected += 1;
+                    tracing::warn!(stream = self.name, "rejected sample: {e}");
+                }
+            }
+        }
+        Ok(())
     }
-    order_accessors!();
+    fn last_t_ns(&self) -> Option<u64> {
+        self.order.borrow().last_t
+    }
+    fn ended(&self) -> bool {
+        self.order.borrow().end
+    }
+    fn counts(&self) -> StreamCounts {
+        self.order.borrow().counts
+    }
     fn received(&self) -> u64 {
         self.consumer.received()
     }
@@ -188,83 +166,25 @@ where
     }
 }
 
-/// A slice stream mapped by `map`.
-pub struct Slice<T: SliceTopic, E> {
-    name: &'static str,
-    consumer: SliceConsumer<T>,
-    map: fn(&T::Header, &[T::Item]) -> E,
-    order: std::cell::RefCell<Order>,
-}
-
-impl<T: SliceTopic, E> Slice<T, E>
+/// An auxiliary stream with many publishers (health): every valid sample is handed over as it
+/// comes, without sequence checks, and it does not pace progress or the end.
+pub struct Auxiliary<T: Topic, E>
 where
-    T::Header: HasHeader,
+    T::Payload: Shape<T::Header>,
 {
-    /// Subscribes to `T` on `node`.
-    pub fn create(
-        node: &Node<ipc::Service>,
-        name: &'static str,
-        map: fn(&T::Header, &[T::Item]) -> E,
-    ) -> Result<Self, ProcessError> {
-        Ok(Slice {
-            name,
-            consumer: SliceConsumer::<T>::create(node)?,
-            map,
-            order: std::cell::RefCell::new(Order::default()),
-        })
-    }
-}
-
-impl<T: SliceTopic, E> InputStream<E> for Slice<T, E>
-where
-    T::Header: HasHeader,
-{
-    fn listener(&self) -> &iceoryx2::port::listener::Listener<ipc::Service> {
-        self.consumer.listener()
-    }
-    fn drain(&self, out: &mut Vec<(u64, E)>) -> Result<(), ProcessError> {
-        self.consumer.drain_wakeups()?;
-        drain_into(
-            &mut self.order.borrow_mut(),
-            self.name,
-            || self.consumer.try_recv(),
-            |s| {
-                (
-                    *s.user_header().header.header(),
-                    (self.map)(&s.user_header().header, s.payload()),
-                )
-            },
-            out,
-        )
-    }
-    order_accessors!();
-    fn received(&self) -> u64 {
-        self.consumer.received()
-    }
-    fn name(&self) -> &'static str {
-        self.name
-    }
-    fn latency(&self) -> Option<LatencySummary> {
-        self.consumer.latency().summary()
-    }
-}
-
-/// An auxiliary fixed-size stream with many publishers (health): every valid sample is handed
-/// over as it comes, without sequence checks, and it does not pace progress or the end.
-pub struct Auxiliary<T: FixedTopic, E> {
     consumer: Consumer<T>,
-    map: fn(&T::Payload) -> E,
+    map: fn(&T::Header, &T::Payload) -> E,
     counts: std::cell::Cell<StreamCounts>,
 }
 
-impl<T: FixedTopic, E> Auxiliary<T, E>
+impl<T: Topic, E> Auxiliary<T, E>
 where
-    T::Payload: HasHeader,
+    T::Payload: Shape<T::Header>,
 {
     /// Subscribes to `T` on `node`.
     pub fn create(
         node: &Node<ipc::Service>,
-        map: fn(&T::Payload) -> E,
+        map: fn(&T::Header, &T::Payload) -> E,
     ) -> Result<Self, ProcessError> {
         Ok(Auxiliary {
             consumer: Consumer::<T>::create(node)?,
@@ -274,9 +194,9 @@ where
     }
 }
 
-impl<T: FixedTopic, E> InputStream<E> for Auxiliary<T, E>
+impl<T: Topic, E> InputStream<E> for Auxiliary<T, E>
 where
-    T::Payload: HasHeader,
+    T::Payload: Shape<T::Header>,
 {
     fn listener(&self) -> &iceoryx2::port::listener::Listener<ipc::Service> {
         self.consumer.listener()
@@ -288,7 +208,8 @@ where
             match r {
                 Received::Valid(s) => {
                     c.samples += 1;
-                    out.push((s.payload().header().t_sim_ns, (self.map)(s.payload())));
+                    let (h, p) = Consumer::<T>::parts(&s);
+                    out.push((T::seq_header(h, p).t_sim_ns, (self.map)(h, p)));
                 }
                 Received::Invalid(_) => c.rejected += 1,
             }

@@ -1,21 +1,28 @@
 //! The process skeleton every smsnav binary uses: common arguments, logging, the run's IPC
-//! domain and node, signal handling, health reporting, flow control and exit codes.
+//! domain and node, the typed transport over it (the only crate that touches iceoryx2),
+//! signal handling, health reporting, flow control and exit codes.
 //! Processes stay thin shells: this crate holds no physics (DESIGN invariant 2).
 
+pub mod domain;
 pub mod flow;
 pub mod follow;
 pub mod health;
 pub mod inputs;
+pub mod transport;
 pub mod wait;
 
+pub use domain::{DeadNodeCleanup, IpcDomain, Removal, RunId};
 pub use flow::FlowGate;
 pub use follow::{Followed, follow_truth};
 pub use health::HealthReporter;
 pub use inputs::{FollowedInputs, InputStream, follow_inputs};
+pub use transport::{
+    Consumer, Latency, LatencySummary, Producer, Received, Stamp, Stamped, TopicSample,
+    TransportError,
+};
 pub use wait::with_waiter;
 
 use smsnav_config::{ConfigError, EXIT_BAD_CONFIG, Scenario};
-use smsnav_msgs::{IpcDomain, MsgsError, RunId};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -26,7 +33,7 @@ pub struct CommonArgs {
     #[arg(long, default_value = "configs/default.toml", env = "SMSNAV_CONFIG")]
     pub config: PathBuf,
     /// Run id: 1–24 characters of a-z, 0-9, '-'. Isolates this run's shared memory
-    /// (/dev/shm/sms_<id>_*) and service files (`msgs::domain::default_root_base`/<id>/) from every
+    /// (/dev/shm/sms_<id>_*) and service files (`runtime::domain::default_root_base`/<id>/) from every
     /// other run.
     #[arg(long, default_value = "default", env = "SMSNAV_RUN_ID")]
     pub run_id: String,
@@ -59,10 +66,10 @@ impl From<ConfigError> for ProcessError {
     }
 }
 
-impl From<MsgsError> for ProcessError {
-    fn from(e: MsgsError) -> Self {
+impl From<TransportError> for ProcessError {
+    fn from(e: TransportError) -> Self {
         match e {
-            MsgsError::InvalidRunId { .. } => ProcessError::BadInput(e.to_string()),
+            TransportError::InvalidRunId { .. } => ProcessError::BadInput(e.to_string()),
             other => ProcessError::Runtime(other.into()),
         }
     }

@@ -3,7 +3,7 @@
 //! runs and tests never see each other's samples. Built from `Config::default()`, never from the
 //! global config file (ipc-rerun-notes: `global_config()` reads `./config/iceoryx2.toml`).
 
-use crate::{MsgsError, transport};
+use crate::transport::{TransportError, transport};
 use iceoryx2::config::Config;
 use iceoryx2::node::{NodeState, NodeView};
 use iceoryx2::prelude::*;
@@ -48,8 +48,8 @@ pub struct RunId(String);
 
 impl RunId {
     /// Validates `id`.
-    pub fn new(id: &str) -> Result<RunId, MsgsError> {
-        let err = |reason| MsgsError::InvalidRunId {
+    pub fn new(id: &str) -> Result<RunId, TransportError> {
+        let err = |reason| TransportError::InvalidRunId {
             id: id.to_string(),
             reason,
         };
@@ -83,9 +83,9 @@ impl std::fmt::Display for RunId {
 /// `path` as a directory of this user's: created mode 0700 where missing; refused where it is
 /// a symbolic link or not a directory, is another user's, or is writable by group or others;
 /// the `forbidden` mode bits (e.g. 0o077 for the run root) removed from one of ours.
-fn private_dir(path: &StdPath, forbidden: u32) -> Result<(), MsgsError> {
+fn private_dir(path: &StdPath, forbidden: u32) -> Result<(), TransportError> {
     use std::os::unix::fs::{DirBuilderExt, MetadataExt, PermissionsExt};
-    let untrusted = |problem: String| MsgsError::UntrustedDirectory {
+    let untrusted = |problem: String| TransportError::UntrustedDirectory {
         path: path.display().to_string(),
         problem,
     };
@@ -93,13 +93,13 @@ fn private_dir(path: &StdPath, forbidden: u32) -> Result<(), MsgsError> {
         Ok(()) => {}
         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
         Err(source) => {
-            return Err(MsgsError::Io {
+            return Err(TransportError::Io {
                 path: path.display().to_string(),
                 source,
             });
         }
     }
-    let meta = std::fs::symlink_metadata(path).map_err(|source| MsgsError::Io {
+    let meta = std::fs::symlink_metadata(path).map_err(|source| TransportError::Io {
         path: path.display().to_string(),
         source,
     })?;
@@ -124,7 +124,7 @@ fn private_dir(path: &StdPath, forbidden: u32) -> Result<(), MsgsError> {
     if mode & forbidden != 0 {
         // ours and unwritable by others, only too open to read: close it
         std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode & !forbidden))
-            .map_err(|source| MsgsError::Io {
+            .map_err(|source| TransportError::Io {
                 path: path.display().to_string(),
                 source,
             })?;
@@ -163,12 +163,15 @@ pub struct IpcDomain {
 
 impl IpcDomain {
     /// The domain of `run_id` under [`default_root_base`].
-    pub fn new(run_id: &RunId) -> Result<IpcDomain, MsgsError> {
+    pub fn new(run_id: &RunId) -> Result<IpcDomain, TransportError> {
         IpcDomain::with_root_base(run_id, &default_root_base(run_id))
     }
 
     /// The domain of `run_id` under `root_base` (an absolute directory).
-    pub fn with_root_base(run_id: &RunId, root_base: &StdPath) -> Result<IpcDomain, MsgsError> {
+    pub fn with_root_base(
+        run_id: &RunId,
+        root_base: &StdPath,
+    ) -> Result<IpcDomain, TransportError> {
         let root = root_base.join(run_id.as_str());
         let mut root_text = root.to_string_lossy().into_owned();
         root_text.push('/');
@@ -210,7 +213,7 @@ impl IpcDomain {
     /// Creates a node of this run named `name`, in this user's private run directory
     /// ([`IpcDomain::prepare_root`]), and leaves the run's `/dev/shm` files private
     /// ([`IpcDomain::restrict_shm`]).
-    pub fn create_node(&self, name: &str) -> Result<Node<ipc::Service>, MsgsError> {
+    pub fn create_node(&self, name: &str) -> Result<Node<ipc::Service>, TransportError> {
         self.prepare_root()?;
         let node_name = NodeName::new(name).map_err(transport(|| format!("node name {name:?}")))?;
         let node = NodeBuilder::new()
@@ -228,7 +231,7 @@ impl IpcDomain {
     /// to group and others (0700). Why: the root base sits in a world-writable `/tmp` under a
     /// predictable name, and a directory another user created first would hold this run's node
     /// and service files.
-    pub fn prepare_root(&self) -> Result<(), MsgsError> {
+    pub fn prepare_root(&self) -> Result<(), TransportError> {
         let base = self.root.parent().unwrap_or(StdPath::new("/"));
         private_dir(base, 0o022)?;
         private_dir(&self.root, 0o077)
@@ -237,7 +240,7 @@ impl IpcDomain {
     /// Removes group and other access from this run's `/dev/shm` files (iceoryx2 leaves its
     /// `…global_mgmt` segment mode 0666; every process of a run is the same user). Returns how
     /// many it changed.
-    pub fn restrict_shm(&self) -> Result<usize, MsgsError> {
+    pub fn restrict_shm(&self) -> Result<usize, TransportError> {
         use std::os::unix::fs::PermissionsExt;
         let prefix = self.prefix();
         let mut changed = 0;
@@ -252,7 +255,7 @@ impl IpcDomain {
             let mode = meta.permissions().mode();
             if meta.is_file() && mode & 0o077 != 0 {
                 std::fs::set_permissions(&path, std::fs::Permissions::from_mode(mode & 0o700))
-                    .map_err(|source| MsgsError::Io {
+                    .map_err(|source| TransportError::Io {
                         path: path.display().to_string(),
                         source,
                     })?;
@@ -263,7 +266,7 @@ impl IpcDomain {
     }
 
     /// Counts this run's alive nodes.
-    pub fn alive_nodes(&self) -> Result<usize, MsgsError> {
+    pub fn alive_nodes(&self) -> Result<usize, TransportError> {
         let mut alive = 0;
         Node::<ipc::Service>::list(&self.config, |state| {
             if let NodeState::Alive(_) = state {
@@ -278,7 +281,7 @@ impl IpcDomain {
     /// Removes the stale resources of this run's dead nodes (a crashed or killed process).
     /// Best effort: a node iceoryx2 cannot clean is reported in the result, not an error, since
     /// a process may die at any instruction.
-    pub fn clean_dead_nodes(&self) -> Result<DeadNodeCleanup, MsgsError> {
+    pub fn clean_dead_nodes(&self) -> Result<DeadNodeCleanup, TransportError> {
         let mut dead = Vec::new();
         Node::<ipc::Service>::list(&self.config, |state| {
             if let NodeState::Dead(view) = state {
@@ -322,10 +325,10 @@ impl IpcDomain {
     /// `/dev/shm` file of the prefix and the root directory, whether or not iceoryx2 could clean
     /// them. Refuses while any node of the run is alive (removing live shared memory would break
     /// a running pipeline); with none alive, deleting by force is safe.
-    pub fn remove(&self) -> Result<Removal, MsgsError> {
+    pub fn remove(&self) -> Result<Removal, TransportError> {
         let alive = self.alive_nodes()?;
         if alive > 0 {
-            return Err(MsgsError::DomainInUse {
+            return Err(TransportError::DomainInUse {
                 run_id: self.run_id.to_string(),
                 alive,
             });
@@ -343,7 +346,7 @@ impl IpcDomain {
                 Ok(()) => {}
                 Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
                 Err(source) => {
-                    return Err(MsgsError::Io {
+                    return Err(TransportError::Io {
                         path: path.display().to_string(),
                         source,
                     });
@@ -420,7 +423,7 @@ mod tests {
             assert_eq!(d.alive_nodes().unwrap(), 1);
             assert!(matches!(
                 d.remove(),
-                Err(MsgsError::DomainInUse { alive: 1, .. })
+                Err(TransportError::DomainInUse { alive: 1, .. })
             ));
             drop(node);
         }
@@ -479,7 +482,7 @@ mod tests {
             .unwrap();
         for d in [&open, &link] {
             match d.prepare_root() {
-                Err(MsgsError::UntrustedDirectory { path, .. }) => {
+                Err(TransportError::UntrustedDirectory { path, .. }) => {
                     assert_eq!(path, d.root_path().display().to_string())
                 }
                 other => panic!("{}: {other:?}", d.root_path().display()),
