@@ -69,7 +69,12 @@ fn only_the_runtime_and_the_payloads_name_iceoryx2() {
         "crates depending on iceoryx2 directly"
     );
     let g = workspace_graph();
-    for process in ["smsnav-truth", "smsnav-camera", "smsnav-logger", "smsnav-cli"] {
+    for process in [
+        "smsnav-truth",
+        "smsnav-camera",
+        "smsnav-logger",
+        "smsnav-cli",
+    ] {
         assert!(reach(&g, process).contains("smsnav-runtime"), "{process}");
     }
 }

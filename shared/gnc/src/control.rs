@@ -921,7 +921,7 @@ impl Controller {
             self.ws
                 .kinematics(&self.nominal, &st)
                 .map_err(|e| ControlError::Dynamics(e.to_string()))?;
-            smsnav_orbit::multibody_gravity_wrenches(
+            crate::gravity::link_gravity_wrenches(
                 &self.nominal,
                 &self.ws,
                 &self.gravity,

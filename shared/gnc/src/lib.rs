@@ -7,6 +7,7 @@
 
 pub mod capture;
 pub mod control;
+pub mod gravity;
 pub mod guidance;
 pub mod minjerk;
 

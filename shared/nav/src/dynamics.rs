@@ -460,7 +460,7 @@ impl NavModel {
         at: &FrameAt,
     ) -> Result<(), NavError> {
         dw.ws.kinematics(robot, st).map_err(dyn_err)?;
-        smsnav_orbit::multibody_gravity_wrenches(
+        smsnav_gnc::gravity::link_gravity_wrenches(
             robot,
             &dw.ws,
             self.orbit.gravity(),

@@ -18,7 +18,7 @@ pub use gravity::Gravity;
 pub use kepler::Elements;
 pub use lvlh::LvlhFrame;
 pub use propagate::TargetOrbit;
-pub use relative::{gravity_wrench, multibody_gravity_wrenches, relative_accel};
+pub use relative::{gravity_wrench, relative_accel};
 pub use sun::Sun;
 pub use target::TargetAttitude;
 

@@ -96,27 +96,3 @@ pub fn rk4_increment<const N: usize>(
     let k4 = f(&(x + k3 * dt));
     (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (dt / 6.0)
 }
-
-/// Orbital gravity on every body of a multibody `model` whose kinematics `ws` was computed in
-/// the target-centred frame with inertial axes: the differential gravity at each body's CoM
-/// (`g(r_target + com) − g(r_target)`, cancellation-free) and its gravity-gradient torque, as
-/// wrenches in body coordinates about the body origin (what the truth plant and the filter's
-/// dynamics apply per link).
-pub fn multibody_gravity_wrenches(
-    model: &smsnav_multibody::Model,
-    ws: &smsnav_multibody::Workspace,
-    g: &Gravity,
-    r_target: &Vector3<f64>,
-    out: &mut [smsnav_multibody::Force],
-) {
-    use smsnav_multibody::dynamics::conventions::world_wrench_on_body;
-    for (i, b) in model.bodies.iter().enumerate() {
-        let pose = ws.world_from_body(i);
-        let com = ws.body_com_world(model, i);
-        let rot = pose.rotation.to_rotation_matrix().into_inner();
-        let i_world: nalgebra::Matrix3<f64> = rot * b.inertia.i_com() * rot.transpose();
-        let force = g.differential(r_target, &com) * b.inertia.mass;
-        let torque = g.gravity_gradient_torque(&(r_target + com), &i_world);
-        out[i] = world_wrench_on_body(pose, &torque, &force, &com);
-    }
-}

@@ -576,7 +576,7 @@ impl Plant {
         s.ws.kinematics(&self.truth, &st)
             .map_err(|e| PlantError::Dynamics(e.to_string()))?;
         let (r_t, _) = Plant::target_state(x, l);
-        smsnav_orbit::multibody_gravity_wrenches(
+        smsnav_gnc::gravity::link_gravity_wrenches(
             &self.truth,
             &s.ws,
             &self.gravity,
