@@ -6,7 +6,7 @@ use crate::policy::{self, Action, Exit};
 use crate::progress::{Live, observe};
 use crate::spec::{ProcessSpec, SPECS, process_name};
 use crate::{Args, ProgressMode, children};
-use smsnav_config::{Fault, Scenario};
+use smsnav_config::{FaultEffect, FaultTarget, Scenario};
 use smsnav_msgs::HealthState;
 use smsnav_msgs::topics::{EstimateTopic, FeaturesTopic, HealthTopic, TruthTopic};
 use smsnav_runtime::ProcessError;
@@ -118,10 +118,12 @@ pub fn supervise(
         .file
         .faults
         .iter()
-        .filter_map(|f| match f {
-            Fault::ProcessCrash { process, at_s } => {
-                Some(((at_s * 1e9).round() as u64, process_name(*process), false))
-            }
+        .filter_map(|f| match (f.target, f.effect) {
+            (FaultTarget::Process(process), FaultEffect::Crash) => Some((
+                (f.window.start_s * 1e9).round() as u64,
+                process_name(process),
+                false,
+            )),
             _ => None,
         })
         .collect();

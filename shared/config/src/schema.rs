@@ -660,10 +660,242 @@ pub enum ProcessId {
     Controller,
 }
 
-/// A scenario fault, active over `[start_s, end_s)` (or at `at_s`).
+/// A scenario fault: when it acts, on what, and how.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(from = "FaultSpec", into = "FaultSpec")]
+pub struct Fault {
+    /// When: `[start_s, end_s)` (a crash: at `start_s = end_s`).
+    pub window: FaultWindow,
+    /// On what.
+    pub target: FaultTarget,
+    /// How.
+    pub effect: FaultEffect,
+}
+
+/// When a fault acts, s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaultWindow {
+    /// Start, s.
+    pub start_s: f64,
+    /// End, s (equal to the start for an instant: a crash).
+    pub end_s: f64,
+}
+
+/// What a fault acts on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FaultTarget {
+    /// A camera.
+    Camera(CameraId),
+    /// A joint's encoder (0-based, URDF order).
+    Joint(u32),
+    /// A process.
+    Process(ProcessId),
+}
+
+/// What a fault does.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FaultEffect {
+    /// The camera delivers no image.
+    Outage,
+    /// Some features are displaced by a large error.
+    PixelOutliers {
+        /// Probability that a feature is an outlier, [0, 1].
+        probability: f64,
+        /// Size of the displacement, px.
+        size_px: f64,
+    },
+    /// Some features carry NaN coordinates.
+    NanPixels {
+        /// Probability per feature, [0, 1].
+        probability: f64,
+    },
+    /// Some features are reported with a wrong marker id.
+    WrongMarkerIds {
+        /// Probability per feature, [0, 1].
+        probability: f64,
+    },
+    /// The encoder repeats its last reading.
+    EncoderStuck,
+    /// The encoder reading is offset.
+    EncoderBias {
+        /// Bias on the link angle, deg.
+        bias_deg: f64,
+    },
+    /// The process exits abnormally (the supervisor must restart it).
+    Crash,
+}
+
+impl From<FaultSpec> for Fault {
+    fn from(f: FaultSpec) -> Fault {
+        use FaultEffect as E;
+        use FaultTarget as T;
+        let w = |start_s, end_s| FaultWindow { start_s, end_s };
+        let (window, target, effect) = match f {
+            FaultSpec::CameraOutage {
+                camera,
+                start_s,
+                end_s,
+            } => (w(start_s, end_s), T::Camera(camera), E::Outage),
+            FaultSpec::PixelOutliers {
+                camera,
+                start_s,
+                end_s,
+                probability,
+                size_px,
+            } => (
+                w(start_s, end_s),
+                T::Camera(camera),
+                E::PixelOutliers {
+                    probability,
+                    size_px,
+                },
+            ),
+            FaultSpec::NanPixels {
+                camera,
+                start_s,
+                end_s,
+                probability,
+            } => (
+                w(start_s, end_s),
+                T::Camera(camera),
+                E::NanPixels { probability },
+            ),
+            FaultSpec::WrongMarkerIds {
+                camera,
+                start_s,
+                end_s,
+                probability,
+            } => (
+                w(start_s, end_s),
+                T::Camera(camera),
+                E::WrongMarkerIds { probability },
+            ),
+            FaultSpec::EncoderStuck {
+                joint,
+                start_s,
+                end_s,
+            } => (w(start_s, end_s), T::Joint(joint), E::EncoderStuck),
+            FaultSpec::EncoderBias {
+                joint,
+                start_s,
+                end_s,
+                bias_deg,
+            } => (
+                w(start_s, end_s),
+                T::Joint(joint),
+                E::EncoderBias { bias_deg },
+            ),
+            FaultSpec::ProcessCrash { process, at_s } => {
+                (w(at_s, at_s), T::Process(process), E::Crash)
+            }
+        };
+        Fault {
+            window,
+            target,
+            effect,
+        }
+    }
+}
+
+impl From<Fault> for FaultSpec {
+    /// The file's form. A target that does not fit the effect (only code can build one; a file
+    /// cannot) keeps the effect and takes the first camera, joint or process.
+    fn from(f: Fault) -> FaultSpec {
+        use FaultEffect as E;
+        let (start_s, end_s) = (f.window.start_s, f.window.end_s);
+        let camera = match f.target {
+            FaultTarget::Camera(c) => c,
+            _ => CameraId::Base,
+        };
+        let joint = match f.target {
+            FaultTarget::Joint(j) => j,
+            _ => 0,
+        };
+        match f.effect {
+            E::Outage => FaultSpec::CameraOutage {
+                camera,
+                start_s,
+                end_s,
+            },
+            E::PixelOutliers {
+                probability,
+                size_px,
+            } => FaultSpec::PixelOutliers {
+                camera,
+                start_s,
+                end_s,
+                probability,
+                size_px,
+            },
+            E::NanPixels { probability } => FaultSpec::NanPixels {
+                camera,
+                start_s,
+                end_s,
+                probability,
+            },
+            E::WrongMarkerIds { probability } => FaultSpec::WrongMarkerIds {
+                camera,
+                start_s,
+                end_s,
+                probability,
+            },
+            E::EncoderStuck => FaultSpec::EncoderStuck {
+                joint,
+                start_s,
+                end_s,
+            },
+            E::EncoderBias { bias_deg } => FaultSpec::EncoderBias {
+                joint,
+                start_s,
+                end_s,
+                bias_deg,
+            },
+            E::Crash => FaultSpec::ProcessCrash {
+                process: match f.target {
+                    FaultTarget::Process(p) => p,
+                    _ => ProcessId::Truth,
+                },
+                at_s: start_s,
+            },
+        }
+    }
+}
+
+impl Fault {
+    /// When the fault acts, s: `[start, end)` (a crash: `[at, at]`).
+    pub fn window_s(&self) -> (f64, f64) {
+        (self.window.start_s, self.window.end_s)
+    }
+
+    /// The camera it acts on (0 base, 1 EE), if a camera.
+    pub fn camera_index(&self) -> Option<usize> {
+        match self.target {
+            FaultTarget::Camera(CameraId::Base) => Some(0),
+            FaultTarget::Camera(CameraId::Ee) => Some(1),
+            _ => None,
+        }
+    }
+
+    /// One line for people: the kind and its parameters (TOML names).
+    pub fn describe(&self) -> String {
+        let v = serde_json::to_value(self).unwrap_or_default();
+        let kind = v.get("kind").and_then(|k| k.as_str()).unwrap_or("fault");
+        let params: Vec<String> = v
+            .as_object()
+            .into_iter()
+            .flatten()
+            .filter(|(k, _)| *k != "kind")
+            .map(|(k, x)| format!("{k} = {x}"))
+            .collect();
+        format!("{kind} ({})", params.join(", "))
+    }
+}
+
+/// A fault as the scenario file writes it: one flat table with a `kind` (`[[faults]]`),
+/// read into a [`Fault`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
-pub enum Fault {
+pub enum FaultSpec {
     /// The camera delivers no image.
     CameraOutage {
         /// Camera.
@@ -735,33 +967,4 @@ pub enum Fault {
         /// Time, s.
         at_s: f64,
     },
-}
-
-impl Fault {
-    /// When the fault acts, s: `[start, end)` (a crash: `[at, at]`).
-    pub fn window_s(&self) -> (f64, f64) {
-        match *self {
-            Fault::CameraOutage { start_s, end_s, .. }
-            | Fault::PixelOutliers { start_s, end_s, .. }
-            | Fault::NanPixels { start_s, end_s, .. }
-            | Fault::WrongMarkerIds { start_s, end_s, .. }
-            | Fault::EncoderStuck { start_s, end_s, .. }
-            | Fault::EncoderBias { start_s, end_s, .. } => (start_s, end_s),
-            Fault::ProcessCrash { at_s, .. } => (at_s, at_s),
-        }
-    }
-
-    /// One line for people: the kind and its parameters (TOML names).
-    pub fn describe(&self) -> String {
-        let v = serde_json::to_value(self).unwrap_or_default();
-        let kind = v.get("kind").and_then(|k| k.as_str()).unwrap_or("fault");
-        let params: Vec<String> = v
-            .as_object()
-            .into_iter()
-            .flatten()
-            .filter(|(k, _)| *k != "kind")
-            .map(|(k, x)| format!("{k} = {x}"))
-            .collect();
-        format!("{kind} ({})", params.join(", "))
-    }
 }

@@ -239,13 +239,24 @@ fn faults_parse_by_kind_and_are_checked() {
     let good = default_text()
         + "\n[[faults]]\nkind = \"wrong_marker_ids\"\ncamera = \"ee\"\nstart_s = 1.0\nend_s = 2.0\nprobability = 0.5\n";
     let s = Scenario::from_toml(&good, &default_path()).unwrap();
-    assert!(matches!(
+    assert_eq!(
         s.file.faults[0],
-        Fault::WrongMarkerIds {
-            camera: CameraId::Ee,
-            ..
+        Fault {
+            window: FaultWindow {
+                start_s: 1.0,
+                end_s: 2.0
+            },
+            target: FaultTarget::Camera(CameraId::Ee),
+            effect: FaultEffect::WrongMarkerIds { probability: 0.5 },
         }
-    ));
+    );
+    // and back to the file's form, the same table
+    let back = toml::to_string(&s.file.faults[0]).unwrap();
+    assert_eq!(
+        toml::from_str::<Fault>(&back).unwrap(),
+        s.file.faults[0],
+        "{back}"
+    );
 }
 
 #[test]

@@ -1203,56 +1203,34 @@ pub(crate) fn check_faults(
                 c.issue(f("end_s"), end, format!("> start_s = {start}"));
             }
         };
-        match fault {
-            Fault::CameraOutage { start_s, end_s, .. } => window(c, *start_s, *end_s),
-            Fault::PixelOutliers {
-                start_s,
-                end_s,
+        let (start_s, end_s) = fault.window_s();
+        match fault.effect {
+            FaultEffect::Crash => {
+                c.range(&f("at_s"), start_s, 0.0, duration_s, false, false);
+            }
+            _ => window(c, start_s, end_s),
+        }
+        match fault.effect {
+            FaultEffect::PixelOutliers {
                 probability,
                 size_px,
-                ..
             } => {
-                window(c, *start_s, *end_s);
-                c.range(&f("probability"), *probability, 0.0, 1.0, true, true);
-                c.range(&f("size_px"), *size_px, 0.0, 1e4, false, true);
+                c.range(&f("probability"), probability, 0.0, 1.0, true, true);
+                c.range(&f("size_px"), size_px, 0.0, 1e4, false, true);
             }
-            Fault::NanPixels {
-                start_s,
-                end_s,
-                probability,
-                ..
+            FaultEffect::NanPixels { probability }
+            | FaultEffect::WrongMarkerIds { probability } => {
+                c.range(&f("probability"), probability, 0.0, 1.0, true, true);
             }
-            | Fault::WrongMarkerIds {
-                start_s,
-                end_s,
-                probability,
-                ..
-            } => {
-                window(c, *start_s, *end_s);
-                c.range(&f("probability"), *probability, 0.0, 1.0, true, true);
+            FaultEffect::EncoderBias { bias_deg } => {
+                c.range(&f("bias_deg"), bias_deg, -180.0, 180.0, true, true);
             }
-            Fault::EncoderStuck {
-                joint,
-                start_s,
-                end_s,
-            }
-            | Fault::EncoderBias {
-                joint,
-                start_s,
-                end_s,
-                ..
-            } => {
-                window(c, *start_s, *end_s);
-                let n = n_joints.unwrap_or(MAX_JOINTS);
-                if *joint as usize >= n {
-                    c.issue(f("joint"), joint, format!("0..{n}"));
-                }
-                if let Fault::EncoderBias { bias_deg, .. } = fault {
-                    c.range(&f("bias_deg"), *bias_deg, -180.0, 180.0, true, true);
-                }
-            }
-            Fault::ProcessCrash { at_s, .. } => {
-                c.range(&f("at_s"), *at_s, 0.0, duration_s, false, false);
+            FaultEffect::Outage | FaultEffect::EncoderStuck | FaultEffect::Crash => {}
+        }
+        if let FaultTarget::Joint(joint) = fault.target {
+            let n = n_joints.unwrap_or(MAX_JOINTS);
+            if joint as usize >= n {
+                c.issue(f("joint"), joint, format!("0..{n}"));
             }
         }
     }

@@ -4,8 +4,8 @@
 //! holds) and bias (an offset on the link angle).
 
 use rand_distr::{Distribution, StandardNormal};
-use smsnav_config::Fault;
 use smsnav_config::random::{Stream, stream};
+use smsnav_config::{Fault, FaultEffect, FaultTarget};
 
 /// One joint encoder fault over `[start, end)`, ns.
 #[derive(Debug, Clone, PartialEq)]
@@ -37,28 +37,26 @@ pub fn encoder_faults(faults: &[Fault]) -> Vec<EncoderFault> {
     let ns = |s: f64| (s * 1e9).round() as u64;
     faults
         .iter()
-        .filter_map(|f| match f {
-            Fault::EncoderStuck {
-                joint,
-                start_s,
-                end_s,
-            } => Some(EncoderFault::Stuck {
-                joint: *joint as usize,
-                start_ns: ns(*start_s),
-                end_ns: ns(*end_s),
-            }),
-            Fault::EncoderBias {
-                joint,
-                start_s,
-                end_s,
-                bias_deg,
-            } => Some(EncoderFault::Bias {
-                joint: *joint as usize,
-                start_ns: ns(*start_s),
-                end_ns: ns(*end_s),
-                bias_rad: bias_deg.to_radians(),
-            }),
-            _ => None,
+        .filter_map(|f| {
+            let FaultTarget::Joint(joint) = f.target else {
+                return None;
+            };
+            let (joint, start_ns, end_ns) =
+                (joint as usize, ns(f.window.start_s), ns(f.window.end_s));
+            match f.effect {
+                FaultEffect::EncoderStuck => Some(EncoderFault::Stuck {
+                    joint,
+                    start_ns,
+                    end_ns,
+                }),
+                FaultEffect::EncoderBias { bias_deg } => Some(EncoderFault::Bias {
+                    joint,
+                    start_ns,
+                    end_ns,
+                    bias_rad: bias_deg.to_radians(),
+                }),
+                _ => None,
+            }
         })
         .collect()
 }

@@ -7,7 +7,7 @@ use nalgebra::Vector2;
 use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 use smsnav_config::random::{Stream, stream};
-use smsnav_config::{CameraId, Fault};
+use smsnav_config::{Fault, FaultEffect};
 
 /// One camera's faults, active over `[start, end)` in ns.
 #[derive(Debug, Clone, PartialEq)]
@@ -56,65 +56,28 @@ fn ns(s: f64) -> u64 {
 
 /// The faults of camera `cam` (0 base, 1 EE) in a scenario.
 pub fn camera_faults(faults: &[Fault], cam: usize) -> Vec<Windowed> {
-    let id = |c: &CameraId| match c {
-        CameraId::Base => 0,
-        CameraId::Ee => 1,
-    };
     faults
         .iter()
+        .filter(|f| f.camera_index() == Some(cam))
         .filter_map(|f| {
-            let (c, start, end, fault) = match f {
-                Fault::CameraOutage {
-                    camera,
-                    start_s,
-                    end_s,
-                } => (camera, start_s, end_s, CameraFault::Outage),
-                Fault::PixelOutliers {
-                    camera,
-                    start_s,
-                    end_s,
+            let fault = match f.effect {
+                FaultEffect::Outage => CameraFault::Outage,
+                FaultEffect::PixelOutliers {
                     probability,
                     size_px,
-                } => (
-                    camera,
-                    start_s,
-                    end_s,
-                    CameraFault::Outliers {
-                        probability: *probability,
-                        size_px: *size_px,
-                    },
-                ),
-                Fault::NanPixels {
-                    camera,
-                    start_s,
-                    end_s,
+                } => CameraFault::Outliers {
                     probability,
-                } => (
-                    camera,
-                    start_s,
-                    end_s,
-                    CameraFault::NanPixels {
-                        probability: *probability,
-                    },
-                ),
-                Fault::WrongMarkerIds {
-                    camera,
-                    start_s,
-                    end_s,
-                    probability,
-                } => (
-                    camera,
-                    start_s,
-                    end_s,
-                    CameraFault::WrongIds {
-                        probability: *probability,
-                    },
-                ),
+                    size_px,
+                },
+                FaultEffect::NanPixels { probability } => CameraFault::NanPixels { probability },
+                FaultEffect::WrongMarkerIds { probability } => {
+                    CameraFault::WrongIds { probability }
+                }
                 _ => return None,
             };
-            (id(c) == cam).then(|| Windowed {
-                start_ns: ns(*start),
-                end_ns: ns(*end),
+            Some(Windowed {
+                start_ns: ns(f.window.start_s),
+                end_ns: ns(f.window.end_s),
                 fault,
             })
         })
