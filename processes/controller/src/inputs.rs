@@ -1,8 +1,11 @@
 //! What the controller hears (the estimator's progress, the consumers' needs, new estimates)
 //! and its journal of the estimates it used.
 
+use anyhow::Context as _;
 use smsnav_msgs::{Estimate, Source};
 use smsnav_runtime::FlowGate;
+use smsnav_runtime::health::Progress;
+use std::collections::VecDeque;
 use std::io::Write as _;
 use std::path::Path;
 use std::time::Instant;
@@ -10,7 +13,30 @@ use std::time::Instant;
 /// One journal record: the tick it was observed before, then the estimate's bytes.
 pub const RECORD: usize = 8 + size_of::<Estimate>();
 
-pub fn read_journal(path: &Path) -> Vec<(u64, Estimate)> {
+/// The journal at `path`: what it holds (when `resume`, else nothing) and the file, open for
+/// appending after its last whole record (a record cut by the crash, or anything after an
+/// invalid one, goes, so appends stay aligned).
+pub fn open_journal(
+    path: &Path,
+    resume: bool,
+) -> anyhow::Result<(VecDeque<(u64, Estimate)>, std::fs::File)> {
+    let replay: VecDeque<_> = if resume {
+        read_journal(path).into()
+    } else {
+        VecDeque::new()
+    };
+    let journal = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    journal
+        .set_len((replay.len() * RECORD) as u64)
+        .context("truncating the journal")?;
+    Ok((replay, journal))
+}
+
+fn read_journal(path: &Path) -> Vec<(u64, Estimate)> {
     let bytes = std::fs::read(path).unwrap_or_default();
     // a record cut by a crash is dropped; an invalid one ends the journal
     bytes
@@ -68,5 +94,20 @@ impl Seen {
                 self.est_progress = Some(self.est_progress.unwrap_or(0).max(h.progress_t_ns));
             }
         }
+    }
+}
+
+/// The time of the last camera frame strictly before `t_ns` (`None` before the first).
+pub fn last_frame_before(periods_ns: &[u64; 2], t_ns: u64) -> Option<u64> {
+    let x = t_ns.checked_sub(1)?;
+    periods_ns.iter().map(|p| x / p * p).max()
+}
+
+pub fn progress(k: u64, period: u64) -> Progress {
+    Progress {
+        t_ns: k * period,
+        seq: Some(k),
+        received: 0,
+        rejected: 0,
     }
 }

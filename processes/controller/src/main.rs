@@ -33,7 +33,7 @@ use smsnav_runtime::{Consumer, Producer, Received};
 use std::process::ExitCode;
 
 mod inputs;
-use inputs::{Seen, read_journal};
+use inputs::{Seen, last_frame_before, open_journal, progress};
 use std::time::{Duration, Instant};
 
 #[derive(Parser)]
@@ -64,12 +64,6 @@ fn main() -> ExitCode {
     exit_code(run(&Args::parse()))
 }
 
-/// The time of the last camera frame strictly before `t_ns` (`None` before the first).
-fn last_frame_before(periods_ns: &[u64; 2], t_ns: u64) -> Option<u64> {
-    let x = t_ns.checked_sub(1)?;
-    periods_ns.iter().map(|p| x / p * p).max()
-}
-
 fn run(args: &Args) -> Result<(), ProcessError> {
     init_logging(&args.common.log_level)?;
     let scenario = load_scenario(&args.common)?;
@@ -88,20 +82,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
     let ctx = Context::start("controller", &args.common)?;
     let journal_path = ctx.domain.root_path().join("controller.journal");
     let resuming = !args.fresh && journal_path.exists();
-    let mut replay: std::collections::VecDeque<(u64, Estimate)> = if resuming {
-        read_journal(&journal_path).into()
-    } else {
-        Default::default()
-    };
-    let mut journal = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&journal_path)
-        .with_context(|| format!("opening {}", journal_path.display()))?;
-    // a record cut by the crash (or anything after an invalid one) goes: appends stay aligned
-    journal
-        .set_len((replay.len() * inputs::RECORD) as u64)
-        .context("truncating the journal")?;
+    let (mut replay, mut journal) = open_journal(&journal_path, resuming)?;
     let out = Producer::<CommandsTopic>::create(&ctx.node)?;
     let estimates = Consumer::<EstimateTopic>::create(&ctx.node)?;
     let health = Consumer::<HealthTopic>::create(&ctx.node)?;
@@ -307,15 +288,6 @@ fn run(args: &Args) -> Result<(), ProcessError> {
         );
         Ok(())
     })
-}
-
-fn progress(k: u64, period: u64) -> Progress {
-    Progress {
-        t_ns: k * period,
-        seq: Some(k),
-        received: 0,
-        rejected: 0,
-    }
 }
 
 fn observe(controller: &mut Controller, e: &Estimate) -> Result<(), ProcessError> {

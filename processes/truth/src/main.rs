@@ -2,7 +2,7 @@
 //! the controller's commands (zero-order hold, one per truth period) and publishes the truth
 //! state at the truth rate (100 Hz default), with integer nanosecond simulation time, as fast as
 //! its consumers allow (default) or paced at a real-time factor. Thin shell: the physics is
-//! `smsnav-plant`, the transport `smsnav-msgs`.
+//! `smsnav-plant`, the payloads `smsnav-msgs`, the transport `smsnav-runtime`.
 //!
 //! Flow control: consumers report their progress on the health service; truth never runs more
 //! than `FLOW_WINDOW_SAMPLES` ahead of its slowest live consumer, and a consumer silent for
@@ -11,10 +11,13 @@
 //! Every `TRUTH_SNAPSHOT_SAMPLES` it writes the plant's state, from which a restarted truth
 //! continues.
 
+mod args;
 mod snapshots;
 
+use args::Args;
+
 use anyhow::{Context as _, anyhow};
-use clap::Parser;
+use clap::Parser as _;
 use smsnav_msgs::topics::{
     CommandsTopic, FLOW_WINDOW_SAMPLES, HealthTopic, TRUTH_SNAPSHOT_SAMPLES, TruthTopic,
 };
@@ -22,49 +25,14 @@ use smsnav_msgs::{Commands, HealthState, Source};
 use smsnav_pipeline::truth::TruthRun;
 use smsnav_plant::Options;
 use smsnav_runtime::health::Progress;
-use smsnav_runtime::{
-    CommonArgs, Context, FlowGate, HealthReporter, ProcessError, duration_arg, exit_code,
-    init_logging, load_scenario, with_waiter,
-};
 use smsnav_runtime::{Consumer, Producer, Received};
+use smsnav_runtime::{
+    Context, FlowGate, HealthReporter, ProcessError, duration_arg, exit_code, init_logging,
+    load_scenario, with_waiter,
+};
 use std::collections::VecDeque;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
-
-#[derive(Parser)]
-#[command(
-    name = "smsnav-truth",
-    version,
-    about = "Truth dynamics: the plant under the controller's commands, publishes the truth state"
-)]
-struct Args {
-    #[command(flatten)]
-    common: CommonArgs,
-    /// Simulated seconds per wall-clock second; overrides run.real_time_factor (0 = as fast as
-    /// the consumers allow).
-    #[arg(long)]
-    real_time_factor: Option<f64>,
-    /// Wait for this many consumers to report ready before the first sample.
-    #[arg(long, default_value_t = 0)]
-    consumers: usize,
-    /// Give up waiting for them after this long, s.
-    #[arg(long, default_value_t = 30.0)]
-    startup_timeout_s: f64,
-    /// A consumer silent for this long is dropped from flow control, s (a restart within it
-    /// loses nothing).
-    #[arg(long, default_value_t = 5.0)]
-    grace_s: f64,
-    /// Fail when neither the controller's commands for a sample nor a health report of the
-    /// controller come within this long, s.
-    #[arg(long, default_value_t = 60.0)]
-    commands_timeout_s: f64,
-    /// Continue a run whose truth process died: from the newest plant snapshot before the first
-    /// sample a live consumer still needs (from their health reports), simulate silently under
-    /// the controller's commands up to it and publish from there (the plant is deterministic,
-    /// so the samples are those the dead process would have published).
-    #[arg(long)]
-    resume: bool,
-}
 
 fn main() -> ExitCode {
     let args = Args::parse();
@@ -76,14 +44,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
     let scenario = load_scenario(&args.common)?;
     let grace = duration_arg("grace-s", args.grace_s)?;
     let startup = duration_arg("startup-timeout-s", args.startup_timeout_s)?;
-    let rtf = args
-        .real_time_factor
-        .unwrap_or(scenario.file.run.real_time_factor);
-    if !(rtf == 0.0 || (rtf.is_finite() && (1e-3..=1e4).contains(&rtf))) {
-        return Err(ProcessError::BadInput(format!(
-            "--real-time-factor = {rtf}: allowed 0 (as fast as possible) or [0.001, 10000]"
-        )));
-    }
+    let rtf = args.real_time_factor(&scenario)?;
     let commands_timeout = duration_arg("commands-timeout-s", args.commands_timeout_s)?;
     let mut truth = TruthRun::driven(&scenario, Options::default())
         .map_err(|e| anyhow!("building the plant: {e}"))?;
