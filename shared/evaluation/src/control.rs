@@ -3,7 +3,7 @@
 //! capture, and the true EE against the grasp ([`ControlJudge`]).
 
 use crate::output::ControlTrack;
-use nalgebra::{Isometry3, Translation3, Vector3};
+use nalgebra::Vector3;
 use smsnav_gnc::{BodyMotion, CaptureMonitor, ControlEvent, Grasp};
 use smsnav_msgs::{
     CONTROL_FLAG_CAPTURED, CONTROL_MODE_HOLD, Commands, TruthState, hold_reason_text,
@@ -83,10 +83,8 @@ impl ControlJudge {
                 .unwrap_or_else(|_| nalgebra::UnitQuaternion::identity())
         };
         let ee = BodyMotion {
-            pose: Isometry3::from_parts(
-                Translation3::from(Vector3::from(o.ee.r_lvlh_m)),
-                quat(o.ee.q_lvlh_from_body_xyzw),
-            ),
+            r_lvlh: Vector3::from(o.ee.r_lvlh_m),
+            q_lvlh_from_body: quat(o.ee.q_lvlh_from_body_xyzw),
             v_lvlh: Vector3::from(o.ee.v_lvlh_m_s),
             omega_body: Vector3::from(o.ee.omega_body_rad_s),
         };
@@ -101,8 +99,8 @@ impl ControlJudge {
         let tau = d.mission_time_s;
         let goal = self.grasp.pose_lvlh(&q_t, self.grasp.standoff_at(tau));
         let goal_errs = [
-            (ee.pose.translation.vector - goal.translation.vector).norm(),
-            goal.rotation.angle_to(&ee.pose.rotation),
+            (ee.r_lvlh - goal.translation.vector).norm(),
+            goal.rotation.angle_to(&ee.q_lvlh_from_body),
         ];
         let t = &mut self.track;
         t.base_impulse[0] += Vector3::from(d.force_base_body_n).norm() * t.truth_period_s;

@@ -3,7 +3,7 @@
 //! rows (and `summary::summarize` the same figures) from the same samples.
 //!
 //! It works on the shared-memory payloads (`TruthState`, `JointReadings`, `Estimate`), the only
-//! form the logger has; conversions are exact (`BodyEst::from_msg`), so an in-process run and a
+//! form the logger has; conversions are exact (`BodyMotion::from_msg`), so an in-process run and a
 //! recorded one give bit-identical rows.
 
 use crate::RunError;
@@ -12,7 +12,7 @@ use nalgebra::{Isometry3, Vector6};
 use smsnav_config::Scenario;
 use smsnav_msgs::{Estimate, JointReadings, MAX_JOINTS, TruthState};
 use smsnav_multibody::{BaseKind, Model, State, Workspace};
-use smsnav_nav::{BodyEst, NavState};
+use smsnav_nav::{BodyMotion, NavState, body_from_msg};
 use std::collections::VecDeque;
 
 /// Truth samples kept ahead of the estimates at most (the flow window is far shorter; this
@@ -33,7 +33,7 @@ fn nav_state(
     base: &smsnav_msgs::BodyState,
     ee: &smsnav_msgs::BodyState,
 ) -> Result<NavState, RunError> {
-    let b = |x| BodyEst::from_msg(x).map_err(|e| RunError::Nav(format!("state: {e}")));
+    let b = |x| body_from_msg(x).map_err(|e| RunError::Nav(format!("state: {e}")));
     Ok(NavState {
         base: b(base)?,
         ee: b(ee)?,
@@ -151,7 +151,7 @@ impl Evaluator {
                 self.joints.pop_front();
             }
             let est = estimate_nav_state(&e)?;
-            let base = Isometry3::from_parts(est.base.r.into(), est.base.q);
+            let base = Isometry3::from_parts(est.base.r_lvlh.into(), est.base.q_lvlh_from_body);
             out.push(Row {
                 t_ns: t,
                 seq: e.header.seq,
@@ -172,22 +172,23 @@ impl Evaluator {
 /// Length of [`row_to_flat`]'s array.
 pub const ROW_FLAT_LEN: usize = 2 + 4 * 13 + 24 + 4 + 7;
 
-fn push_body(v: &mut Vec<f64>, b: &BodyEst) {
+fn push_body(v: &mut Vec<f64>, b: &BodyMotion) {
     v.extend(
-        b.r.iter()
-            .chain(b.v.iter())
-            .chain(b.q.coords.iter())
-            .chain(b.w.iter()),
+        b.r_lvlh
+            .iter()
+            .chain(b.v_lvlh.iter())
+            .chain(b.q_lvlh_from_body.coords.iter())
+            .chain(b.omega_body.iter()),
     );
 }
 
-fn body_at(v: &[f64]) -> BodyEst {
+fn body_at(v: &[f64]) -> BodyMotion {
     use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-    BodyEst {
-        r: Vector3::new(v[0], v[1], v[2]),
-        v: Vector3::new(v[3], v[4], v[5]),
-        q: UnitQuaternion::new_unchecked(Quaternion::new(v[9], v[6], v[7], v[8])),
-        w: Vector3::new(v[10], v[11], v[12]),
+    BodyMotion {
+        r_lvlh: Vector3::new(v[0], v[1], v[2]),
+        v_lvlh: Vector3::new(v[3], v[4], v[5]),
+        q_lvlh_from_body: UnitQuaternion::new_unchecked(Quaternion::new(v[9], v[6], v[7], v[8])),
+        omega_body: Vector3::new(v[10], v[11], v[12]),
     }
 }
 

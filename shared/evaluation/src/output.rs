@@ -292,12 +292,13 @@ pub fn write_csv(path: &std::path::Path, rows: &[Row]) -> Result<(), RunError> {
         let _ = write!(line, "{}", r.t_ns as f64 * 1e-9);
         for (b_true, b_est) in [(&r.truth.base, &r.est.base), (&r.truth.ee, &r.est.ee)] {
             for b in [b_true, b_est] {
-                let q = b.q.coords;
-                for x in
-                    b.r.iter()
-                        .chain(b.v.iter())
-                        .chain(q.iter())
-                        .chain(b.w.iter())
+                let q = b.q_lvlh_from_body.coords;
+                for x in b
+                    .r_lvlh
+                    .iter()
+                    .chain(b.v_lvlh.iter())
+                    .chain(q.iter())
+                    .chain(b.omega_body.iter())
                 {
                     let _ = write!(line, ",{x:e}");
                 }

@@ -460,11 +460,14 @@ fn bound_figures(
 
 /// Position error (m) and attitude error (rad) of `est` against `truth` for one body.
 pub fn body_errors(
-    truth: &smsnav_nav::BodyEst,
+    truth: &smsnav_nav::BodyMotion,
     est_r: &nalgebra::Vector3<f64>,
     est_q: &nalgebra::UnitQuaternion<f64>,
 ) -> (f64, f64) {
-    ((truth.r - est_r).norm(), est_q.angle_to(&truth.q))
+    (
+        (truth.r_lvlh - est_r).norm(),
+        est_q.angle_to(&truth.q_lvlh_from_body),
+    )
 }
 
 fn figures(errs: &[(f64, f64)]) -> BodyFigures {
@@ -495,11 +498,17 @@ pub fn summarize(run: &RunOutput, grp: &smsnav_geometry::Grp) -> Summary {
     let rows: Vec<&Row> = run.rows.iter().filter(in_window).collect();
     let base: Vec<(f64, f64)> = rows
         .iter()
-        .map(|r| body_errors(&r.truth.base, &r.est.base.r, &r.est.base.q))
+        .map(|r| {
+            body_errors(
+                &r.truth.base,
+                &r.est.base.r_lvlh,
+                &r.est.base.q_lvlh_from_body,
+            )
+        })
         .collect();
     let ee: Vec<(f64, f64)> = rows
         .iter()
-        .map(|r| body_errors(&r.truth.ee, &r.est.ee.r, &r.est.ee.q))
+        .map(|r| body_errors(&r.truth.ee, &r.est.ee.r_lvlh, &r.est.ee.q_lvlh_from_body))
         .collect();
     let kin: Vec<(f64, f64)> = rows
         .iter()

@@ -94,6 +94,48 @@ pub fn quat_to_xyzw(q: &UnitQuaternion<f64>) -> [f64; 4] {
     [c[0], c[1], c[2], c[3]]
 }
 
+/// The motion of a rigid body relative to LVLH: where its frame is and how it moves (the
+/// truth's, the guidance's, the estimate's, the controller's; one type for all of them).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyMotion {
+    /// Position of the body frame origin, m, LVLH axes.
+    pub r_lvlh: Vector3<f64>,
+    /// Velocity of the origin relative to LVLH, m/s, LVLH axes.
+    pub v_lvlh: Vector3<f64>,
+    /// Attitude `q_lvlh_from_body`.
+    pub q_lvlh_from_body: UnitQuaternion<f64>,
+    /// Angular velocity relative to LVLH, rad/s, body axes.
+    pub omega_body: Vector3<f64>,
+}
+
+impl BodyMotion {
+    /// At rest at the LVLH origin, axes aligned.
+    pub fn identity() -> BodyMotion {
+        BodyMotion {
+            r_lvlh: Vector3::zeros(),
+            v_lvlh: Vector3::zeros(),
+            q_lvlh_from_body: UnitQuaternion::identity(),
+            omega_body: Vector3::zeros(),
+        }
+    }
+
+    /// The pose `lvlh_from_body`.
+    pub fn pose(&self) -> nalgebra::Isometry3<f64> {
+        nalgebra::Isometry3::from_parts(self.r_lvlh.into(), self.q_lvlh_from_body)
+    }
+
+    /// Whether every component is finite.
+    pub fn is_finite(&self) -> bool {
+        self.q_lvlh_from_body
+            .coords
+            .iter()
+            .chain(self.r_lvlh.iter())
+            .chain(self.v_lvlh.iter())
+            .chain(self.omega_body.iter())
+            .all(|x| x.is_finite())
+    }
+}
+
 /// Skew-symmetric cross-product matrix: `skew(a) * b = a × b`.
 pub fn skew(a: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -a.z, a.y, a.z, 0.0, -a.x, -a.y, a.x, 0.0)

@@ -42,16 +42,7 @@ pub struct CaptureErrors {
     pub rate_rad_s: f64,
 }
 
-/// A body's pose and motion relative to LVLH.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BodyMotion {
-    /// `lvlh_from_body`.
-    pub pose: Isometry3<f64>,
-    /// Velocity of the origin relative to LVLH, m/s, LVLH axes.
-    pub v_lvlh: Vector3<f64>,
-    /// Angular velocity relative to LVLH, rad/s, body axes.
-    pub omega_body: Vector3<f64>,
-}
+pub use smsnav_geometry::BodyMotion;
 
 impl Grasp {
     /// From the scenario's `[control.capture]`.
@@ -113,12 +104,12 @@ impl Grasp {
     ) -> CaptureErrors {
         let g = self.pose_lvlh(q_lvlh_from_target, 0.0);
         let w_t = q_lvlh_from_target * omega_target_body;
-        let p = ee.pose.translation.vector;
+        let p = ee.r_lvlh;
         let v_handle = w_t.cross(&g.translation.vector);
-        let w_ee = ee.pose.rotation * ee.omega_body;
+        let w_ee = ee.q_lvlh_from_body * ee.omega_body;
         CaptureErrors {
             position_m: (p - g.translation.vector).norm(),
-            attitude_rad: (g.rotation.inverse() * ee.pose.rotation).angle(),
+            attitude_rad: (g.rotation.inverse() * ee.q_lvlh_from_body).angle(),
             speed_m_s: (ee.v_lvlh - v_handle).norm(),
             rate_rad_s: (w_ee - w_t).norm(),
         }
@@ -231,7 +222,8 @@ mod tests {
         let w_lvlh = q * w_body;
         // a point fixed on the target moves with ω × r; the tool turns with the target
         let on = BodyMotion {
-            pose,
+            r_lvlh: pose.translation.vector,
+            q_lvlh_from_body: pose.rotation,
             v_lvlh: w_lvlh.cross(&pose.translation.vector),
             omega_body: pose.rotation.inverse() * w_lvlh,
         };
@@ -240,8 +232,8 @@ mod tests {
         assert!(e.speed_m_s < 1e-12 && e.rate_rad_s < 1e-12);
         assert!(g.within(&e));
         let mut off = on;
-        off.pose.translation.vector += Vector3::new(0.006, 0.0, -0.008);
-        off.pose.rotation *= UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.02, 0.0));
+        off.r_lvlh += Vector3::new(0.006, 0.0, -0.008);
+        off.q_lvlh_from_body *= UnitQuaternion::from_scaled_axis(Vector3::new(0.0, 0.02, 0.0));
         let e = g.errors(&off, &q, &w_body);
         assert!((e.position_m - 0.01).abs() < 1e-12);
         assert!((e.attitude_rad - 0.02).abs() < 1e-9);

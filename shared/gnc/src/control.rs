@@ -158,7 +158,8 @@ impl NavSample {
             let q = smsnav_geometry::quat_from_xyzw(b.q_lvlh_from_body_xyzw)
                 .map_err(|e| ControlError::Scenario(format!("estimate attitude: {e}")))?;
             Ok(BodyMotion {
-                pose: Isometry3::from_parts(Translation3::from(Vector3::from(b.r_lvlh_m)), q),
+                r_lvlh: Vector3::from(b.r_lvlh_m),
+                q_lvlh_from_body: q,
                 v_lvlh: Vector3::from(b.v_lvlh_m_s),
                 omega_body: Vector3::from(b.omega_body_rad_s),
             })
@@ -423,7 +424,7 @@ impl ClosedLoop {
         let grasping = self.tau_s >= self.grasp.times_s[0];
         use smsnav_msgs::{EST_FLAG_DEGRADED, EST_FLAG_INCONSISTENT};
         let finite = |b: &BodyMotion| {
-            b.pose.translation.vector.iter().all(|x| x.is_finite())
+            b.r_lvlh.iter().all(|x| x.is_finite())
                 && b.v_lvlh.iter().all(|x| x.is_finite())
                 && b.omega_body.iter().all(|x| x.is_finite())
         };
@@ -491,13 +492,13 @@ impl ClosedLoop {
         }
         let dt = t_ns.saturating_sub(e.t_ns) as f64 * 1e-9;
         // the estimate propagated to the tick on its own rates, against the reference now
-        let r = e.base.pose.translation.vector + e.base.v_lvlh * dt;
-        let q = e.base.pose.rotation * UnitQuaternion::from_scaled_axis(e.base.omega_body * dt);
+        let r = e.base.r_lvlh + e.base.v_lvlh * dt;
+        let q = e.base.q_lvlh_from_body * UnitQuaternion::from_scaled_axis(e.base.omega_body * dt);
         self.base_error = Some(BaseError {
-            r: r - b.r_lvlh,
-            v: e.base.v_lvlh - b.v_lvlh,
-            a: (b.q_lvlh_from_body.inverse() * q).scaled_axis(),
-            w: e.base.omega_body - b.omega_body,
+            r: r - b.motion.r_lvlh,
+            v: e.base.v_lvlh - b.motion.v_lvlh,
+            a: (b.motion.q_lvlh_from_body.inverse() * q).scaled_axis(),
+            w: e.base.omega_body - b.motion.omega_body,
         });
         let updated = e.flags & EST_FLAG_UPDATED != 0;
         // a resume needs current estimates: an estimator catching up publishes healthy ones
@@ -545,8 +546,8 @@ impl ClosedLoop {
         let w = self.grasp.weight_at(self.tau_s);
         if w > 0.0 && self.rate >= 1.0 {
             let ee_now = Isometry3::from_parts(
-                Translation3::from(e.ee.pose.translation.vector + e.ee.v_lvlh * dt),
-                e.ee.pose.rotation * UnitQuaternion::from_scaled_axis(e.ee.omega_body * dt),
+                Translation3::from(e.ee.r_lvlh + e.ee.v_lvlh * dt),
+                e.ee.q_lvlh_from_body * UnitQuaternion::from_scaled_axis(e.ee.omega_body * dt),
             );
             let err = log6(&(ee_now.inverse() * goal_lvlh)) * (self.gains.ee_gain * w);
             let t_s = t_ns as f64 * 1e-9;
@@ -780,18 +781,20 @@ impl Controller {
         if self.closed.is_some() {
             // the base plan on the mission clock: v = ṡ v_s, a = ṡ² a_s + s̈ v_s
             let b = &mut reference.base;
-            b.a_lvlh = b.a_lvlh * (rate * rate) + b.v_lvlh * rate_dot;
-            b.v_lvlh *= rate;
-            b.omega_dot_body = b.omega_dot_body * (rate * rate) + b.omega_body * rate_dot;
-            b.omega_body *= rate;
+            b.a_lvlh = b.a_lvlh * (rate * rate) + b.motion.v_lvlh * rate_dot;
+            b.motion.v_lvlh *= rate;
+            b.omega_dot_body = b.omega_dot_body * (rate * rate) + b.motion.omega_body * rate_dot;
+            b.motion.omega_body *= rate;
         }
         let (mut mode, mut flags, mut hold_reason, mut captured_ns) =
             (CONTROL_MODE_OPEN_LOOP, 0, 0, None);
         if let Some(c) = self.closed.as_mut() {
             let goal = {
                 let b = &reference.base;
-                Isometry3::from_parts(Translation3::from(b.r_lvlh), b.q_lvlh_from_body)
-                    * c.goal_tool(&self.guidance, s_now, t_s)
+                Isometry3::from_parts(
+                    Translation3::from(b.motion.r_lvlh),
+                    b.motion.q_lvlh_from_body,
+                ) * c.goal_tool(&self.guidance, s_now, t_s)
             };
             // the estimates usable at this tick
             while let Some(e) = c.pending.front().copied() {
@@ -892,18 +895,18 @@ impl Controller {
         // the reference base motion in the target-centred inertial frame
         let b = &reference.base;
         let c_q = UnitQuaternion::from_rotation_matrix(&c);
-        let rot_i = c_q * b.q_lvlh_from_body;
-        let p_i = c * b.r_lvlh;
-        let v_i = c * (b.v_lvlh + w_l.cross(&b.r_lvlh));
+        let rot_i = c_q * b.motion.q_lvlh_from_body;
+        let p_i = c * b.motion.r_lvlh;
+        let v_i = c * (b.motion.v_lvlh + w_l.cross(&b.motion.r_lvlh));
         let a_i = c
             * (b.a_lvlh
-                + w_l.cross(&b.v_lvlh) * 2.0
-                + wd_l.cross(&b.r_lvlh)
-                + w_l.cross(&w_l.cross(&b.r_lvlh)));
-        let w_l_body = b.q_lvlh_from_body.inverse() * w_l;
-        let w_b = b.omega_body + w_l_body;
-        let wd_b =
-            b.omega_dot_body - b.omega_body.cross(&w_l_body) + b.q_lvlh_from_body.inverse() * wd_l;
+                + w_l.cross(&b.motion.v_lvlh) * 2.0
+                + wd_l.cross(&b.motion.r_lvlh)
+                + w_l.cross(&w_l.cross(&b.motion.r_lvlh)));
+        let w_l_body = b.motion.q_lvlh_from_body.inverse() * w_l;
+        let w_b = b.motion.omega_body + w_l_body;
+        let wd_b = b.omega_dot_body - b.motion.omega_body.cross(&w_l_body)
+            + b.motion.q_lvlh_from_body.inverse() * wd_l;
         let v_b = rot_i.inverse() * v_i;
         let vd_b = rot_i.inverse() * a_i - w_b.cross(&v_b);
         let pose = Isometry3::from_parts(Translation3::from(p_i), rot_i);
@@ -1017,7 +1020,8 @@ mod tests {
 
     fn sample(t_ns: u64) -> NavSample {
         let body = BodyMotion {
-            pose: Isometry3::translation(1.0, 2.0, 3.0),
+            r_lvlh: Vector3::new(1.0, 2.0, 3.0),
+            q_lvlh_from_body: UnitQuaternion::identity(),
             v_lvlh: Vector3::zeros(),
             omega_body: Vector3::zeros(),
         };
@@ -1062,9 +1066,10 @@ mod tests {
                 // the plan itself as the estimate: zero errors
                 let b = g.base(t as f64 * 1e-9);
                 let mut e = sample(t);
-                e.base.pose = Isometry3::from_parts(b.r_lvlh.into(), b.q_lvlh_from_body);
-                e.base.v_lvlh = b.v_lvlh;
-                e.base.omega_body = b.omega_body;
+                e.base.r_lvlh = b.motion.r_lvlh;
+                e.base.q_lvlh_from_body = b.motion.q_lvlh_from_body;
+                e.base.v_lvlh = b.motion.v_lvlh;
+                e.base.omega_body = b.motion.omega_body;
                 c.observe(e);
             }
             modes.push((t, c.command(t).unwrap().mode));

@@ -15,6 +15,7 @@ use nalgebra::{
     DVector, Isometry3, Matrix3, Matrix6, Matrix6xX, Rotation3, UnitQuaternion, Vector1, Vector3,
     Vector6,
 };
+use smsnav_geometry::BodyMotion;
 use smsnav_multibody::{BaseKind, Model, State, Workspace};
 use std::cell::RefCell;
 
@@ -34,20 +35,14 @@ pub enum GuidanceError {
     },
 }
 
-/// Nominal state of one rigid body relative to LVLH.
+/// Nominal state of one rigid body relative to LVLH: its motion and the motion's derivatives.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BodyRef {
-    /// Position, m, LVLH.
-    pub r_lvlh: Vector3<f64>,
-    /// Velocity relative to LVLH, m/s, LVLH axes.
-    pub v_lvlh: Vector3<f64>,
+    /// Pose and velocities.
+    pub motion: BodyMotion,
     /// Acceleration relative to LVLH, m/s², LVLH axes.
     pub a_lvlh: Vector3<f64>,
-    /// Attitude `q_lvlh_from_body`.
-    pub q_lvlh_from_body: UnitQuaternion<f64>,
-    /// Angular velocity relative to LVLH, rad/s, body axes.
-    pub omega_body: Vector3<f64>,
-    /// Its derivative, rad/s², body axes.
+    /// Derivative of the angular velocity, rad/s², body axes.
     pub omega_dot_body: Vector3<f64>,
 }
 
@@ -273,11 +268,13 @@ impl Guidance {
         let omega = w(&rm, &rp, 2.0 * h);
         let omega_dot = (w(&r0, &rp, h) - w(&rm, &r0, h)) / h;
         BodyRef {
-            r_lvlh: self.start + d * s.p[0],
-            v_lvlh: d * s.v[0],
+            motion: BodyMotion {
+                r_lvlh: self.start + d * s.p[0],
+                v_lvlh: d * s.v[0],
+                q_lvlh_from_body: UnitQuaternion::from_rotation_matrix(&r0),
+                omega_body: omega,
+            },
             a_lvlh: d * s.a[0],
-            q_lvlh_from_body: UnitQuaternion::from_rotation_matrix(&r0),
-            omega_body: omega,
             omega_dot_body: omega_dot,
         }
     }

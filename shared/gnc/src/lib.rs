@@ -5,6 +5,7 @@
 //! library, no truth: the truth plant applies its commands, the estimator starts from its
 //! planned state (`nav::initial`), and neither needs the other.
 
+pub mod body;
 pub mod capture;
 pub mod control;
 pub mod gravity;

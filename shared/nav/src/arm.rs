@@ -18,7 +18,7 @@
 //! x y z) — the order the truth draws them in (`plant::calibration_draw`).
 
 use crate::NavError;
-use crate::state::BodyEst;
+use crate::state::BodyMotion;
 use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 use smsnav_msgs::MAX_JOINTS;
 use smsnav_multibody::{JointKind, Model};
@@ -162,13 +162,13 @@ impl ArmKinematics {
     /// The EE (tool) state relative to LVLH of base state `base` with the tool at `m` relative
     /// to the base: `q = q_b q_bt`, `r = r_b + R_b p`, `ω = R_btᵀ (ω_b + ω_rel)` (tool axes),
     /// `v = v_b + R_b (ω_b × p + v_rel)`.
-    pub fn ee_of(base: &BodyEst, m: &ToolMotion) -> BodyEst {
+    pub fn ee_of(base: &BodyMotion, m: &ToolMotion) -> BodyMotion {
         let p = m.pose.translation.vector;
-        BodyEst {
-            q: base.q * m.pose.rotation,
-            r: base.r + base.q * p,
-            w: m.pose.rotation.inverse() * (base.w + m.w),
-            v: base.v + base.q * (base.w.cross(&p) + m.v),
+        BodyMotion {
+            q_lvlh_from_body: base.q_lvlh_from_body * m.pose.rotation,
+            r_lvlh: base.r_lvlh + base.q_lvlh_from_body * p,
+            omega_body: m.pose.rotation.inverse() * (base.omega_body + m.w),
+            v_lvlh: base.v_lvlh + base.q_lvlh_from_body * (base.omega_body.cross(&p) + m.v),
         }
     }
 }
@@ -265,16 +265,28 @@ mod tests {
             w: Vector3::zeros(),
             v: Vector3::zeros(),
         };
-        let base = BodyEst {
-            q: UnitQuaternion::from_euler_angles(0.1, -0.4, 0.2),
-            r: Vector3::new(-10.0, 1.0, 2.0),
-            w: Vector3::new(0.0, 0.0, 1e-3),
-            v: Vector3::zeros(),
+        let base = BodyMotion {
+            q_lvlh_from_body: UnitQuaternion::from_euler_angles(0.1, -0.4, 0.2),
+            r_lvlh: Vector3::new(-10.0, 1.0, 2.0),
+            omega_body: Vector3::new(0.0, 0.0, 1e-3),
+            v_lvlh: Vector3::zeros(),
         };
         let ee = ArmKinematics::ee_of(&base, &tool);
         let p = tool.pose.translation.vector;
-        assert_relative_eq!(ee.r, base.r + base.q * p, epsilon = 1e-14);
-        assert_relative_eq!(ee.v, base.q * base.w.cross(&p), epsilon = 1e-14);
-        assert_relative_eq!(ee.q * ee.w, base.q * base.w, epsilon = 1e-14);
+        assert_relative_eq!(
+            ee.r_lvlh,
+            base.r_lvlh + base.q_lvlh_from_body * p,
+            epsilon = 1e-14
+        );
+        assert_relative_eq!(
+            ee.v_lvlh,
+            base.q_lvlh_from_body * base.omega_body.cross(&p),
+            epsilon = 1e-14
+        );
+        assert_relative_eq!(
+            ee.q_lvlh_from_body * ee.omega_body,
+            base.q_lvlh_from_body * base.omega_body,
+            epsilon = 1e-14
+        );
     }
 }

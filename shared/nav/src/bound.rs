@@ -136,8 +136,8 @@ impl Parameters {
                     m,
                     0,
                     NavState {
-                        base: crate::BodyEst::identity(),
-                        ee: crate::BodyEst::identity(),
+                        base: crate::BodyMotion::identity(),
+                        ee: crate::BodyMotion::identity(),
                     },
                     &Mat24::identity(),
                 )

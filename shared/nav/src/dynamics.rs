@@ -27,7 +27,7 @@
 use crate::NavError;
 use crate::frames::{FrameAt, OrbitTable};
 use crate::inputs::CommandSample;
-use crate::state::{BodyEst, NavState};
+use crate::state::{BodyMotion, NavState};
 use nalgebra::{Isometry3, Matrix6xX, Quaternion, Translation3, UnitQuaternion, Vector3, Vector6};
 use smsnav_config::{ProcessModel, Scenario};
 use smsnav_multibody::{BaseKind, Force, Model, State, Workspace};
@@ -81,19 +81,22 @@ pub struct NavDot {
 
 /// The kinematics of one body relative to LVLH driven by its inertial accelerations.
 pub fn body_derivative(
-    b: &BodyEst,
+    b: &BodyMotion,
     alpha_lvlh: &Vector3<f64>,
     a_lvlh: &Vector3<f64>,
     at: &FrameAt,
 ) -> BodyDot {
     let (wl, wld) = (&at.frame.omega_lvlh, &at.frame.omega_dot_lvlh);
-    let rt = b.q.inverse();
+    let rt = b.q_lvlh_from_body.inverse();
     let wl_b = rt * wl;
     BodyDot {
-        q: b.q.into_inner() * Quaternion::from_imag(b.w) * 0.5,
-        r: b.v,
-        w: rt * alpha_lvlh + b.w.cross(&wl_b) - rt * wld,
-        v: a_lvlh - wl.cross(&b.v) * 2.0 - wld.cross(&b.r) - wl.cross(&wl.cross(&b.r)),
+        q: b.q_lvlh_from_body.into_inner() * Quaternion::from_imag(b.omega_body) * 0.5,
+        r: b.v_lvlh,
+        w: rt * alpha_lvlh + b.omega_body.cross(&wl_b) - rt * wld,
+        v: a_lvlh
+            - wl.cross(&b.v_lvlh) * 2.0
+            - wld.cross(&b.r_lvlh)
+            - wl.cross(&wl.cross(&b.r_lvlh)),
     }
 }
 
@@ -107,11 +110,11 @@ pub fn nav_derivative(x: &NavState, acc: &Accels, at: &FrameAt) -> NavDot {
 
 /// `x + dt·ẋ` (quaternions renormalized).
 pub fn nav_step(x: &NavState, d: &NavDot, dt: f64) -> NavState {
-    let body = |b: &BodyEst, d: &BodyDot| BodyEst {
-        q: UnitQuaternion::new_normalize(b.q.into_inner() + d.q * dt),
-        r: b.r + d.r * dt,
-        w: b.w + d.w * dt,
-        v: b.v + d.v * dt,
+    let body = |b: &BodyMotion, d: &BodyDot| BodyMotion {
+        q_lvlh_from_body: UnitQuaternion::new_normalize(b.q_lvlh_from_body.into_inner() + d.q * dt),
+        r_lvlh: b.r_lvlh + d.r * dt,
+        omega_body: b.omega_body + d.w * dt,
+        v_lvlh: b.v_lvlh + d.v * dt,
     };
     NavState {
         base: body(&x.base, &d.base),
@@ -312,7 +315,7 @@ impl NavModel {
         &self,
         dw: &mut DynWorkspace,
         at: &FrameAt,
-        base: &BodyEst,
+        base: &BodyMotion,
         q: &[f64],
         qd: &[f64],
         cmd: &CommandSample,
@@ -348,8 +351,8 @@ impl NavModel {
         let alpha_b = Vector3::new(a0[0], a0[1], a0[2]);
         let a_b = Vector3::new(a0[3], a0[4], a0[5]) + w_b.cross(&v_b);
         Ok(Accels {
-            alpha_base: base.q * alpha_b,
-            a_base: base.q * a_b,
+            alpha_base: base.q_lvlh_from_body * alpha_b,
+            a_base: base.q_lvlh_from_body * a_b,
             alpha_ee: ct * Vector3::new(ee[0], ee[1], ee[2]),
             a_ee: ct * Vector3::new(ee[3], ee[4], ee[5]),
         })
@@ -371,7 +374,7 @@ impl NavModel {
         &self,
         dw: &mut DynWorkspace,
         at: &FrameAt,
-        base: &BodyEst,
+        base: &BodyMotion,
         q: &[f64],
         qd: &[f64],
         qdd: &[f64],
@@ -397,7 +400,7 @@ impl NavModel {
         robot: &Model,
         dw: &mut DynWorkspace,
         at: &FrameAt,
-        base: &BodyEst,
+        base: &BodyMotion,
         q: &[f64],
         qd: &[f64],
         cmd: &CommandSample,
@@ -416,7 +419,7 @@ impl NavModel {
         robot: &Model,
         dw: &mut DynWorkspace,
         at: &FrameAt,
-        base: &BodyEst,
+        base: &BodyMotion,
         q: &[f64],
         qd: &[f64],
         qdd: &[f64],
@@ -441,8 +444,8 @@ impl NavModel {
         let alpha_b = Vector3::new(a0[0], a0[1], a0[2]);
         let a_b = Vector3::new(a0[3], a0[4], a0[5]) + w_b.cross(&v_b);
         Ok(Accels {
-            alpha_base: base.q * alpha_b,
-            a_base: base.q * a_b,
+            alpha_base: base.q_lvlh_from_body * alpha_b,
+            a_base: base.q_lvlh_from_body * a_b,
             alpha_ee: Vector3::zeros(),
             a_ee: Vector3::zeros(),
         })
@@ -480,14 +483,17 @@ fn dyn_err(e: smsnav_multibody::DynamicsError) -> NavError {
 /// `ω_b` and `v_b`.
 fn base_inertial(
     at: &FrameAt,
-    base: &BodyEst,
+    base: &BodyMotion,
 ) -> (Isometry3<f64>, Vector6<f64>, Vector3<f64>, Vector3<f64>) {
     let c = at.frame.inertial_from_lvlh;
     let c_q = UnitQuaternion::from_rotation_matrix(&c);
     let wl = at.frame.omega_lvlh;
-    let w_b = base.w + base.q.inverse() * wl;
-    let v_b = base.q.inverse() * (base.v + wl.cross(&base.r));
-    let pose = Isometry3::from_parts(Translation3::from(c * base.r), c_q * base.q);
+    let w_b = base.omega_body + base.q_lvlh_from_body.inverse() * wl;
+    let v_b = base.q_lvlh_from_body.inverse() * (base.v_lvlh + wl.cross(&base.r_lvlh));
+    let pose = Isometry3::from_parts(
+        Translation3::from(c * base.r_lvlh),
+        c_q * base.q_lvlh_from_body,
+    );
     let twist = Vector6::new(w_b.x, w_b.y, w_b.z, v_b.x, v_b.y, v_b.z);
     (pose, twist, w_b, v_b)
 }
@@ -495,9 +501,9 @@ fn base_inertial(
 /// The constant-velocity baseline: rates and velocities constant relative to LVLH (no arm
 /// dynamics, no orbital terms), each body on its own.
 pub fn cv_derivative(x: &NavState) -> NavDot {
-    let body = |b: &BodyEst| BodyDot {
-        q: b.q.into_inner() * Quaternion::from_imag(b.w) * 0.5,
-        r: b.v,
+    let body = |b: &BodyMotion| BodyDot {
+        q: b.q_lvlh_from_body.into_inner() * Quaternion::from_imag(b.omega_body) * 0.5,
+        r: b.v_lvlh,
         w: Vector3::zeros(),
         v: Vector3::zeros(),
     };
@@ -528,11 +534,11 @@ mod tests {
             },
             r_target: Vector3::new(7.0e6, 0.0, 0.0),
         };
-        let body = |w: [f64; 3], r: f64| BodyEst {
-            q: UnitQuaternion::from_euler_angles(0.3, -0.2, 1.0),
-            r: Vector3::new(r, -2.0, 0.5),
-            w: Vector3::from(w),
-            v: Vector3::new(0.02, -0.01, 0.005),
+        let body = |w: [f64; 3], r: f64| BodyMotion {
+            q_lvlh_from_body: UnitQuaternion::from_euler_angles(0.3, -0.2, 1.0),
+            r_lvlh: Vector3::new(r, -2.0, 0.5),
+            omega_body: Vector3::from(w),
+            v_lvlh: Vector3::new(0.02, -0.01, 0.005),
         };
         let x0 = NavState {
             base: body([0.1, -0.05, 0.08], 5.0),
@@ -559,10 +565,11 @@ mod tests {
                 .iter()
                 .zip([&b.base, &b.ee])
                 .map(|(p, q)| {
-                    p.q.angle_to(&q.q)
-                        .max((p.r - q.r).norm())
-                        .max((p.w - q.w).norm())
-                        .max((p.v - q.v).norm())
+                    p.q_lvlh_from_body
+                        .angle_to(&q.q_lvlh_from_body)
+                        .max((p.r_lvlh - q.r_lvlh).norm())
+                        .max((p.omega_body - q.omega_body).norm())
+                        .max((p.v_lvlh - q.v_lvlh).norm())
                 })
                 .fold(0.0, f64::max)
         };
@@ -573,11 +580,11 @@ mod tests {
             }
             let dense = nav_rk4_combine(&x0, &k, rk4_weights(theta), h);
             let lerp = |a: f64, b: f64| a + (b - a) * theta;
-            let lin = |a: &BodyEst, b: &BodyEst| BodyEst {
-                q: a.q.slerp(&b.q, theta),
-                r: a.r.zip_map(&b.r, lerp),
-                w: a.w.zip_map(&b.w, lerp),
-                v: a.v.zip_map(&b.v, lerp),
+            let lin = |a: &BodyMotion, b: &BodyMotion| BodyMotion {
+                q_lvlh_from_body: a.q_lvlh_from_body.slerp(&b.q_lvlh_from_body, theta),
+                r_lvlh: a.r_lvlh.zip_map(&b.r_lvlh, lerp),
+                omega_body: a.omega_body.zip_map(&b.omega_body, lerp),
+                v_lvlh: a.v_lvlh.zip_map(&b.v_lvlh, lerp),
             };
             let linear = NavState {
                 base: lin(&x0.base, &x1.base),

@@ -81,8 +81,8 @@ impl Estimator {
     /// Resumes from a checkpoint: state, covariance and time, and the last inputs it had
     /// consumed (to bracket the next interpolation). Publishing continues after its sequence.
     pub fn resume(mut filter: Filter, cp: &EstimatorCheckpoint) -> Result<Estimator, String> {
-        let base = crate::state::BodyEst::from_msg(&cp.base).map_err(|e| e.to_string())?;
-        let ee = crate::state::BodyEst::from_msg(&cp.ee).map_err(|e| e.to_string())?;
+        let base = crate::state::body_from_msg(&cp.base).map_err(|e| e.to_string())?;
+        let ee = crate::state::body_from_msg(&cp.ee).map_err(|e| e.to_string())?;
         let p = Mat24::from_row_slice(&cp.covariance);
         filter = Filter::new(
             filter.config().clone(),
@@ -225,8 +225,8 @@ impl Estimator {
     fn estimate_msg(&mut self, p: &Published, flags: u32, t_frame_ns: u64) -> Estimate {
         let e = Estimate {
             header: Header::new(Source::Estimator, self.seq, p.t_ns),
-            base: p.state.base.to_msg(),
-            ee: p.state.ee.to_msg(),
+            base: crate::state::body_to_msg(&p.state.base),
+            ee: crate::state::body_to_msg(&p.state.ee),
             sigma3: p.sigma3(),
             nis: p.nis,
             n_measurements: p.n_measurements,
@@ -285,8 +285,8 @@ impl Estimator {
                 self.seq.saturating_sub(1),
                 self.filter.t_ns(),
             ),
-            base: x.base.to_msg(),
-            ee: x.ee.to_msg(),
+            base: crate::state::body_to_msg(&x.base),
+            ee: crate::state::body_to_msg(&x.ee),
             covariance: cov,
             last_feature_seq: frame.header.seq,
             last_feature_t_ns: frame.header.t_sim_ns,

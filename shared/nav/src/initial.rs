@@ -7,7 +7,7 @@
 use crate::NavError;
 use crate::dynamics::NavModel;
 use crate::usque::{FilterConfig, Mat24};
-use crate::{BodyEst, Filter, NavState};
+use crate::{BodyMotion, Filter, NavState};
 use nalgebra::{Isometry3, UnitQuaternion, Vector3};
 use rand_distr::{Distribution, StandardNormal};
 use smsnav_config::Scenario;
@@ -20,7 +20,7 @@ use std::sync::Arc;
 pub fn planned_state(guidance: &Guidance, t_s: f64) -> NavState {
     let pose = |t: f64| {
         let b = guidance.base(t);
-        let base = Isometry3::from_parts(b.r_lvlh.into(), b.q_lvlh_from_body);
+        let base = Isometry3::from_parts(b.motion.r_lvlh.into(), b.motion.q_lvlh_from_body);
         (b, base * guidance.base_from_tool(t))
     };
     let h = 5e-3;
@@ -29,17 +29,12 @@ pub fn planned_state(guidance: &Guidance, t_s: f64) -> NavState {
     let (_, ee_m) = pose(t_s - h);
     let w_ee = (ee_m.rotation.inverse() * ee_p.rotation).scaled_axis() / (2.0 * h);
     NavState {
-        base: BodyEst {
-            q: b.q_lvlh_from_body,
-            r: b.r_lvlh,
-            w: b.omega_body,
-            v: b.v_lvlh,
-        },
-        ee: BodyEst {
-            q: ee.rotation,
-            r: ee.translation.vector,
-            w: w_ee,
-            v: (ee_p.translation.vector - ee_m.translation.vector) / (2.0 * h),
+        base: b.motion,
+        ee: BodyMotion {
+            q_lvlh_from_body: ee.rotation,
+            r_lvlh: ee.translation.vector,
+            omega_body: w_ee,
+            v_lvlh: (ee_p.translation.vector - ee_m.translation.vector) / (2.0 * h),
         },
     }
 }
@@ -83,11 +78,12 @@ pub fn dispersed(scenario: &Scenario, center: &NavState, index: u64) -> NavState
         let mut d = || -> f64 { StandardNormal.sample(&mut rng) };
         Vector3::new(d(), d(), d()) * sigma
     };
-    let mut body = |b: &BodyEst| BodyEst {
-        q: b.q * UnitQuaternion::from_scaled_axis(v3(s.attitude_deg.to_radians())),
-        r: b.r + v3(s.position_m),
-        w: b.w + v3(s.rate_deg_s.to_radians()),
-        v: b.v + v3(s.velocity_m_s),
+    let mut body = |b: &BodyMotion| BodyMotion {
+        q_lvlh_from_body: b.q_lvlh_from_body
+            * UnitQuaternion::from_scaled_axis(v3(s.attitude_deg.to_radians())),
+        r_lvlh: b.r_lvlh + v3(s.position_m),
+        omega_body: b.omega_body + v3(s.rate_deg_s.to_radians()),
+        v_lvlh: b.v_lvlh + v3(s.velocity_m_s),
     };
     let base = body(&center.base);
     let ee = body(&center.ee);

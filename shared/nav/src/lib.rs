@@ -21,7 +21,7 @@ pub mod state;
 pub mod usque;
 
 pub use estimator::{Estimator, Output};
-pub use state::{BodyEst, NavState};
+pub use state::{BodyMotion, NavState, body_from_msg, body_to_msg};
 pub use usque::{Filter, FilterError, Published, StepReport};
 
 /// Errors of the navigation library.

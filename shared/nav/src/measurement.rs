@@ -80,7 +80,7 @@ impl NavModel {
 /// Pose `lvlh_from_cam` of camera `c` of the state `x` on the mount `mount` (`body_from_cam`).
 fn camera_pose_with(x: &NavState, c: usize, mount: &Isometry3<f64>) -> Isometry3<f64> {
     let body = if c == 0 { &x.base } else { &x.ee };
-    Isometry3::from_parts(body.r.into(), body.q) * mount
+    Isometry3::from_parts(body.r_lvlh.into(), body.q_lvlh_from_body) * mount
 }
 
 /// A camera mount `nominal` (`body_from_cam`) moved by the error `e` of a calibrated filter's

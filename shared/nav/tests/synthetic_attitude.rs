@@ -14,7 +14,7 @@ use smsnav_nav::dynamics::NavModel;
 use smsnav_nav::inputs::Inputs;
 use smsnav_nav::state::ErrorVec;
 use smsnav_nav::usque::{FilterConfig, Mat24, Psd, Z_975, chi2_quantile, process_noise24};
-use smsnav_nav::{BodyEst, Filter, NavState};
+use smsnav_nav::{BodyMotion, Filter, NavState};
 use std::sync::Arc;
 
 fn scenario() -> Scenario {
@@ -26,16 +26,16 @@ fn scenario() -> Scenario {
 }
 
 /// A body at `r` (LVLH) whose camera `c` looks at the target (the LVLH origin).
-fn pointed(model: &NavModel, c: usize, r: Vector3<f64>, w: Vector3<f64>) -> BodyEst {
+fn pointed(model: &NavModel, c: usize, r: Vector3<f64>, w: Vector3<f64>) -> BodyMotion {
     let z = -r.normalize();
     let up = Vector3::z().cross(&z).normalize();
     let y = z.cross(&up);
     let q_cam = UnitQuaternion::from_basis_unchecked(&[y.cross(&z), y, z]);
-    BodyEst {
-        q: q_cam * model.cam_mounts[c].rotation.inverse(),
-        r,
-        w,
-        v: Vector3::new(1e-3, -5e-4, 2e-4),
+    BodyMotion {
+        q_lvlh_from_body: q_cam * model.cam_mounts[c].rotation.inverse(),
+        r_lvlh: r,
+        omega_body: w,
+        v_lvlh: Vector3::new(1e-3, -5e-4, 2e-4),
     }
 }
 

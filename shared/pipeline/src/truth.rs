@@ -2,19 +2,10 @@
 
 use smsnav_config::Scenario;
 use smsnav_geometry::quat_to_xyzw;
+use smsnav_gnc::body::body_to_msg as body;
 use smsnav_gnc::{ControlError, Controller, DriveCommand, NavSample};
-use smsnav_msgs::{BodyState, Commands, FLAG_END_OF_RUN, Header, MAX_JOINTS, Source, TruthState};
-use smsnav_plant::plant::BodyOut;
+use smsnav_msgs::{Commands, FLAG_END_OF_RUN, Header, MAX_JOINTS, Source, TruthState};
 use smsnav_plant::{Options, Plant, PlantError, TruthOut};
-
-fn body(b: &BodyOut) -> BodyState {
-    BodyState {
-        r_lvlh_m: b.r_lvlh.into(),
-        v_lvlh_m_s: b.v_lvlh.into(),
-        q_lvlh_from_body_xyzw: quat_to_xyzw(&b.q_lvlh_from_body),
-        omega_body_rad_s: b.omega_body.into(),
-    }
-}
 
 fn joints(values: &[f64]) -> [f64; MAX_JOINTS] {
     let mut a = [0.0; MAX_JOINTS];

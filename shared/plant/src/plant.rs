@@ -29,6 +29,7 @@ use nalgebra::{
 use rand_distr::{Distribution, Normal};
 use smsnav_config::Scenario;
 use smsnav_config::random::{Stream, stream};
+use smsnav_geometry::BodyMotion;
 pub use smsnav_gnc::DriveCommand;
 use smsnav_multibody::{BaseKind, Force, Model, ModelError, State, Workspace};
 use smsnav_orbit::{Environment, Gravity, LvlhFrame};
@@ -76,28 +77,15 @@ pub struct Calibration {
     pub origin_offsets_m: Vec<Vector3<f64>>,
 }
 
-/// One body's state relative to LVLH.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BodyOut {
-    /// Position of the frame origin, m, LVLH.
-    pub r_lvlh: Vector3<f64>,
-    /// Its velocity relative to LVLH, m/s, LVLH axes.
-    pub v_lvlh: Vector3<f64>,
-    /// Attitude `q_lvlh_from_body`.
-    pub q_lvlh_from_body: UnitQuaternion<f64>,
-    /// Angular velocity relative to LVLH, rad/s, body axes.
-    pub omega_body: Vector3<f64>,
-}
-
 /// The truth at one sample time, everything relative to the target in LVLH.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TruthOut {
     /// Time, ns since scenario start.
     pub t_ns: u64,
     /// Base frame (base CoM for the chaser).
-    pub base: BodyOut,
+    pub base: BodyMotion,
     /// Tool frame.
-    pub ee: BodyOut,
+    pub ee: BodyMotion,
     /// Camera frames: 0 base, 1 EE.
     pub cameras: [Isometry3<f64>; 2],
     /// Link angles in the nominal convention (truth joint variable + zero offset), rad.
@@ -401,10 +389,11 @@ impl Plant {
         let c = frame.inertial_from_lvlh;
         let base = &r.base;
         let dp = &self.options.initial_base_perturbation;
-        let p_i = c * (base.r_lvlh + dp.translation.vector);
-        let rot_i = UnitQuaternion::from_rotation_matrix(&c) * base.q_lvlh_from_body * dp.rotation;
-        let w_b = base.omega_body + rot_i.inverse() * (c * frame.omega_lvlh);
-        let v_i = c * (base.v_lvlh + frame.omega_lvlh.cross(&base.r_lvlh));
+        let p_i = c * (base.motion.r_lvlh + dp.translation.vector);
+        let rot_i =
+            UnitQuaternion::from_rotation_matrix(&c) * base.motion.q_lvlh_from_body * dp.rotation;
+        let w_b = base.motion.omega_body + rot_i.inverse() * (c * frame.omega_lvlh);
+        let v_i = c * (base.motion.v_lvlh + frame.omega_lvlh.cross(&base.motion.r_lvlh));
         let v_b = rot_i.inverse() * v_i;
         let x = &mut self.x;
         x.rows_mut(0, 3).copy_from(&p_i);
@@ -742,7 +731,7 @@ impl Plant {
         Ok(())
     }
 
-    fn base_out(&self, frame: &LvlhFrame) -> BodyOut {
+    fn base_out(&self, frame: &LvlhFrame) -> BodyMotion {
         let pose = Plant::base_pose_of(&self.x);
         let tw = self.x.rows(self.layout.tw(), 6);
         let (w_b, v_b) = (
@@ -751,7 +740,7 @@ impl Plant {
         );
         let c = frame.inertial_from_lvlh;
         let r_lvlh = c.inverse() * pose.translation.vector;
-        BodyOut {
+        BodyMotion {
             r_lvlh,
             v_lvlh: c.inverse() * (pose.rotation * v_b) - frame.omega_lvlh.cross(&r_lvlh),
             q_lvlh_from_body: UnitQuaternion::from_rotation_matrix(&c.inverse()) * pose.rotation,
@@ -796,7 +785,7 @@ impl Plant {
             Vector3::new(vel[3], vel[4], vel[5]),
         );
         let r_ee = c_inv * tool_pose.translation.vector;
-        let ee = BodyOut {
+        let ee = BodyMotion {
             r_lvlh: r_ee,
             v_lvlh: c_inv * v_world - frame.omega_lvlh.cross(&r_ee),
             q_lvlh_from_body: c_inv_q * tool_pose.rotation,

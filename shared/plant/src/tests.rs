@@ -79,7 +79,7 @@ fn default_run_tracks_its_guidance_and_stays_between_12_and_20_m() {
             );
         }
         let planned = f.c.guidance().base(o.t_ns as f64 * 1e-9);
-        base = base.max((o.base.r_lvlh - planned.r_lvlh).norm());
+        base = base.max((o.base.r_lvlh - planned.motion.r_lvlh).norm());
         let cam = &o.cameras[0];
         point = point.max(
             (cam.rotation * Vector3::z())

@@ -563,8 +563,8 @@ impl Recorder {
             ("/world/est/base", "est_base", &r.est.base),
             ("/world/est/ee", "est_ee", &r.est.ee),
         ] {
-            let p: [f64; 3] = b.r.into();
-            let q = b.q.coords;
+            let p: [f64; 3] = b.r_lvlh.into();
+            let q = b.q_lvlh_from_body.coords;
             self.push_transform(path, t, &p, &[q[0], q[1], q[2], q[3]]);
             self.trajectory_point(traj, t, &p);
         }

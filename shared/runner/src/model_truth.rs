@@ -29,7 +29,7 @@ use smsnav_msgs::{Commands, TruthState};
 use smsnav_nav::dynamics::NavModel;
 use smsnav_nav::inputs::Inputs;
 use smsnav_nav::usque::{FilterConfig, Mat24, process_noise24};
-use smsnav_nav::{BodyEst, Filter, NavState};
+use smsnav_nav::{BodyMotion, Filter, NavState};
 use smsnav_pipeline::EncoderStep;
 use std::sync::Arc;
 
@@ -130,11 +130,11 @@ fn white_acceleration_draw(q: &Mat24, rng: &mut impl rand::Rng) -> SVector<f64, 
 
 /// `a` and `b` blended at `s ∈ [0, 1]` (linear, attitude by normalized linear interpolation).
 fn blend(a: &NavState, b: &NavState, s: f64) -> NavState {
-    let body = |a: &BodyEst, b: &BodyEst| BodyEst {
-        q: a.q.nlerp(&b.q, s),
-        r: a.r.lerp(&b.r, s),
-        w: a.w.lerp(&b.w, s),
-        v: a.v.lerp(&b.v, s),
+    let body = |a: &BodyMotion, b: &BodyMotion| BodyMotion {
+        q_lvlh_from_body: a.q_lvlh_from_body.nlerp(&b.q_lvlh_from_body, s),
+        r_lvlh: a.r_lvlh.lerp(&b.r_lvlh, s),
+        omega_body: a.omega_body.lerp(&b.omega_body, s),
+        v_lvlh: a.v_lvlh.lerp(&b.v_lvlh, s),
     };
     NavState {
         base: body(&a.base, &b.base),
@@ -162,8 +162,8 @@ pub fn replace(
             None => traj[k.min(traj.len() - 1)],
         };
         let mut m = *ts;
-        m.base = x.base.to_msg();
-        m.ee = x.ee.to_msg();
+        m.base = smsnav_nav::body_to_msg(&x.base);
+        m.ee = smsnav_nav::body_to_msg(&x.ee);
         for c in 0..2 {
             let p = model.camera_pose(&x, c);
             m.r_cam_lvlh_m[c] = p.translation.vector.into();

@@ -11,7 +11,7 @@ pub use smsnav_evaluation::output::{
 };
 use smsnav_msgs::{Commands, FLAG_END_OF_RUN, TruthState};
 use smsnav_nav::estimator::Output;
-use smsnav_nav::{BodyEst, Estimator, NavState};
+use smsnav_nav::{Estimator, NavState};
 use smsnav_pipeline::truth::TruthRun;
 use smsnav_pipeline::{CameraStep, EncoderStep};
 use smsnav_plant::Options;
@@ -106,15 +106,9 @@ pub fn true_params(s: &Scenario, seed: u64) -> Vec<f64> {
 
 /// The truth's base and tool frames as a navigation state (what the evaluation compares with).
 pub fn truth_state(o: &smsnav_plant::TruthOut) -> NavState {
-    let b = |x: &smsnav_plant::plant::BodyOut| BodyEst {
-        q: x.q_lvlh_from_body,
-        r: x.r_lvlh,
-        w: x.omega_body,
-        v: x.v_lvlh,
-    };
     NavState {
-        base: b(&o.base),
-        ee: b(&o.ee),
+        base: o.base,
+        ee: o.ee,
     }
 }
 
@@ -208,8 +202,10 @@ pub fn run_with_feedback(
     if let Some([rb, re]) = opts.initial_rotation {
         let planned = crate::initial::planned_initial_state(s)?;
         let mut x = *filter.state();
-        x.base.q = planned.base.q * nalgebra::UnitQuaternion::from_scaled_axis(rb);
-        x.ee.q = planned.ee.q * nalgebra::UnitQuaternion::from_scaled_axis(re);
+        x.base.q_lvlh_from_body =
+            planned.base.q_lvlh_from_body * nalgebra::UnitQuaternion::from_scaled_axis(rb);
+        x.ee.q_lvlh_from_body =
+            planned.ee.q_lvlh_from_body * nalgebra::UnitQuaternion::from_scaled_axis(re);
         filter = smsnav_nav::Filter::new(
             filter.config().clone(),
             filter.model().clone(),

@@ -56,10 +56,10 @@ fn the_ee_is_the_base_through_the_calibrated_kinematics_of_the_encoders() {
         let x = truth_state(&o);
         for (k, p) in [&truth_p, &nominal].into_iter().enumerate() {
             let ee = ArmKinematics::ee_of(&x.base, &arm.tool(p, &q, &qd));
-            sums[k][0] += (ee.r - x.ee.r).norm_squared();
-            sums[k][1] += ee.q.angle_to(&x.ee.q).powi(2);
-            sums[k][2] += (ee.w - x.ee.w).norm_squared();
-            sums[k][3] += (ee.v - x.ee.v).norm_squared();
+            sums[k][0] += (ee.r_lvlh - x.ee.r_lvlh).norm_squared();
+            sums[k][1] += ee.q_lvlh_from_body.angle_to(&x.ee.q_lvlh_from_body).powi(2);
+            sums[k][2] += (ee.omega_body - x.ee.omega_body).norm_squared();
+            sums[k][3] += (ee.v_lvlh - x.ee.v_lvlh).norm_squared();
         }
         n += 1.0;
         inputs.prune_before(t.saturating_sub(JOINT_RATE_WINDOW_NS));
@@ -154,7 +154,7 @@ fn the_mount_parameters_move_the_filter_s_cameras_onto_the_truth_s() {
         let x = truth_state(&o);
         for c in 0..2 {
             let b = if c == 0 { &x.base } else { &x.ee };
-            let body = nalgebra::Isometry3::from_parts(b.r.into(), b.q);
+            let body = nalgebra::Isometry3::from_parts(b.r_lvlh.into(), b.q_lvlh_from_body);
             let moved = smsnav_nav::measurement::mount_with_error(
                 &model.cam_mounts[c],
                 &p[k + 6 * c..k + 6 * (c + 1)],

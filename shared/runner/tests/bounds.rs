@@ -6,7 +6,7 @@ use smsnav_config::{ProcessModel, Scenario};
 use smsnav_nav::bound::{pixel_jacobian, transition};
 use smsnav_nav::inputs::Inputs;
 use smsnav_nav::measurement::FeatureId;
-use smsnav_nav::{BodyEst, NavState};
+use smsnav_nav::{BodyMotion, NavState};
 use smsnav_runner::{RunOptions, initial_filter, run, summarize};
 
 fn scenario() -> Scenario {
@@ -22,17 +22,17 @@ fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
 /// A state with fast rates (0.2–0.3 rad/s), so that a transposed rotation or a rate error in
 /// the wrong frame shows in the transition.
 fn fast_state() -> NavState {
-    let b = BodyEst {
-        q: UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1),
-        r: Vector3::new(-15.0, 2.0, 4.0),
-        w: Vector3::new(0.2, -0.1, 0.15),
-        v: Vector3::new(0.01, 0.0, -0.02),
+    let b = BodyMotion {
+        q_lvlh_from_body: UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1),
+        r_lvlh: Vector3::new(-15.0, 2.0, 4.0),
+        omega_body: Vector3::new(0.2, -0.1, 0.15),
+        v_lvlh: Vector3::new(0.01, 0.0, -0.02),
     };
-    let e = BodyEst {
-        q: UnitQuaternion::from_euler_angles(-1.0, 0.4, 0.2),
-        r: Vector3::new(-12.0, 2.5, 3.0),
-        w: Vector3::new(-0.1, 0.25, 0.05),
-        v: Vector3::new(-0.02, 0.01, 0.0),
+    let e = BodyMotion {
+        q_lvlh_from_body: UnitQuaternion::from_euler_angles(-1.0, 0.4, 0.2),
+        r_lvlh: Vector3::new(-12.0, 2.5, 3.0),
+        omega_body: Vector3::new(-0.1, 0.25, 0.05),
+        v_lvlh: Vector3::new(-0.02, 0.01, 0.0),
     };
     NavState { base: b, ee: e }
 }
@@ -54,7 +54,7 @@ fn the_numerical_transition_matches_the_constant_velocity_model_in_closed_form()
     let mut want = DMatrix::<f64>::identity(24, 24);
     for (k, b) in [x.base, x.ee].iter().enumerate() {
         let o = 12 * k;
-        let phi_v = b.w * dt;
+        let phi_v = b.omega_body * dt;
         let a = phi_v.norm();
         let sk = skew(&phi_v);
         let jr = Matrix3::identity() - sk * ((1.0 - a.cos()) / (a * a))
@@ -104,12 +104,17 @@ fn the_numerical_pixel_jacobian_matches_the_analytic_chain() {
         let h = pixel_jacobian(&f, &x, t_s, &feature);
         let body = if c == 0 { &x.base } else { &x.ee };
         let m = model.marker_lvlh(id, t_s).unwrap();
-        let p_body = body.q.inverse() * (m - body.r);
+        let p_body = body.q_lvlh_from_body.inverse() * (m - body.r_lvlh);
         let mount = model.cam_mounts[c];
         let r_cb = mount.rotation.inverse().to_rotation_matrix().into_inner();
         let p_cam = mount.inverse() * nalgebra::Point3::from(p_body);
         assert!(p_cam.z > 1.0, "marker {id} in front of camera {c}");
-        let r_cl = r_cb * body.q.inverse().to_rotation_matrix().into_inner();
+        let r_cl = r_cb
+            * body
+                .q_lvlh_from_body
+                .inverse()
+                .to_rotation_matrix()
+                .into_inner();
         let jp = model.intrinsics[c].jacobian(&p_cam.coords);
         let d_att = jp * r_cb * skew(&p_body);
         let d_pos = -jp * r_cl;

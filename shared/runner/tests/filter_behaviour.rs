@@ -138,7 +138,12 @@ fn a_30_degree_initial_attitude_error_still_converges() {
     .unwrap();
     let grp = smsnav_geometry::Grp::A1_F4;
     let first = &out.rows[0];
-    let e0 = first.est.base.q.angle_to(&first.truth.base.q).to_degrees();
+    let e0 = first
+        .est
+        .base
+        .q_lvlh_from_body
+        .angle_to(&first.truth.base.q_lvlh_from_body)
+        .to_degrees();
     assert!(e0 > 29.0, "initial base error {e0}°");
     let m = summarize(&out, &grp);
     eprintln!(
@@ -154,10 +159,24 @@ fn a_30_degree_initial_attitude_error_still_converges() {
         .filter(|r| r.t_ns >= 200_000_000_000)
         .collect();
     for r in &late {
-        assert!(r.est.base.q.angle_to(&r.truth.base.q).to_degrees() < 0.2);
-        assert!(r.est.ee.q.angle_to(&r.truth.ee.q).to_degrees() < 0.2);
-        assert!((r.est.base.r - r.truth.base.r).norm() < 0.05);
-        assert!((r.est.ee.r - r.truth.ee.r).norm() < 0.05);
+        assert!(
+            r.est
+                .base
+                .q_lvlh_from_body
+                .angle_to(&r.truth.base.q_lvlh_from_body)
+                .to_degrees()
+                < 0.2
+        );
+        assert!(
+            r.est
+                .ee
+                .q_lvlh_from_body
+                .angle_to(&r.truth.ee.q_lvlh_from_body)
+                .to_degrees()
+                < 0.2
+        );
+        assert!((r.est.base.r_lvlh - r.truth.base.r_lvlh).norm() < 0.05);
+        assert!((r.est.ee.r_lvlh - r.truth.ee.r_lvlh).norm() < 0.05);
     }
     assert_eq!(out.counters.map(|c| c.steps_failed), Some(0));
 }
@@ -281,7 +300,13 @@ fn a_camera_locked_out_by_the_gate_is_reacquired() {
         .iter()
         .filter(|r| r.flags & EST_FLAG_REACQUIRED != 0)
         .collect();
-    let e = |r: &smsnav_runner::Row| r.est.base.q.angle_to(&r.truth.base.q).to_degrees();
+    let e = |r: &smsnav_runner::Row| {
+        r.est
+            .base
+            .q_lvlh_from_body
+            .angle_to(&r.truth.base.q_lvlh_from_body)
+            .to_degrees()
+    };
     let last = out.rows.last().unwrap();
     let grp = smsnav_geometry::Grp::A1_F4;
     let err = last.est.error_from(&last.truth, &grp);

@@ -44,10 +44,15 @@ fn without_noise_the_model_truth_follows_the_plant() {
     for (k, x) in traj.iter().enumerate() {
         let (ts, _) = &plant.samples()[k * steps_per_sample];
         assert_eq!(ts.header.t_sim_ns, k as u64 * MODEL_TRUTH_STEP_NS);
-        let b = smsnav_nav::BodyEst::from_msg(&ts.base).unwrap();
-        let e = smsnav_nav::BodyEst::from_msg(&ts.ee).unwrap();
-        let d = |a: &smsnav_nav::BodyEst, p: &smsnav_nav::BodyEst| {
-            [(a.r - p.r).norm(), a.q.angle_to(&p.q).to_degrees()]
+        let b = smsnav_nav::body_from_msg(&ts.base).unwrap();
+        let e = smsnav_nav::body_from_msg(&ts.ee).unwrap();
+        let d = |a: &smsnav_nav::BodyMotion, p: &smsnav_nav::BodyMotion| {
+            [
+                (a.r_lvlh - p.r_lvlh).norm(),
+                a.q_lvlh_from_body
+                    .angle_to(&p.q_lvlh_from_body)
+                    .to_degrees(),
+            ]
         };
         for (w, v) in [
             (&mut worst_base, d(&x.base, &b)),

@@ -166,12 +166,12 @@ fn one_second_errors(s: &smsnav_config::Scenario, seconds: u64) -> [f64; 6] {
     let mut sq = [0.0f64; 6];
     for (p, tr) in one_second_propagations(s, seconds, smsnav_plant::Options::default()) {
         let e = [
-            (p.base.r - tr.base.r).norm(),
-            p.base.q.angle_to(&tr.base.q),
-            (p.ee.r - tr.ee.r).norm(),
-            p.ee.q.angle_to(&tr.ee.q),
-            (p.ee.w - tr.ee.w).norm(),
-            (p.ee.v - tr.ee.v).norm(),
+            (p.base.r_lvlh - tr.base.r_lvlh).norm(),
+            p.base.q_lvlh_from_body.angle_to(&tr.base.q_lvlh_from_body),
+            (p.ee.r_lvlh - tr.ee.r_lvlh).norm(),
+            p.ee.q_lvlh_from_body.angle_to(&tr.ee.q_lvlh_from_body),
+            (p.ee.omega_body - tr.ee.omega_body).norm(),
+            (p.ee.v_lvlh - tr.ee.v_lvlh).norm(),
         ];
         for i in 0..6 {
             worst[i] = worst[i].max(e[i]);
@@ -333,12 +333,12 @@ fn one_second_rms(s: &smsnav_config::Scenario, seconds: u64, calibration: bool) 
     let pairs = one_second_propagations(s, seconds, opts);
     for (p, tr) in &pairs {
         let e = [
-            (p.ee.r - tr.ee.r).norm(),
-            p.ee.q.angle_to(&tr.ee.q),
-            (p.ee.w - tr.ee.w).norm(),
-            (p.ee.v - tr.ee.v).norm(),
-            (p.base.r - tr.base.r).norm(),
-            p.base.q.angle_to(&tr.base.q),
+            (p.ee.r_lvlh - tr.ee.r_lvlh).norm(),
+            p.ee.q_lvlh_from_body.angle_to(&tr.ee.q_lvlh_from_body),
+            (p.ee.omega_body - tr.ee.omega_body).norm(),
+            (p.ee.v_lvlh - tr.ee.v_lvlh).norm(),
+            (p.base.r_lvlh - tr.base.r_lvlh).norm(),
+            p.base.q_lvlh_from_body.angle_to(&tr.base.q_lvlh_from_body),
         ];
         for i in 0..6 {
             sq[i] += e[i] * e[i];
@@ -442,8 +442,10 @@ fn the_base_reacts_as_the_calibrated_robot_to_the_commanded_motion() {
             let rms = |f: &dyn Fn(&(NavState, NavState)) -> f64| {
                 (e.iter().map(|x| f(x).powi(2)).sum::<f64>() / e.len() as f64).sqrt()
             };
-            let r = rms(&|(p, t)| (p.base.r - t.base.r).norm() / 3f64.sqrt());
-            let a = rms(&|(p, t)| p.base.q.angle_to(&t.base.q) / 3f64.sqrt());
+            let r = rms(&|(p, t)| (p.base.r_lvlh - t.base.r_lvlh).norm() / 3f64.sqrt());
+            let a = rms(&|(p, t)| {
+                p.base.q_lvlh_from_body.angle_to(&t.base.q_lvlh_from_body) / 3f64.sqrt()
+            });
             let h3 = (h * h * h) as f64;
             eprintln!(
                 "{name}, {h:2} s: base position {r:.2e} m, attitude {a:.2e} rad per axis → PSD {:.1e} m²/s³, {:.1e} rad²/s³",
@@ -486,11 +488,11 @@ fn the_measured_motion_base_dynamics_invert_the_forward_dynamics() {
     let model = NavModel::new(&s, 500_000_000).unwrap();
     let mut dw = model.workspace();
     let at = *model.orbit.at(100_000_000_000).unwrap();
-    let base = smsnav_nav::BodyEst {
-        q: nalgebra::UnitQuaternion::from_euler_angles(0.2, -0.1, 0.4),
-        r: nalgebra::Vector3::new(-12.0, 1.0, 0.5),
-        w: nalgebra::Vector3::new(1e-3, -2e-3, 5e-4),
-        v: nalgebra::Vector3::new(1e-3, 0.0, -2e-3),
+    let base = smsnav_nav::BodyMotion {
+        q_lvlh_from_body: nalgebra::UnitQuaternion::from_euler_angles(0.2, -0.1, 0.4),
+        r_lvlh: nalgebra::Vector3::new(-12.0, 1.0, 0.5),
+        omega_body: nalgebra::Vector3::new(1e-3, -2e-3, 5e-4),
+        v_lvlh: nalgebra::Vector3::new(1e-3, 0.0, -2e-3),
     };
     let n = model.n_joints();
     let q: Vec<f64> = (0..n).map(|i| 0.3 * (i as f64 + 1.0).sin()).collect();
@@ -548,8 +550,9 @@ fn the_calibrated_process_noise_covers_the_tuning_scenario_s_mismatch() {
         let rms = |f: &dyn Fn(&(NavState, NavState)) -> f64| {
             (e.iter().map(|x| f(x).powi(2)).sum::<f64>() / e.len() as f64).sqrt()
         };
-        let r = rms(&|(p, t)| (p.base.r - t.base.r).norm() / 3f64.sqrt());
-        let a = rms(&|(p, t)| p.base.q.angle_to(&t.base.q) / 3f64.sqrt());
+        let r = rms(&|(p, t)| (p.base.r_lvlh - t.base.r_lvlh).norm() / 3f64.sqrt());
+        let a =
+            rms(&|(p, t)| p.base.q_lvlh_from_body.angle_to(&t.base.q_lvlh_from_body) / 3f64.sqrt());
         let h3 = (h * h * h) as f64;
         let q = [3.0 * r * r / h3, 3.0 * a * a / h3];
         eprintln!(

@@ -6,7 +6,7 @@
 //! are its implementations; the filter's cycle is written once over the trait.
 
 use super::Mat24;
-use crate::state::{BodyEst, ErrorVec, FilterPoint, NavState};
+use crate::state::{BodyMotion, ErrorVec, FilterPoint, NavState};
 use nalgebra::{DMatrix, Quaternion, SMatrix, UnitQuaternion, Vector3};
 use smsnav_config::FilterVariant;
 use smsnav_geometry::Grp;
@@ -92,7 +92,7 @@ impl ErrorChart for KinematicChart {
 
     fn retract(&self, x: &FilterPoint, e: &[f64]) -> FilterPoint {
         let mut y = *x;
-        y.nav.base = x.nav.base.perturbed(&self.grp, &e[..12]);
+        y.nav.base = crate::state::perturbed(&x.nav.base, &self.grp, &e[..12]);
         for k in 0..self.n_params {
             y.c[k] += e[12 + k];
         }
@@ -100,9 +100,7 @@ impl ErrorChart for KinematicChart {
     }
 
     fn local(&self, x: &FilterPoint, reference: &FilterPoint, out: &mut [f64]) {
-        x.nav
-            .base
-            .error_from(&reference.nav.base, &self.grp, &mut out[..12]);
+        crate::state::error_from(&x.nav.base, &reference.nav.base, &self.grp, &mut out[..12]);
         for k in 0..self.n_params {
             out[12 + k] = x.c[k] - reference.c[k];
         }
@@ -164,16 +162,16 @@ impl ErrorChart for QuaternionChart {
     }
 }
 
-fn ukf_body_components(b: &BodyEst, reference_q: &UnitQuaternion<f64>) -> [f64; 13] {
-    let mut q = b.q.coords;
+fn ukf_body_components(b: &BodyMotion, reference_q: &UnitQuaternion<f64>) -> [f64; 13] {
+    let mut q = b.q_lvlh_from_body.coords;
     if q.dot(&reference_q.coords) < 0.0 {
         q = -q;
     }
     let mut c = [0.0; 13];
     c[..4].copy_from_slice(q.as_slice());
-    c[4..7].copy_from_slice(b.r.as_slice());
-    c[7..10].copy_from_slice(b.w.as_slice());
-    c[10..13].copy_from_slice(b.v.as_slice());
+    c[4..7].copy_from_slice(b.r_lvlh.as_slice());
+    c[7..10].copy_from_slice(b.omega_body.as_slice());
+    c[10..13].copy_from_slice(b.v_lvlh.as_slice());
     c
 }
 
@@ -182,8 +180,8 @@ fn ukf_local(x: &NavState, reference: &NavState, out: &mut [f64]) {
         .into_iter()
         .enumerate()
     {
-        let cb = ukf_body_components(b, &r.q);
-        let cr = ukf_body_components(r, &r.q);
+        let cb = ukf_body_components(b, &r.q_lvlh_from_body);
+        let cr = ukf_body_components(r, &r.q_lvlh_from_body);
         for i in 0..13 {
             out[13 * k + i] = cb[i] - cr[i];
         }
@@ -191,13 +189,18 @@ fn ukf_local(x: &NavState, reference: &NavState, out: &mut [f64]) {
 }
 
 fn ukf_retract(x: &NavState, e: &[f64]) -> NavState {
-    let body = |b: &BodyEst, e: &[f64]| {
-        let q = Quaternion::new(b.q.w + e[3], b.q.i + e[0], b.q.j + e[1], b.q.k + e[2]);
-        BodyEst {
-            q: UnitQuaternion::new_normalize(q),
-            r: b.r + Vector3::new(e[4], e[5], e[6]),
-            w: b.w + Vector3::new(e[7], e[8], e[9]),
-            v: b.v + Vector3::new(e[10], e[11], e[12]),
+    let body = |b: &BodyMotion, e: &[f64]| {
+        let q = Quaternion::new(
+            b.q_lvlh_from_body.w + e[3],
+            b.q_lvlh_from_body.i + e[0],
+            b.q_lvlh_from_body.j + e[1],
+            b.q_lvlh_from_body.k + e[2],
+        );
+        BodyMotion {
+            q_lvlh_from_body: UnitQuaternion::new_normalize(q),
+            r_lvlh: b.r_lvlh + Vector3::new(e[4], e[5], e[6]),
+            omega_body: b.omega_body + Vector3::new(e[7], e[8], e[9]),
+            v_lvlh: b.v_lvlh + Vector3::new(e[10], e[11], e[12]),
         }
     };
     NavState {
@@ -225,7 +228,7 @@ fn ukf_map(x: &NavState, grp: &Grp) -> DMatrix<f64> {
     let mut t = DMatrix::<f64>::zeros(26, 24);
     for (k, b) in [&x.base, &x.ee].into_iter().enumerate() {
         let (r0, c0) = (13 * k, 12 * k);
-        let x = xi(&b.q) / grp.per_radian();
+        let x = xi(&b.q_lvlh_from_body) / grp.per_radian();
         for i in 0..4 {
             for j in 0..3 {
                 t[(r0 + i, c0 + j)] = x[(i, j)];
@@ -246,7 +249,8 @@ pub(crate) fn ukf_cov_from_error(x: &NavState, p24: &Mat24, grp: &Grp) -> DMatri
     for (k, b) in [&x.base, &x.ee].into_iter().enumerate() {
         for i in 0..4 {
             for j in 0..4 {
-                c[(13 * k + i, 13 * k + j)] += 1e-12 * b.q.coords[i] * b.q.coords[j];
+                c[(13 * k + i, 13 * k + j)] +=
+                    1e-12 * b.q_lvlh_from_body.coords[i] * b.q_lvlh_from_body.coords[j];
             }
         }
     }

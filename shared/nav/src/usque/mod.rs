@@ -585,7 +585,7 @@ impl Filter {
                 qd[i] += 1.0;
                 let t1 = arm.tool(c, &j.q, &qd);
                 let dw = t0.pose.rotation.inverse() * (t1.w - t0.w);
-                let dv = base.q * (t1.v - t0.v);
+                let dv = base.q_lvlh_from_body * (t1.v - t0.v);
                 let g = [dw.x, dw.y, dw.z, dv.x, dv.y, dv.z];
                 let (r, v) = (es::EE_RATE, es::EE_VELOCITY);
                 let idx = [r, r + 1, r + 2, v, v + 1, v + 2];
@@ -1095,12 +1095,13 @@ impl Filter {
             inputs.joints_at(stage_t[s], &mut q[..nj], &mut qd[..nj])?;
             let cmd = *inputs.command_at(stage_t[s])?;
             let model = Arc::clone(&self.model);
-            let dynamics = |dw: &mut DynWorkspace, base: &crate::state::BodyEst| match &calibrated {
-                Some((robot, _)) => {
-                    model.base_accelerations_calibrated(robot, dw, &at, base, &q, &qd, &cmd)
-                }
-                None => model.accelerations(dw, &at, base, &q, &qd, &cmd),
-            };
+            let dynamics =
+                |dw: &mut DynWorkspace, base: &crate::state::BodyMotion| match &calibrated {
+                    Some((robot, _)) => {
+                        model.base_accelerations_calibrated(robot, dw, &at, base, &q, &qd, &cmd)
+                    }
+                    None => model.accelerations(dw, &at, base, &q, &qd, &cmd),
+                };
             let centre = dynamics(&mut self.dw, &stage[0].base)?;
             evals += 1;
             let tidal = model.orbit.tidal_lvlh(&at);
@@ -1108,12 +1109,12 @@ impl Filter {
                 let mut acc: Accels = if i == 0 {
                     centre
                 } else if self.cfg.share_dynamics
-                    && x.base.q == stage[0].base.q
-                    && x.base.w == stage[0].base.w
+                    && x.base.q_lvlh_from_body == stage[0].base.q_lvlh_from_body
+                    && x.base.omega_body == stage[0].base.omega_body
                 {
                     // same base attitude and rate: the same dynamics, moved by the tidal
                     // acceleration of the base's offset (see `dynamics`)
-                    centre.shifted(&(tidal * (x.base.r - stage[0].base.r)))
+                    centre.shifted(&(tidal * (x.base.r_lvlh - stage[0].base.r_lvlh)))
                 } else {
                     evals += 1;
                     dynamics(&mut self.dw, &x.base)?
@@ -1326,7 +1327,7 @@ mod tests {
     use super::chart::{ukf_cov_from_error, ukf_error_cov};
     use super::repair::repair;
     use super::*;
-    use crate::state::BodyEst;
+    use crate::state::BodyMotion;
     use approx::assert_relative_eq;
     use nalgebra::UnitQuaternion;
 
@@ -1508,13 +1509,13 @@ mod tests {
         }));
         assert_relative_eq!(q1, d * q4 * d, epsilon = 1e-20);
         let x = NavState {
-            base: BodyEst {
-                q: UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1),
-                ..BodyEst::identity()
+            base: BodyMotion {
+                q_lvlh_from_body: UnitQuaternion::from_euler_angles(0.3, -0.2, 1.1),
+                ..BodyMotion::identity()
             },
-            ee: BodyEst {
-                q: UnitQuaternion::from_euler_angles(-1.0, 0.4, 0.2),
-                ..BodyEst::identity()
+            ee: BodyMotion {
+                q_lvlh_from_body: UnitQuaternion::from_euler_angles(-1.0, 0.4, 0.2),
+                ..BodyMotion::identity()
             },
         };
         let p_rad = Mat24::from_diagonal(&nalgebra::SVector::<f64, 24>::from_fn(|i, _| {
