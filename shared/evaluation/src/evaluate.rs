@@ -151,7 +151,7 @@ impl Evaluator {
                 self.joints.pop_front();
             }
             let est = estimate_nav_state(&e)?;
-            let base = Isometry3::from_parts(est.base.r_lvlh.into(), est.base.q_lvlh_from_body);
+            let base = est.base.pose();
             out.push(Row {
                 t_ns: t,
                 seq: e.header.seq,

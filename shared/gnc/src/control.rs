@@ -423,16 +423,11 @@ impl ClosedLoop {
     fn unhealthy(&self, e: &NavSample) -> Option<(u32, String)> {
         let grasping = self.tau_s >= self.grasp.times_s[0];
         use smsnav_msgs::{EST_FLAG_DEGRADED, EST_FLAG_INCONSISTENT};
-        let finite = |b: &BodyMotion| {
-            b.r_lvlh.iter().all(|x| x.is_finite())
-                && b.v_lvlh.iter().all(|x| x.is_finite())
-                && b.omega_body.iter().all(|x| x.is_finite())
-        };
         use smsnav_msgs::{
             HOLD_REASON_COVARIANCE, HOLD_REASON_DEGRADED, HOLD_REASON_DIVERGED,
             HOLD_REASON_NON_FINITE,
         };
-        if !finite(&e.base) || !finite(&e.ee) {
+        if !e.base.is_finite() || !e.ee.is_finite() {
             Some((HOLD_REASON_NON_FINITE, "a non-finite estimate".into()))
         } else if e.flags & EST_FLAG_INCONSISTENT != 0 {
             Some((
@@ -789,13 +784,7 @@ impl Controller {
         let (mut mode, mut flags, mut hold_reason, mut captured_ns) =
             (CONTROL_MODE_OPEN_LOOP, 0, 0, None);
         if let Some(c) = self.closed.as_mut() {
-            let goal = {
-                let b = &reference.base;
-                Isometry3::from_parts(
-                    Translation3::from(b.motion.r_lvlh),
-                    b.motion.q_lvlh_from_body,
-                ) * c.goal_tool(&self.guidance, s_now, t_s)
-            };
+            let goal = reference.base.motion.pose() * c.goal_tool(&self.guidance, s_now, t_s);
             // the estimates usable at this tick
             while let Some(e) = c.pending.front().copied() {
                 if e.t_frame_ns.saturating_add(c.latency_ns) >= t_ns {

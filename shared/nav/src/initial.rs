@@ -8,7 +8,7 @@ use crate::NavError;
 use crate::dynamics::NavModel;
 use crate::usque::{FilterConfig, Mat24};
 use crate::{BodyMotion, Filter, NavState};
-use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 use rand_distr::{Distribution, StandardNormal};
 use smsnav_config::Scenario;
 use smsnav_config::random::{Stream, stream};
@@ -20,7 +20,7 @@ use std::sync::Arc;
 pub fn planned_state(guidance: &Guidance, t_s: f64) -> NavState {
     let pose = |t: f64| {
         let b = guidance.base(t);
-        let base = Isometry3::from_parts(b.motion.r_lvlh.into(), b.motion.q_lvlh_from_body);
+        let base = b.motion.pose();
         (b, base * guidance.base_from_tool(t))
     };
     let h = 5e-3;

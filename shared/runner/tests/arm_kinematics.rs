@@ -154,7 +154,7 @@ fn the_mount_parameters_move_the_filter_s_cameras_onto_the_truth_s() {
         let x = truth_state(&o);
         for c in 0..2 {
             let b = if c == 0 { &x.base } else { &x.ee };
-            let body = nalgebra::Isometry3::from_parts(b.r_lvlh.into(), b.q_lvlh_from_body);
+            let body = b.pose();
             let moved = smsnav_nav::measurement::mount_with_error(
                 &model.cam_mounts[c],
                 &p[k + 6 * c..k + 6 * (c + 1)],
