@@ -217,9 +217,8 @@ impl Estimator {
         self.published = published;
         out.push(self.innovations_msg(h.header.seq, t1, &report));
         out.push(Output::Checkpoint(Box::new(self.checkpoint(h))));
-        // a calibrated filter fits the joints' rates over the readings of the last window
-        self.inputs
-            .prune_before(t1.saturating_sub(crate::usque::JOINT_RATE_WINDOW_NS));
+        // a calibrated filter fits the joints' rates over the readings since its last step
+        self.inputs.prune_before(t1);
     }
 
     fn estimate_msg(&mut self, p: &Published, flags: u32, t_frame_ns: u64) -> Estimate {
@@ -320,6 +319,8 @@ impl Estimator {
             cp.last_command.torque_base_body_nm = c.torque_body;
             cp.last_command.force_base_body_n = c.force_body;
             cp.last_command.tau_joint_nm = c.tau;
+            cp.last_command.q_ref_rad = c.q_ref;
+            cp.last_command.qd_ref_rad_s = c.qd_ref;
         }
         cp
     }

@@ -28,6 +28,10 @@ pub struct CommandSample {
     pub force_body: [f64; 3],
     /// Link-side joint torques, N·m.
     pub tau: [f64; MAX_JOINTS],
+    /// The drives' joint reference at `t_ns`, rad (ramped with `qd_ref` until the next).
+    pub q_ref: [f64; MAX_JOINTS],
+    /// Its rate, rad/s.
+    pub qd_ref: [f64; MAX_JOINTS],
 }
 
 /// Why an input sample was refused.
@@ -163,6 +167,8 @@ impl Inputs {
             torque_body: c.torque_base_body_nm,
             force_body: c.force_base_body_n,
             tau: c.tau_joint_nm,
+            q_ref: c.q_ref_rad,
+            qd_ref: c.qd_ref_rad_s,
         });
         Ok(())
     }
@@ -217,40 +223,50 @@ impl Inputs {
         Ok(())
     }
 
-    /// Link rates at `t_ns` from the encoder angles of the last `window_ns` (samples in
-    /// `[t − window, t]`): the slope at `t` of a least-squares quadratic per joint, written into
-    /// `qd` (first `n_joints`). Returns `f`, the slope's variance per unit variance of an angle
-    /// reading (`[(XᵀX)⁻¹]₁₁`, X = [1, τ, τ²], τ in s), or `None` with fewer than four samples in
-    /// the window (then `qd` is untouched). The readings' own rates are 10 ms differences of
-    /// quantized angles (one count in 10 ms is 1e-4 rad/s at the link with the default
-    /// encoders, 10× the EE rates' σ); the fit over 0.5 s brings that to ≈ 1e-6 rad/s.
-    pub fn joint_rates_fit(&self, t_ns: u64, window_ns: u64, qd: &mut [f64]) -> Option<f64> {
+    /// Link rates at `t_ns` from what the drives were commanded and the encoder angles read
+    /// since `from_ns` (samples in `[from_ns, t_ns]`): the drives' reference rate at `t_ns`
+    /// plus the slope of a least-squares line through the tracking residuals `q − q_ref(t)`
+    /// (each reading against the reference ramped to its time), written into `qd` (first
+    /// `n_joints`). Returns `f`, the slope's variance per unit variance of an angle reading
+    /// (`1 / Σ(τ − τ̄)²`, τ in s), or `None` with fewer than four readings or a reading without
+    /// a command in force (then `qd` is untouched).
+    ///
+    /// Why the reference: the readings' own rates are 10 ms differences of quantized angles
+    /// (one count in 10 ms is 1e-4 rad/s at the link with the default encoders, 10× the EE
+    /// rates' σ), and a polynomial through the angles alone cannot follow the drives' motion
+    /// (a quadratic over 0.5 s left 3.8e-6 rad/s RMS on the EE's rate, 2.6e-6 of it without
+    /// quantization). The drives hold the motors to their reference, so the residual is slow
+    /// and small, and the reference is known onboard exactly (test `arm_kinematics`).
+    pub fn joint_rates_tracking(&self, from_ns: u64, t_ns: u64, qd: &mut [f64]) -> Option<f64> {
         let n = self.n_joints;
+        let lo = self.joints.partition_point(|s| s.t_ns < from_ns);
         let hi = self.joints.partition_point(|s| s.t_ns <= t_ns);
-        let lo = self
-            .joints
-            .partition_point(|s| s.t_ns < t_ns.saturating_sub(window_ns));
         if hi < lo + 4 {
             return None;
         }
+        let now = self.command_at(t_ns).ok()?;
+        let readings = self.joints.range(lo..hi);
+        let mut refs = Vec::with_capacity(hi - lo);
+        for s in readings.clone() {
+            refs.push(self.command_at(s.t_ns).ok()?);
+        }
         let tau = |s: &JointSample| (s.t_ns as f64 - t_ns as f64) * 1e-9;
-        let mut xtx = nalgebra::Matrix3::<f64>::zeros();
-        for s in self.joints.range(lo..hi) {
-            let x = nalgebra::Vector3::new(1.0, tau(s), tau(s) * tau(s));
-            xtx += x * x.transpose();
-        }
-        let inv = xtx.try_inverse()?;
+        let mean_tau = readings.clone().map(tau).sum::<f64>() / (hi - lo) as f64;
+        let sxx: f64 = readings.clone().map(|s| (tau(s) - mean_tau).powi(2)).sum();
         for (i, out) in qd.iter_mut().enumerate().take(n) {
-            let mut xty = nalgebra::Vector3::<f64>::zeros();
-            // about the first sample's angle, for conditioning
-            let q0 = self.joints[lo].q[i];
-            for s in self.joints.range(lo..hi) {
-                let x = nalgebra::Vector3::new(1.0, tau(s), tau(s) * tau(s));
-                xty += x * (s.q[i] - q0);
-            }
-            *out = (inv * xty)[1];
+            let residual = |s: &JointSample, c: &CommandSample| {
+                s.q[i] - (c.q_ref[i] + c.qd_ref[i] * (s.t_ns - c.t_ns) as f64 * 1e-9)
+            };
+            // about the first residual, for conditioning
+            let r0 = residual(&self.joints[lo], refs[0]);
+            let sxy: f64 = readings
+                .clone()
+                .zip(&refs)
+                .map(|(s, c)| (tau(s) - mean_tau) * (residual(s, c) - r0))
+                .sum();
+            *out = now.qd_ref[i] + sxy / sxx;
         }
-        Some(inv[(1, 1)])
+        Some(1.0 / sxx)
     }
 
     /// The joints' accelerations over `[lo_ns, hi_ns]` from the encoder angles read in it: per
@@ -380,5 +396,60 @@ mod tests {
                 .unwrap();
         }
         assert_eq!(plain.stuck_readings, 0);
+    }
+
+    /// A command of one joint at `k` × 10 ms holding the reference `q_ref` with rate `qd_ref`.
+    fn command(k: u64, q_ref: f64, qd_ref: f64) -> Commands {
+        let mut c = Commands {
+            header: Header::new(Source::Controller, k, k * 10_000_000),
+            n_joints: 1,
+            ..Commands::default()
+        };
+        c.q_ref_rad[0] = q_ref;
+        c.qd_ref_rad_s[0] = qd_ref;
+        c
+    }
+
+    /// Setup: a joint whose drive follows an accelerating reference `q_ref = a t²` (the
+    /// commands carry it and its rate) with a tracking residual growing at 3e-5 rad/s, read
+    /// by an encoder of 1e-6 rad counts every 10 ms. Expected: the rate at 1 s from the
+    /// readings of the last second is the reference's rate plus the residual's, within the
+    /// quantization's 3σ (the returned variance factor times count²/12), and the factor is
+    /// 1/Σ(τ − τ̄)² of the readings' times; a quadratic through the angles alone would be off
+    /// by the reference's curvature over the window, and the 10 ms differences by up to a count
+    /// per 10 ms (1e-4 rad/s). Readings without a command in force give `None`.
+    #[test]
+    fn joint_rates_are_the_reference_rate_plus_the_fitted_tracking_residual() {
+        let (count, a, drift) = (1e-6, 0.02, 3e-5);
+        let truth = |t: f64| a * t * t + drift * t + 2e-4;
+        let mut inputs = Inputs::new(1);
+        let mut prev = (truth(0.0) / count).round() as i64;
+        // the first readings come before any command
+        inputs.push_joints(&reading(0, prev, prev, count)).unwrap();
+        let mut qd = [0.0];
+        for k in 1..=100u64 {
+            let t = k as f64 * 0.01;
+            inputs
+                .push_commands(&command(k, a * t * t, 2.0 * a * t))
+                .unwrap();
+            let c = (truth(t) / count).round() as i64;
+            inputs.push_joints(&reading(k, c, prev, count)).unwrap();
+            prev = c;
+        }
+        assert_eq!(inputs.joint_rates_tracking(0, 1_000_000_000, &mut qd), None);
+        let f = inputs
+            .joint_rates_tracking(10_000_000, 1_000_000_000, &mut qd)
+            .unwrap();
+        let expected = 2.0 * a * 1.0 + drift;
+        let sigma = (f * count * count / 12.0).sqrt();
+        assert!(
+            (qd[0] - expected).abs() < 3.0 * sigma,
+            "{} vs {expected} (σ {sigma:e})",
+            qd[0]
+        );
+        // 100 readings at 10 ms over [0.01, 1] s: Σ(τ − τ̄)² = 100 (100² − 1) / 12 × 1e-4 s²
+        let sxx = 100.0 * (100.0f64.powi(2) - 1.0) / 12.0 * 1e-4;
+        assert!((f * sxx - 1.0).abs() < 1e-9, "{f} vs {}", 1.0 / sxx);
+        assert!(sigma < 1e-6, "{sigma:e}");
     }
 }

@@ -19,11 +19,14 @@ fn scenario() -> smsnav_config::Scenario {
 
 /// Setup: the default run's truth (flexible geared joints, the truth's calibration errors),
 /// every 0.5 s: the true base composed with `ArmKinematics` of the encoder readings (angles
-/// as read, rates fitted over the last 0.5 s of readings) with the truth's calibration, and
-/// with the nominal one. Expected: with the truth's calibration the EE pose is within 0.1 mm
-/// and 0.001° RMS of the truth's (what remains is deflection and quantization), its rate within
-/// 5e-6 rad/s and velocity within 1e-5 m/s RMS; with the nominal calibration the pose is off by
-/// over 1 mm and 0.02° (so the layout of the parameters matters, and matches the truth's).
+/// as read, rates from the drives' reference and the tracking residual fitted over the last
+/// 1 s of readings, `Inputs::joint_rates_tracking`) with the truth's calibration, and with the
+/// nominal one. Measured: 1.3e-6 m, 4.9e-5°, 1.03e-6 rad/s, 1.6e-6 m/s RMS (what remains is the
+/// joints' deflection and the quantization; a quadratic through the angles alone over 0.5 s
+/// left 3.8e-6 rad/s and 5.5e-6 m/s). Expected: with the truth's calibration the EE pose is
+/// within 0.1 mm and 0.001° RMS of the truth's, its rate within 2e-6 rad/s and velocity within
+/// 3e-6 m/s RMS; with the nominal calibration the pose is off by over 1 mm and 0.02° (so the
+/// layout of the parameters matters, and matches the truth's).
 #[test]
 fn the_ee_is_the_base_through_the_calibrated_kinematics_of_the_encoders() {
     let s = scenario();
@@ -38,8 +41,9 @@ fn the_ee_is_the_base_through_the_calibrated_kinematics_of_the_encoders() {
     let mut sums = [[0.0f64; 4]; 2];
     let mut n = 0.0;
     while let Some(x) = truth.next_sample() {
-        let (o, ts, _, _) = x.unwrap();
+        let (o, ts, cmd, _) = x.unwrap();
         let last = ts.header.flags & FLAG_END_OF_RUN != 0;
+        inputs.push_commands(&cmd).unwrap();
         let Some(j) = enc.on_truth(&ts, last).unwrap() else {
             continue;
         };
@@ -51,7 +55,7 @@ fn the_ee_is_the_base_through_the_calibrated_kinematics_of_the_encoders() {
         let (mut q, mut qd) = ([0.0; 16], [0.0; 16]);
         inputs.joints_at(t, &mut q, &mut qd).unwrap();
         inputs
-            .joint_rates_fit(t, JOINT_RATE_WINDOW_NS, &mut qd)
+            .joint_rates_tracking(t - JOINT_RATE_WINDOW_NS, t, &mut qd)
             .unwrap();
         let x = truth_state(&o);
         for (k, p) in [&truth_p, &nominal].into_iter().enumerate() {
@@ -77,7 +81,7 @@ fn the_ee_is_the_base_through_the_calibrated_kinematics_of_the_encoders() {
     let [good, nom] = rms;
     assert!(n > 1000.0, "{n}");
     assert!(good[0] < 1e-4 && good[1].to_degrees() < 1e-3, "{good:?}");
-    assert!(good[2] < 5e-6 && good[3] < 1e-5, "{good:?}");
+    assert!(good[2] < 2e-6 && good[3] < 3e-6, "{good:?}");
     assert!(nom[0] > 1e-3 && nom[1].to_degrees() > 0.02, "{nom:?}");
 }
 

@@ -502,6 +502,8 @@ fn the_measured_motion_base_dynamics_invert_the_forward_dynamics() {
         torque_body: [0.1, -0.2, 0.05],
         force_body: [1.0, 0.5, -0.3],
         tau: [0.0; 8],
+        q_ref: [0.0; 8],
+        qd_ref: [0.0; 8],
     };
     for i in 0..n {
         cmd.tau[i] = 0.5 * (i as f64 - 3.0);

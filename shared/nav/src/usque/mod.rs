@@ -346,9 +346,10 @@ struct Joints {
     qd_var: [f64; 16],
 }
 
-/// Window of encoder readings a calibrated filter's EE rates are fitted over
-/// (`Inputs::joint_rates_fit`), ns.
-pub const JOINT_RATE_WINDOW_NS: u64 = 500_000_000;
+/// Longest window of encoder readings a calibrated filter's EE rates are fitted over
+/// (`Inputs::joint_rates_tracking`; never before the step's start, so a filter resumed from
+/// its checkpoint sees the readings an uninterrupted one does), ns.
+pub const JOINT_RATE_WINDOW_NS: u64 = 1_000_000_000;
 
 /// Posterior-linearization passes after the unscented update (see `Filter::relinearized`).
 pub const POSTERIOR_ITERATIONS: usize = 2;
@@ -486,8 +487,14 @@ impl Filter {
         self.chart.local(x, reference, out)
     }
 
-    /// The link angles and rates at `t_ns` where a calibrated filter needs them (its EE).
-    fn joints_for_ee(&self, inputs: &Inputs, t_ns: u64) -> Result<Option<Joints>, NavError> {
+    /// The link angles and rates at `t_ns` where a calibrated filter needs them (its EE), the
+    /// rates from the readings since `from_ns` (at most [`JOINT_RATE_WINDOW_NS`] back).
+    fn joints_for_ee(
+        &self,
+        inputs: &Inputs,
+        from_ns: u64,
+        t_ns: u64,
+    ) -> Result<Option<Joints>, NavError> {
         if self.arm.is_none() {
             return Ok(None);
         }
@@ -497,9 +504,11 @@ impl Filter {
             qd_var: [0.0; 16],
         };
         inputs.joints_at(t_ns, &mut j.q, &mut j.qd)?;
-        // the readings' own rates (10 ms differences) are quantization-limited: fit the angles
+        // the readings' own rates (10 ms differences) are quantization-limited: the drives'
+        // reference and the tracking residual fitted over the readings
         let var = &self.model.encoder_angle_var_rad2;
-        match inputs.joint_rates_fit(t_ns, JOINT_RATE_WINDOW_NS, &mut j.qd) {
+        let from = from_ns.max(t_ns.saturating_sub(JOINT_RATE_WINDOW_NS));
+        match inputs.joint_rates_tracking(from, t_ns, &mut j.qd) {
             Some(f) => (0..var.len()).for_each(|i| j.qd_var[i] = var[i] * f),
             // a 10 ms difference of two readings
             None => (0..var.len()).for_each(|i| j.qd_var[i] = 2.0 * var[i] / 1e-4),
@@ -699,7 +708,7 @@ impl Filter {
                 let q = self.process_noise((to - t0) as f64 * 1e-9, &points[0].nav);
                 let (mean, p) = self.moments(points, &mut errs, &w, &q);
                 let x = self.retract(&points[0], mean.as_slice());
-                let (state, p24) = self.published(&x, &p, &self.joints_for_ee(inputs, to)?);
+                let (state, p24) = self.published(&x, &p, &self.joints_for_ee(inputs, t0, to)?);
                 let (params, params_sigma) = self.params_of(&x, &p);
                 out.push(Published {
                     t_ns: to,
@@ -722,7 +731,7 @@ impl Filter {
         }
         // 4–5: mean and covariance about propagated point 0
         let q = self.process_noise(dt_total, &sigma[0].nav);
-        let j1 = self.joints_for_ee(inputs, t1_ns)?;
+        let j1 = self.joints_for_ee(inputs, t0, t1_ns)?;
         let (mean, p_minus) = self.moments(&sigma, &mut errs, &w, &q);
         // 6–7: measurements
         let t1_s = t1_ns as f64 * 1e-9;
@@ -1268,7 +1277,7 @@ impl Filter {
         ids: &[FeatureId],
         inputs: &Inputs,
     ) -> Result<DMatrix<f64>, NavError> {
-        let j = self.joints_for_ee(inputs, t_ns)?;
+        let j = self.joints_for_ee(inputs, 0, t_ns)?;
         let n = self.cfg.dim();
         let m = 2 * ids.len();
         let t_s = t_ns as f64 * 1e-9;
@@ -1294,7 +1303,7 @@ impl Filter {
         t_ns: u64,
         inputs: &Inputs,
     ) -> Result<DMatrix<f64>, NavError> {
-        let j = self.joints_for_ee(inputs, t_ns)?;
+        let j = self.joints_for_ee(inputs, 0, t_ns)?;
         let n = self.cfg.dim();
         let centre = self.observed(x, &j);
         let points = self.perturbed_points(x);
