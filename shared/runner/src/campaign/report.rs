@@ -461,6 +461,10 @@ pub fn write_part(dir: &Path, part: &CampaignPart) -> Result<(), RunError> {
     write_manifest(&dir.join("manifest.json"), part)
 }
 
+/// The band a consistent filter's ensemble σ / filter σ lies in, per quantity (issue 22's
+/// acceptance: 0.8–1.25; the campaign report judged [0.5, 1.5] before 2026-12-18).
+pub const SIGMA_RATIO_BAND: (f64, f64) = (0.8, 1.25);
+
 /// Steady-state accuracy of one campaign: mean over its converged runs of the last-200 s RMS.
 fn steady_rows(part: &CampaignPart) -> Vec<(String, [f64; 4], usize)> {
     let ok: Vec<&RunRecord> = part.records.iter().filter(|r| r.status == "ok").collect();
@@ -749,9 +753,13 @@ pub fn report_markdown(
             ),
         ),
         (
-            f.sigma_ratio.iter().all(|r| (0.5..=1.5).contains(r)),
+            f.sigma_ratio
+                .iter()
+                .all(|r| (SIGMA_RATIO_BAND.0..=SIGMA_RATIO_BAND.1).contains(r)),
             format!(
-                "the ensemble σ tracks the mean filter σ (median ratio per quantity in [0.5, 1.5]; measured {}–{})",
+                "the ensemble σ tracks the mean filter σ (median ratio per quantity in [{}, {}]; measured {}–{})",
+                SIGMA_RATIO_BAND.0,
+                SIGMA_RATIO_BAND.1,
                 fmt(
                     f.sigma_ratio.iter().copied().fold(f64::INFINITY, f64::min),
                     2
