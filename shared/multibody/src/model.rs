@@ -160,6 +160,24 @@ fn link_inertia(link: &urdf_rs::Link) -> Result<SpatialInertia, ModelError> {
 }
 
 impl Model {
+    /// Per joint (joint order), its parent body and its axis in the parent's axes: where a
+    /// drive's stator sits and the axis its rotor spins about (unchanged by
+    /// [`Model::with_joint_offsets`], which turns and moves the joint only along and beside it).
+    pub fn joint_axes_in_parents(&self) -> Vec<(usize, Vector3<f64>)> {
+        self.bodies[1..]
+            .iter()
+            .map(|body| {
+                let p = body.parent.expect("non-root bodies have a parent");
+                let axis = body
+                    .joint
+                    .as_ref()
+                    .expect("non-root bodies have a joint")
+                    .axis;
+                (p, body.parent_from_joint.rotation * axis.into_inner())
+            })
+            .collect()
+    }
+
     /// This model with joint calibration offsets: joint `i` (joint order) has its zero turned
     /// by `zero_offsets_rad[i]` about its own axis ([`Joint::offset`]) and its origin moved by
     /// `origin_offsets_m[i]` (parent body axes): the child at `(t + δp, R) · Rot(axis, δ + q)`,

@@ -177,6 +177,18 @@ impl DynWorkspace {
     }
 }
 
+/// A drive's rotor as the base's reaction sees it: it spins on its stator (the joint's parent
+/// body) about the joint axis, at N times the joint's rate.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Rotor {
+    /// The stator's body.
+    pub stator: usize,
+    /// The spin axis, stator axes.
+    pub axis: Vector3<f64>,
+    /// The rotor's spin momentum per rad/s of its joint, J_m N, kg·m² (nominal design data).
+    pub momentum_per_joint_rate: f64,
+}
+
 /// Everything the filter knows: the nominal robot, the cameras, the target, the orbit.
 #[derive(Clone)]
 pub struct NavModel {
@@ -203,6 +215,8 @@ pub struct NavModel {
     /// Variance of one angle reading at the link, rad², per joint: the quantization's
     /// count²/12 and the encoders' noise.
     pub encoder_angle_var_rad2: Vec<f64>,
+    /// The drives' rotors, per joint (in the base's reaction to the arm's motion).
+    pub rotors: Vec<Rotor>,
 }
 
 impl NavModel {
@@ -270,6 +284,16 @@ impl NavModel {
                     let count =
                         std::f64::consts::TAU / (f.sensors.encoders.counts_per_rev as f64 * n);
                     count * count * (1.0 / 12.0 + f.sensors.encoders.noise_sigma_counts.powi(2))
+                })
+                .collect(),
+            rotors: robot
+                .joint_axes_in_parents()
+                .into_iter()
+                .zip(j.gear_ratio.iter().zip(&j.motor_inertia_kgm2))
+                .map(|((stator, axis), (n, jm))| Rotor {
+                    stator,
+                    axis,
+                    momentum_per_joint_rate: jm * n,
                 })
                 .collect(),
             robot,
@@ -385,15 +409,13 @@ impl NavModel {
 
     /// The base's accelerations of the calibrated robot `robot` (this model's with joint
     /// offsets, `NavModel::calibrated`) when its joints move as the nominal robot's forward
-    /// dynamics say they do under the commands: what the drives' position loops enforce (they
-    /// track the reference the feed-forward was computed for on the nominal robot), with the
-    /// reaction of the robot as it is. The EE's accelerations are left zero. With the truth's
-    /// calibration it removes the calibration errors' share of the base's mismatch (17× at
-    /// 30 s, runner test `process_model`). The calibrated filter runs it with the centre's
-    /// calibration and moves every other sigma point by the first-order change of its own
-    /// (`∂a/∂c`): with the centre's for all, the base's motion moved with each update of the
-    /// calibration without the covariance knowing (tried: inconsistent below the scenario's
-    /// PSDs).
+    /// dynamics say they do under the commands, with the reaction of the robot as it is.
+    /// Measured, not used by the filter: the forward dynamics run at the read joint angles,
+    /// not at the plan's the feed-forward was made for, and the joint accelerations they give
+    /// drift from the drives' reference; integrated into the base's rate against read joint
+    /// rates, that drift is a momentum the system does not have (on the tuning scenario 2.6e-6
+    /// rad/s per axis after 60 s, against 1.0e-6 for
+    /// [`NavModel::base_accelerations_referenced`]; runner test `process_model`).
     #[allow(clippy::too_many_arguments)]
     pub fn base_accelerations_calibrated(
         &self,
@@ -410,6 +432,37 @@ impl NavModel {
         let mut qdd = [0.0; 16];
         qdd[..n].copy_from_slice(&dw.qdd[..n]);
         self.base_reaction(robot, dw, at, base, q, qd, &qdd[..n], cmd)
+    }
+
+    /// The base's accelerations of the calibrated robot `robot` (this model's with joint
+    /// offsets, `NavModel::calibrated`; the EE's left zero) when its joints move as the drives'
+    /// reference in `cmd` says at `t_ns` (its rate ramped with its acceleration,
+    /// `CommandSample::reference_motion_at`), at the read angles `q`: the drives' position
+    /// loops hold the joints to that reference, whatever torque it takes on the robot as it is,
+    /// and the base reacts to that motion (flying-base inverse dynamics under the commanded
+    /// base wrench and the per-link orbital gravity). The rate and the acceleration are the
+    /// reference's own pair, so the base's integrated reaction keeps the momentum the joints'
+    /// motion has (the encoders' 10 ms differences are quantization-limited at 1e-4 rad/s and carry
+    /// the joints' deflection). The
+    /// calibrated filter runs it with the centre's calibration and moves every other sigma
+    /// point by the first-order change of its own (`∂a/∂c`): with the centre's for all, the
+    /// base's motion moved with each update of the calibration without the covariance knowing
+    /// (tried: inconsistent below the scenario's PSDs).
+    #[allow(clippy::too_many_arguments)]
+    pub fn base_accelerations_referenced(
+        &self,
+        robot: &Model,
+        dw: &mut DynWorkspace,
+        at: &FrameAt,
+        base: &BodyMotion,
+        q: &[f64],
+        cmd: &CommandSample,
+        t_ns: u64,
+    ) -> Result<Accels, NavError> {
+        let n = self.n_joints();
+        let (mut qd, mut qdd) = ([0.0; 16], [0.0; 16]);
+        cmd.reference_motion_at(t_ns, &mut qd[..n], &mut qdd[..n]);
+        self.base_reaction(robot, dw, at, base, q, &qd[..n], &qdd[..n], cmd)
     }
 
     /// The flying base's inverse dynamics of `robot` for the joints' motion `q, qd, qdd`.
@@ -434,6 +487,17 @@ impl NavModel {
             qd: &qd[..n],
         };
         self.kinematics_and_gravity(robot, dw, &st, at)?;
+        // each rotor spins on its stator at N q̇ (the deflection's share neglected): the stator
+        // feels −(J_m N q̈ a + ω_p × J_m N q̇ a), as in the truth (plant `derivative`)
+        for (i, r) in self.rotors.iter().enumerate() {
+            let wp = dw.ws.body_twist(r.stator);
+            let wp = Vector3::new(wp[0], wp[1], wp[2]);
+            let h = r.momentum_per_joint_rate;
+            let reaction = -(r.axis * (h * qdd[i]) + wp.cross(&r.axis) * (h * qd[i]));
+            for k in 0..3 {
+                dw.fext[r.stator][k] += reaction[k];
+            }
+        }
         let t = &cmd.torque_body;
         let f = &cmd.force_body;
         let wrench = Vector6::new(t[0], t[1], t[2], f[0], f[1], f[2]);

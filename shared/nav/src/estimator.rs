@@ -321,6 +321,7 @@ impl Estimator {
             cp.last_command.tau_joint_nm = c.tau;
             cp.last_command.q_ref_rad = c.q_ref;
             cp.last_command.qd_ref_rad_s = c.qd_ref;
+            cp.last_command.qdd_ref_rad_s2 = c.qdd_ref;
         }
         cp
     }

@@ -32,6 +32,20 @@ pub struct CommandSample {
     pub q_ref: [f64; MAX_JOINTS],
     /// Its rate, rad/s.
     pub qd_ref: [f64; MAX_JOINTS],
+    /// Its acceleration, rad/s² (held until the next).
+    pub qdd_ref: [f64; MAX_JOINTS],
+}
+
+impl CommandSample {
+    /// The drives' reference rate and acceleration at `t_ns` (at or after the sample's time):
+    /// the rate ramped with the acceleration (the first `qd.len()` joints).
+    pub fn reference_motion_at(&self, t_ns: u64, qd: &mut [f64], qdd: &mut [f64]) {
+        let dt = t_ns.saturating_sub(self.t_ns) as f64 * 1e-9;
+        for i in 0..qd.len() {
+            qdd[i] = self.qdd_ref[i];
+            qd[i] = self.qd_ref[i] + self.qdd_ref[i] * dt;
+        }
+    }
 }
 
 /// Why an input sample was refused.
@@ -169,6 +183,7 @@ impl Inputs {
             tau: c.tau_joint_nm,
             q_ref: c.q_ref_rad,
             qd_ref: c.qd_ref_rad_s,
+            qdd_ref: c.qdd_ref_rad_s2,
         });
         Ok(())
     }
@@ -408,6 +423,38 @@ mod tests {
         c.q_ref_rad[0] = q_ref;
         c.qd_ref_rad_s[0] = qd_ref;
         c
+    }
+
+    /// Setup: commands every 10 ms of a reference `q_ref = a t²/2` with its rate and
+    /// acceleration. Expected: between two commands, the reference motion is the held
+    /// command's rate ramped with its acceleration — the next command's rate at the next
+    /// command's time, to rounding — and its acceleration; the first command pushed is the one
+    /// in force at its own time.
+    #[test]
+    fn the_reference_motion_ramps_the_rate_with_the_acceleration() {
+        let a = 0.3;
+        let mut inputs = Inputs::new(1);
+        for k in 0..3u64 {
+            let t = k as f64 * 0.01;
+            let mut c = command(k, 0.5 * a * t * t, a * t);
+            c.qdd_ref_rad_s2[0] = a;
+            inputs.push_commands(&c).unwrap();
+        }
+        let (mut qd, mut qdd) = ([0.0], [0.0]);
+        for (t_ns, rate) in [
+            (10_000_000, 0.003),
+            (15_000_000, 0.0045),
+            (19_999_999, 0.006),
+        ] {
+            let c = inputs.command_at(t_ns).unwrap();
+            c.reference_motion_at(t_ns, &mut qd, &mut qdd);
+            assert!((qd[0] - rate).abs() < 1e-9, "{t_ns}: {qd:?}");
+            assert_eq!(qdd[0], a);
+        }
+        let c = inputs.command_at(20_000_000).unwrap();
+        assert_eq!(c.t_ns, 20_000_000);
+        c.reference_motion_at(20_000_000, &mut qd, &mut qdd);
+        assert!((qd[0] - 0.006).abs() < 1e-15, "{qd:?}");
     }
 
     /// Setup: a joint whose drive follows an accelerating reference `q_ref = a t²` (the

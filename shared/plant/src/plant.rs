@@ -346,18 +346,7 @@ impl Plant {
             tmp: DVector::zeros(dim),
             x0: DVector::zeros(dim),
         };
-        let stators = truth.bodies[1..]
-            .iter()
-            .map(|body| {
-                let p = body.parent.expect("non-root bodies have a parent");
-                let axis = body
-                    .joint
-                    .as_ref()
-                    .expect("non-root bodies have a joint")
-                    .axis;
-                (p, body.parent_from_joint.rotation * axis.into_inner())
-            })
-            .collect();
+        let stators = truth.joint_axes_in_parents();
         let mut plant = Plant {
             truth,
             nominal,

@@ -37,25 +37,55 @@ fn propagations(
     seconds: u64,
     horizon: usize,
     opts: smsnav_plant::Options,
-    measured_motion: Option<Option<smsnav_multibody::Model>>,
+    measured_motion: Option<BaseMotion>,
+) -> Vec<(NavState, NavState)> {
+    windows(s, &Record::of(s, seconds, opts), horizon, measured_motion)
+}
+
+/// The first seconds of a truth: its states, commands and encoder readings every 10 ms.
+struct Record {
+    states: Vec<NavState>,
+    cmds: Vec<smsnav_msgs::Commands>,
+    joints: Vec<smsnav_msgs::JointReadings>,
+}
+
+impl Record {
+    fn of(s: &smsnav_config::Scenario, seconds: u64, opts: smsnav_plant::Options) -> Record {
+        let mut truth = TruthRun::new(s, opts).unwrap();
+        let mut enc = EncoderStep::new(s);
+        let mut r = Record {
+            states: Vec::new(),
+            cmds: Vec::new(),
+            joints: Vec::new(),
+        };
+        while let Some(x) = truth.next_sample() {
+            let (o, ts, c, _) = x.unwrap();
+            if o.t_ns > seconds * 1_000_000_000 {
+                break;
+            }
+            let last = ts.header.flags & FLAG_END_OF_RUN != 0;
+            if let Some(j) = enc.on_truth(&ts, last).unwrap() {
+                r.joints.push(j);
+            }
+            r.cmds.push(c);
+            r.states.push(truth_state(&o));
+        }
+        r
+    }
+}
+
+/// Per window of `horizon` s of the record `r`, the true state at its start propagated to its
+/// end (the filter's model, or the base alone reacting to `measured_motion`), with the truth
+/// there.
+fn windows(
+    s: &smsnav_config::Scenario,
+    r: &Record,
+    horizon: usize,
+    measured_motion: Option<BaseMotion>,
 ) -> Vec<(NavState, NavState)> {
     let cfg = FilterConfig::from_scenario(s).unwrap();
     let model = Arc::new(NavModel::new(s, cfg.step_ns / 2).unwrap());
-    let mut truth = TruthRun::new(s, opts).unwrap();
-    let mut enc = EncoderStep::new(s);
-    let (mut states, mut cmds, mut joints) = (Vec::new(), Vec::new(), Vec::new());
-    while let Some(x) = truth.next_sample() {
-        let (o, ts, c, _) = x.unwrap();
-        if o.t_ns > seconds * 1_000_000_000 {
-            break;
-        }
-        let last = ts.header.flags & FLAG_END_OF_RUN != 0;
-        if let Some(j) = enc.on_truth(&ts, last).unwrap() {
-            joints.push(j);
-        }
-        cmds.push(c);
-        states.push(truth_state(&o));
-    }
+    let (states, cmds, joints) = (&r.states, &r.cmds, &r.joints);
     let step = 100 * horizon;
     (0..(states.len() - 1) / step)
         .map(|k| {
@@ -63,9 +93,9 @@ fn propagations(
             if let Some(measured_motion) = &measured_motion {
                 let x = base_with_measured_motion(
                     &model,
-                    measured_motion.as_ref(),
-                    &cmds,
-                    &joints,
+                    measured_motion,
+                    cmds,
+                    joints,
                     states[k * step],
                     t0,
                     horizon,
@@ -98,14 +128,27 @@ fn propagations(
         .collect()
 }
 
+/// The arm's motion the base reacts to in [`base_with_measured_motion`].
+#[derive(Clone)]
+enum BaseMotion {
+    /// Fitted to the encoders (`Inputs::joint_accel_fit` over each step and the half second
+    /// before), the nominal robot's reaction (`NavModel::base_accelerations_measured`).
+    Fitted,
+    /// What the commands give the nominal robot, the reaction of this calibrated robot
+    /// (`NavModel::base_accelerations_calibrated`).
+    Commanded(smsnav_multibody::Model),
+    /// The drives' reference, the reaction of this calibrated robot
+    /// (`NavModel::base_accelerations_referenced`: the calibrated filter's).
+    Referenced(smsnav_multibody::Model),
+    /// As `Referenced`, without the drives' rotors in the reaction.
+    ReferencedWithoutRotors(smsnav_multibody::Model),
+}
+
 /// `x0` at `t0_ns` propagated `horizon` s (RK4, 1 s steps), the base reacting to the arm's
-/// motion fitted to the encoders (`Inputs::joint_accel_fit` over each step and the half second
-/// before; `NavModel::base_accelerations_measured`), or with `calibrated` to the motion the
-/// commands give the nominal robot, as that calibrated robot
-/// (`NavModel::base_accelerations_calibrated`); the EE is left as it was.
+/// `motion`; the EE is left as it was.
 fn base_with_measured_motion(
     model: &NavModel,
-    calibrated: Option<&smsnav_multibody::Model>,
+    motion: &BaseMotion,
     cmds: &[smsnav_msgs::Commands],
     joints: &[smsnav_msgs::JointReadings],
     x0: NavState,
@@ -123,6 +166,8 @@ fn base_with_measured_motion(
         inputs.push_commands(&cmds[i]).unwrap();
     }
     let mut dw = model.workspace();
+    let mut rigid = model.clone();
+    rigid.rotors.clear();
     let mut x = x0;
     let h_ns = 1_000_000_000u64;
     for step in 0..horizon as u64 {
@@ -146,14 +191,19 @@ fn base_with_measured_motion(
             let qdd: Vec<f64> = c.iter().map(|(a, b)| a + b * tau).collect();
             let at = *model.orbit.at(times[s]).unwrap();
             let cmd = *inputs.command_at(times[s]).unwrap();
-            let acc =
-                match calibrated {
-                    Some(r) => model
-                        .base_accelerations_calibrated(r, &mut dw, &at, &xs.base, &q, &qd, &cmd),
-                    None => model
-                        .base_accelerations_measured(&mut dw, &at, &xs.base, &q, &qd, &qdd, &cmd),
+            let acc = match motion {
+                BaseMotion::Fitted => {
+                    model.base_accelerations_measured(&mut dw, &at, &xs.base, &q, &qd, &qdd, &cmd)
                 }
-                .unwrap();
+                BaseMotion::Commanded(r) => {
+                    model.base_accelerations_calibrated(r, &mut dw, &at, &xs.base, &q, &qd, &cmd)
+                }
+                BaseMotion::Referenced(r) => model
+                    .base_accelerations_referenced(r, &mut dw, &at, &xs.base, &q, &cmd, times[s]),
+                BaseMotion::ReferencedWithoutRotors(r) => rigid
+                    .base_accelerations_referenced(r, &mut dw, &at, &xs.base, &q, &cmd, times[s]),
+            }
+            .unwrap();
             k.push(nav_derivative(&xs, &acc, &at));
         }
         x = nav_rk4_combine(&x, &[k[0], k[1], k[2], k[3]], rk4_weights(1.0), 1.0);
@@ -407,27 +457,39 @@ fn the_ee_model_mismatch_term_by_term() {
     assert!(finer[2] > 0.8 * nocal[2], "{finer:?} vs {nocal:?}");
 }
 
-/// Point 3 of issue 22, the base: its model mismatch over 1, 10 and 30 s from the true state,
-/// RMS per axis over the run, for three models of the arm's motion:
+/// Point 3 of issue 22, the base: its model mismatch over 1, 10, 30 and 60 s from the true
+/// state, RMS per axis over the run, for four models of the arm's motion:
 /// * `commands`: the nominal robot's forward dynamics under the commands (the paper's eq. 3);
 /// * `fitted`: the flying base's inverse dynamics for the joints' accelerations fitted to the
 ///   encoders (`Inputs::joint_accel_fit`, 3 % RMS error);
-/// * `calibrated`: the joints move as the commands move the nominal robot (the drives' loops
-///   hold them to the reference the feed-forward was made for), the base reacts as the
-///   calibrated robot (`NavModel::base_accelerations_calibrated` with the truth's calibration:
-///   what the calibrated filter uses, with its estimate).
+/// * `commanded`: the joints move as the commands move the nominal robot, the base reacts as
+///   the calibrated robot (`NavModel::base_accelerations_calibrated`, the truth's
+///   calibration);
+/// * `referenced`: the joints move as the drives' reference (its rate and acceleration), the
+///   base reacts as the calibrated robot with the drives' rotors
+///   (`NavModel::base_accelerations_referenced`: what the calibrated filter uses, with its
+///   estimate), and the same without the rotors.
 ///
-/// Measured, without the truth's calibration errors: commands 1.4e-6 / 1.0e-5 m and 3.2e-6 /
-/// 5.1e-6 rad at 10 / 30 s, fitted 6.4e-6 / 2.6e-5 m and 2.4e-5 / 8.5e-5 rad (worse: the fit's
-/// error costs more than the loop torques the commands miss); with them: commands 2.7e-6 /
-/// 2.3e-5 m and 1.2e-5 / 9.2e-5 rad — the calibration errors are most of the base's mismatch —,
-/// calibrated 1.4e-6 / 1.0e-5 m and 3.2e-6 / 5.3e-6 rad, back to the level without them.
-/// The white-acceleration PSDs that match (`σ(H) = √(q H³ / 3)`) are printed.
+/// Measured (attitude per axis at 10 / 30 / 60 s), default scenario without the truth's
+/// calibration errors: commands 3.2e-6 / 5.1e-6 / 1.0e-5 rad, fitted 2.4e-5 / 8.5e-5 rad at 10 /
+/// 30 s (the fit's error costs more than the loop torques the commands miss); with them:
+/// commands 1.2e-5 / 9.2e-5 rad — the calibration errors are most of the base's mismatch —,
+/// commanded 3.2e-6 / 4.8e-6 / 1.5e-5, referenced without the rotors 3.1e-6 / 3.5e-6 / 1.1e-5,
+/// referenced 3.1e-6 / 2.7e-6 / 8.2e-6; tuning scenario: commanded 3.2e-6 / 2.0e-5 / 6.7e-5,
+/// without the rotors 2.6e-6 / 1.5e-5 / 4.2e-5, referenced 2.7e-6 / 1.5e-5 / 4.1e-5. The nominal
+/// forward dynamics run at the read angles, not the plan's the feed-forward was made for: their
+/// joint accelerations drift from the reference the drives hold, and the base's rate,
+/// integrating the reaction to them against the read joint rates, gains a momentum the system
+/// does not have (tuning scenario, 60 s: 2.0e-6 rad/s per axis against 0.92e-6). The
+/// white-acceleration PSDs that match (`σ(H) = √(q H³ / 3)`) are printed.
 #[test]
-fn the_base_reacts_as_the_calibrated_robot_to_the_commanded_motion() {
+fn the_base_reacts_as_the_calibrated_robot_to_the_drives_reference() {
     let seconds = std::env::var("NAV_SECONDS").map_or(600, |v| v.parse().unwrap());
-    let run = |name: &str, calibration: bool, motion: Option<Option<smsnav_multibody::Model>>| {
-        let mut s = scenario();
+    const HORIZONS: [usize; 4] = [1, 10, 30, 60];
+    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+    // per horizon, (position, attitude) RMS per axis of each motion model on one truth
+    let run = |file: &str, calibration: bool, motions: &[(&str, Option<BaseMotion>)]| {
+        let mut s = smsnav_config::Scenario::load(&dir.join(file)).unwrap();
         if !calibration {
             s.file.joints.zero_offset_sigma_deg = 0.0;
             s.file.joints.link_length_sigma_m = 0.0;
@@ -436,56 +498,115 @@ fn the_base_reacts_as_the_calibrated_robot_to_the_commanded_motion() {
             calibration,
             ..Default::default()
         };
-        let mut row = Vec::new();
-        for h in [1usize, 10, 30] {
-            let e = propagations(&s, seconds, h, opts, motion.clone());
-            let rms = |f: &dyn Fn(&(NavState, NavState)) -> f64| {
-                (e.iter().map(|x| f(x).powi(2)).sum::<f64>() / e.len() as f64).sqrt()
-            };
-            let r = rms(&|(p, t)| (p.base.r_lvlh - t.base.r_lvlh).norm() / 3f64.sqrt());
-            let a = rms(&|(p, t)| {
-                p.base.q_lvlh_from_body.angle_to(&t.base.q_lvlh_from_body) / 3f64.sqrt()
-            });
-            let h3 = (h * h * h) as f64;
-            eprintln!(
-                "{name}, {h:2} s: base position {r:.2e} m, attitude {a:.2e} rad per axis → PSD {:.1e} m²/s³, {:.1e} rad²/s³",
-                3.0 * r * r / h3,
-                3.0 * a * a / h3
-            );
-            row.push((r, a));
+        let record = Record::of(&s, seconds, opts);
+        let mut rows = Vec::new();
+        for (name, motion) in motions {
+            let mut row = Vec::new();
+            for h in HORIZONS {
+                let e = windows(&s, &record, h, motion.clone());
+                let rms = |f: &dyn Fn(&(NavState, NavState)) -> f64| {
+                    (e.iter().map(|x| f(x).powi(2)).sum::<f64>() / e.len() as f64).sqrt()
+                };
+                let r = rms(&|(p, t)| (p.base.r_lvlh - t.base.r_lvlh).norm() / 3f64.sqrt());
+                let a = rms(&|(p, t)| {
+                    p.base.q_lvlh_from_body.angle_to(&t.base.q_lvlh_from_body) / 3f64.sqrt()
+                });
+                let w = rms(&|(p, t)| (p.base.omega_body - t.base.omega_body).norm() / 3f64.sqrt());
+                let h3 = (h * h * h) as f64;
+                eprintln!(
+                    "{file}, {}, {name}, {h:2} s: base position {r:.2e} m, attitude {a:.2e} rad, rate {w:.2e} rad/s per axis → PSD {:.1e} m²/s³, {:.1e} rad²/s³",
+                    if calibration {
+                        "calibration errors"
+                    } else {
+                        "no calibration errors"
+                    },
+                    3.0 * r * r / h3,
+                    3.0 * a * a / h3
+                );
+                row.push((r, a));
+            }
+            rows.push(row);
         }
-        row
+        rows
     };
-    let s = scenario();
-    let p = smsnav_runner::run::true_params(&s, s.file.run.seed);
-    let (zero, origin) = smsnav_nav::arm::split_params(&p, s.n_joints);
-    let model = NavModel::new(&s, 500_000_000).unwrap();
-    let truth_robot = model.robot.with_joint_offsets(&zero, &origin);
-    let commands = run("no calibration errors, commands", false, None);
-    let fitted = run("no calibration errors, fitted", false, Some(None));
-    let cal_commands = run("calibration errors, commands", true, None);
-    let calibrated = run(
-        "calibration errors, calibrated",
+    let truth_robot = |file: &str| {
+        let s = smsnav_config::Scenario::load(&dir.join(file)).unwrap();
+        let p = smsnav_runner::run::true_params(&s, s.file.run.seed);
+        let (zero, origin) = smsnav_nav::arm::split_params(&p, s.n_joints);
+        NavModel::new(&s, 500_000_000)
+            .unwrap()
+            .robot
+            .with_joint_offsets(&zero, &origin)
+    };
+    let plain = run(
+        "default.toml",
+        false,
+        &[("commands", None), ("fitted", Some(BaseMotion::Fitted))],
+    );
+    let robot = truth_robot("default.toml");
+    let cal = run(
+        "default.toml",
         true,
-        Some(Some(truth_robot)),
+        &[
+            ("commands", None),
+            ("commanded", Some(BaseMotion::Commanded(robot.clone()))),
+            (
+                "referenced, rigid",
+                Some(BaseMotion::ReferencedWithoutRotors(robot.clone())),
+            ),
+            ("referenced", Some(BaseMotion::Referenced(robot))),
+        ],
+    );
+    let robot = truth_robot("tuning.toml");
+    let tuning = run(
+        "tuning.toml",
+        true,
+        &[
+            ("commanded", Some(BaseMotion::Commanded(robot.clone()))),
+            (
+                "referenced, rigid",
+                Some(BaseMotion::ReferencedWithoutRotors(robot.clone())),
+            ),
+            ("referenced", Some(BaseMotion::Referenced(robot))),
+        ],
     );
     for k in 1..3 {
-        let (c, f) = (commands[k], fitted[k]);
+        let (c, f) = (plain[0][k], plain[1][k]);
         assert!(c.0 < f.0 && c.1 < f.1, "{k}: {c:?} vs {f:?}");
         // the calibration errors' share of the mismatch is removed by the calibrated reaction
-        let (cc, cr) = (cal_commands[k], calibrated[k]);
+        let (cc, cr) = (cal[0][k], cal[1][k]);
         assert!(cr.1 < 0.5 * cc.1 && cr.0 < cc.0, "{k}: {cr:?} vs {cc:?}");
         assert!(cr.1 < 2.0 * c.1 && cr.0 < 2.0 * c.0, "{k}: {cr:?} vs {c:?}");
+    }
+    // over the horizons the filter remembers, the reference's motion keeps the momentum
+    for (name, rows) in [("default", &cal[1..]), ("tuning", &tuning[..])] {
+        for k in 2..4 {
+            let (commanded, rigid, referenced) = (rows[0][k], rows[1][k], rows[2][k]);
+            assert!(
+                referenced.1 < 0.8 * commanded.1,
+                "{name}, {} s: {referenced:?} vs {commanded:?}",
+                HORIZONS[k]
+            );
+            // the rotors' reaction is part of the base's motion
+            assert!(
+                referenced.1 < rigid.1,
+                "{name}, {} s: {referenced:?} vs {rigid:?} without the rotors",
+                HORIZONS[k]
+            );
+        }
     }
 }
 
 /// The measured-motion base dynamics against the forward dynamics: given the joint
 /// accelerations the forward dynamics (ABA) produce under some joint torques, the flying
-/// base's inverse dynamics give back the same base acceleration (to 1e-12 relative).
+/// base's inverse dynamics give back the same base acceleration (to 1e-9 relative). The
+/// forward dynamics are the paper filter's rigid robot (its rotors only as reflected inertia
+/// on the joints), so the inverse runs without the rotors' stator reactions.
 #[test]
 fn the_measured_motion_base_dynamics_invert_the_forward_dynamics() {
     let s = scenario();
-    let model = NavModel::new(&s, 500_000_000).unwrap();
+    let mut model = NavModel::new(&s, 500_000_000).unwrap();
+    model.rotors.clear();
     let mut dw = model.workspace();
     let at = *model.orbit.at(100_000_000_000).unwrap();
     let base = smsnav_nav::BodyMotion {
@@ -504,6 +625,7 @@ fn the_measured_motion_base_dynamics_invert_the_forward_dynamics() {
         tau: [0.0; 8],
         q_ref: [0.0; 8],
         qd_ref: [0.0; 8],
+        qdd_ref: [0.0; 8],
     };
     for i in 0..n {
         cmd.tau[i] = 0.5 * (i as f64 - 3.0);
@@ -527,13 +649,13 @@ fn the_measured_motion_base_dynamics_invert_the_forward_dynamics() {
 /// Setup: the tuning scenario (`configs/tuning.toml`: another seed and calibration draw,
 /// spin, approach and EE timing), its truth with the arm's calibration errors, the base
 /// propagated without measurements as the calibrated filter propagates it (reacting as the
-/// truth's calibrated robot to the commanded motion) from the true state over 10 s and 30 s.
+/// truth's calibrated robot to the drives' reference) from the true state over 10 s and 30 s.
 /// Expected: the white-acceleration PSDs `q = 3 σ(H)² / H³` that cover that mismatch at both
 /// horizons (the horizons the cameras resolve: over 1 s the mismatch, ≈ 1e-7 m, is far below a
 /// frame's information) are what the default and realistic scenarios'
 /// `[filter.calibrated_process_noise]` says, to within 1–2× (covering, not inflated), and the
-/// section names this scenario. Measured: 10 s 1.4e-6 m, 3.1e-6 rad; 30 s 1.1e-5 m, 2.1e-5 rad
-/// (PSDs 1.3e-14 m²/s³, 4.7e-14 rad²/s³).
+/// section names this scenario. Measured: 10 s 1.4e-6 m, 2.6e-6 rad; 30 s 1.1e-5 m, 1.5e-5 rad
+/// (PSDs 1.4e-14 m²/s³, 2.4e-14 rad²/s³).
 #[test]
 fn the_calibrated_process_noise_covers_the_tuning_scenario_s_mismatch() {
     let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs");
@@ -548,7 +670,13 @@ fn the_calibrated_process_noise_covers_the_tuning_scenario_s_mismatch() {
     };
     let mut need = [0.0f64; 2];
     for h in [10usize, 30] {
-        let e = propagations(&s, 600, h, opts, Some(Some(robot.clone())));
+        let e = propagations(
+            &s,
+            600,
+            h,
+            opts,
+            Some(BaseMotion::Referenced(robot.clone())),
+        );
         let rms = |f: &dyn Fn(&(NavState, NavState)) -> f64| {
             (e.iter().map(|x| f(x).powi(2)).sum::<f64>() / e.len() as f64).sqrt()
         };

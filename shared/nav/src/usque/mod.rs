@@ -1106,9 +1106,8 @@ impl Filter {
             let model = Arc::clone(&self.model);
             let dynamics =
                 |dw: &mut DynWorkspace, base: &crate::state::BodyMotion| match &calibrated {
-                    Some((robot, _)) => {
-                        model.base_accelerations_calibrated(robot, dw, &at, base, &q, &qd, &cmd)
-                    }
+                    Some((robot, _)) => model
+                        .base_accelerations_referenced(robot, dw, &at, base, &q, &cmd, stage_t[s]),
                     None => model.accelerations(dw, &at, base, &q, &qd, &cmd),
                 };
             let centre = dynamics(&mut self.dw, &stage[0].base)?;
@@ -1156,7 +1155,7 @@ const CALIBRATION_EPS: f64 = 1e-6;
 impl Filter {
     /// The robot of `x`'s calibration and the base's acceleration sensitivity to each
     /// calibration parameter (`∂α/∂c`, `∂a/∂c`, LVLH axes) at `x` and `t_ns` (one-sided
-    /// differences of `NavModel::base_accelerations_calibrated`, held over the step).
+    /// differences of `NavModel::base_accelerations_referenced`, held over the step).
     #[allow(clippy::type_complexity)]
     fn calibration_sensitivity(
         &mut self,
@@ -1178,7 +1177,7 @@ impl Filter {
         let at = *self.model.orbit.at(t_ns)?;
         let model = Arc::clone(&self.model);
         let acc = |dw: &mut DynWorkspace, robot: &smsnav_multibody::Model| {
-            model.base_accelerations_calibrated(robot, dw, &at, &x.nav.base, &q, &qd, &cmd)
+            model.base_accelerations_referenced(robot, dw, &at, &x.nav.base, &q, &cmd, t_ns)
         };
         let a0 = acc(&mut self.dw, &robot)?;
         let mut sens = Vec::with_capacity(n_par);
