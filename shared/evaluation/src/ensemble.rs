@@ -64,6 +64,8 @@ pub struct Ensemble {
     inside: Vec<[u64; DIM]>,
     sum_nees: Vec<i128>,
     n_nees: Vec<u64>,
+    sum_nees_bodies: Vec<[i128; 2]>,
+    n_nees_bodies: Vec<u64>,
     sum_nis: Vec<i128>,
     nis_dof: Vec<u64>,
     n_nis: Vec<u64>,
@@ -89,6 +91,11 @@ pub struct EnsembleStep {
     pub nees: f64,
     /// 95 % band of the average NEES: χ²(24 n) / n quantiles.
     pub nees_band: [f64; 2],
+    /// Average NEES of each body's 12 error states alone (base, EE): an excess of `nees` over
+    /// their sum is in the bodies' cross-correlation.
+    pub nees_bodies: [f64; 2],
+    /// 95 % band of one body's average NEES: χ²(12 n) / n quantiles.
+    pub nees_body_band: [f64; 2],
     /// Average NIS over the runs updated at this time (NaN where none was).
     pub nis: f64,
     /// 95 % band of the average NIS: χ²(Σ dof) / runs quantiles.
@@ -135,6 +142,8 @@ impl Ensemble {
         self.inside = vec![[0; DIM]; k];
         self.sum_nees = vec![0; k];
         self.n_nees = vec![0; k];
+        self.sum_nees_bodies = vec![[0; 2]; k];
+        self.n_nees_bodies = vec![0; k];
         self.sum_nis = vec![0; k];
         self.nis_dof = vec![0; k];
         self.n_nis = vec![0; k];
@@ -167,6 +176,16 @@ impl Ensemble {
             if let Some(nees) = out.nees.get(j).filter(|x| x.is_finite()) {
                 acc(&mut self.sum_nees[j], fixed(*nees), &mut over);
                 self.n_nees[j] += 1;
+            }
+            if let Some(b) = out
+                .nees_bodies
+                .get(j)
+                .filter(|b| b.iter().all(|x| x.is_finite()))
+            {
+                for (s, x) in self.sum_nees_bodies[j].iter_mut().zip(b) {
+                    acc(s, fixed(*x), &mut over);
+                }
+                self.n_nees_bodies[j] += 1;
             }
             if r.flags & EST_FLAG_UPDATED != 0 && r.n_measurements > 0 {
                 acc(&mut self.sum_nis[j], fixed(r.nis), &mut over);
@@ -219,6 +238,14 @@ impl Ensemble {
             }
             acc(&mut self.sum_nees[j], other.sum_nees[k], &mut over);
             self.n_nees[j] += other.n_nees[k];
+            for b in 0..2 {
+                acc(
+                    &mut self.sum_nees_bodies[j][b],
+                    other.sum_nees_bodies[k][b],
+                    &mut over,
+                );
+            }
+            self.n_nees_bodies[j] += other.n_nees_bodies[k];
             acc(&mut self.sum_nis[j], other.sum_nis[k], &mut over);
             self.nis_dof[j] += other.nis_dof[k];
             self.n_nis[j] += other.n_nis[k];
@@ -234,6 +261,7 @@ impl Ensemble {
                 let n = self.n[j].max(1) as f64;
                 let mean: [f64; DIM] = std::array::from_fn(|i| float(self.sum_e[j][i]) / n);
                 let n_nees = self.n_nees[j] as f64;
+                let n_bodies = self.n_nees_bodies[j] as f64;
                 let n_nis = self.n_nis[j] as f64;
                 EnsembleStep {
                     t_ns: self.t_ns[j],
@@ -248,6 +276,10 @@ impl Ensemble {
                     inside_3sigma: std::array::from_fn(|i| self.inside[j][i] as f64 / n),
                     nees: float(self.sum_nees[j]) / n_nees,
                     nees_band: band(DIM as f64 * n_nees, n_nees),
+                    nees_bodies: std::array::from_fn(|b| {
+                        float(self.sum_nees_bodies[j][b]) / n_bodies
+                    }),
+                    nees_body_band: band(DIM as f64 / 2.0 * n_bodies, n_bodies),
                     nis: float(self.sum_nis[j]) / n_nis,
                     nis_band: band(self.nis_dof[j] as f64, n_nis),
                     nis_runs: self.n_nis[j],
@@ -272,6 +304,57 @@ mod tests {
             assert!((b[0] - want[0]).abs() < 0.01, "{b:?} vs {want:?}");
             assert!((b[1] - want[1]).abs() < 0.01, "{b:?} vs {want:?}");
         }
+    }
+
+    /// Setup: a 24-state covariance whose EE block is the base's plus a small independent
+    /// part ε (the EE nearly the base's output), and an error whose EE part leaves the base's
+    /// by `d`. Expected: each body's NEES is that of its own block alone; without the
+    /// cross-covariance the whole is their sum, with it the whole carries `dᵀ d / ε` the
+    /// blocks do not see.
+    #[test]
+    fn a_body_s_nees_is_its_block_s_and_the_cross_correlation_is_the_rest() {
+        use crate::output::{nees, nees_bodies};
+        use nalgebra::{SMatrix, SVector};
+        let a = SMatrix::<f64, 12, 12>::from_fn(|i, j| {
+            if i == j {
+                1.0 + 0.1 * i as f64
+            } else {
+                0.05 / (1.0 + (i + j) as f64)
+            }
+        });
+        let eps = 1e-4;
+        let e_base = SVector::<f64, 12>::from_fn(|i, _| 0.3 * (i as f64 + 1.0).sin());
+        let d = SVector::<f64, 12>::from_fn(|i, _| 0.03 * (i as f64 + 0.5).cos());
+        let mut e = [0.0; 24];
+        e[..12].copy_from_slice(e_base.as_slice());
+        e[12..].copy_from_slice((e_base + d).as_slice());
+        let ee_block = a + SMatrix::<f64, 12, 12>::identity() * eps;
+        let mut p = smsnav_nav::usque::Mat24::zeros();
+        p.fixed_view_mut::<12, 12>(0, 0).copy_from(&a);
+        p.fixed_view_mut::<12, 12>(12, 12).copy_from(&ee_block);
+        let own =
+            |m: &SMatrix<f64, 12, 12>, v: &SVector<f64, 12>| v.dot(&m.cholesky().unwrap().solve(v));
+        let want = [own(&a, &e_base), own(&ee_block, &(e_base + d))];
+        let [b, ee] = nees_bodies(&e, &p);
+        assert!((b - want[0]).abs() < 1e-9 * want[0], "{b} vs {}", want[0]);
+        assert!((ee - want[1]).abs() < 1e-9 * want[1], "{ee} vs {}", want[1]);
+        let whole = nees(&e, &p);
+        assert!(
+            (whole - b - ee).abs() < 1e-9 * whole,
+            "{whole} vs {b} + {ee}"
+        );
+        // the EE is the base's output: the blocks stay, the whole sees d against ε
+        p.fixed_view_mut::<12, 12>(0, 12).copy_from(&a);
+        p.fixed_view_mut::<12, 12>(12, 0).copy_from(&a);
+        assert_eq!(nees_bodies(&e, &p), [b, ee]);
+        let whole = nees(&e, &p);
+        let cross = d.dot(&d) / eps;
+        assert!(
+            (whole - (want[0] + cross)).abs() < 1e-6 * whole,
+            "{whole} vs {} + {cross}",
+            want[0]
+        );
+        assert!(whole > 10.0 * (b + ee), "{whole} vs {b} + {ee}");
     }
 
     /// An ensemble of one run at `times`, each step's first error and NEES set to `x`.

@@ -60,6 +60,10 @@ pub struct RunOutput {
     /// NEES of every row (`eᵀ P⁻¹ e`, the error in the filter's own coordinates, GRP for
     /// attitude, with the full published covariance; NaN where P is not positive definite).
     pub nees: Vec<f64>,
+    /// Per row, the NEES of each body's 12 error states alone (base, EE; their blocks of the
+    /// published covariance): what `nees` holds beyond their sum is the bodies'
+    /// cross-correlation.
+    pub nees_bodies: Vec<[f64; 2]>,
     /// A calibrated filter's calibration against the truth's (`None` without calibration).
     pub calibration: Option<CalibrationTrack>,
     /// The closed loop's track (`None` in open loop).
@@ -138,6 +142,19 @@ pub fn nees(e: &[f64; 24], p: &smsnav_nav::usque::Mat24) -> f64 {
         Some(c) => e.dot(&c.solve(&e)),
         None => f64::NAN,
     }
+}
+
+/// The NEES of each body's 12 error states alone, base then EE (`eᵀ P⁻¹ e` on its diagonal
+/// block of `p`; NaN where that block is not positive definite).
+pub fn nees_bodies(e: &[f64; 24], p: &smsnav_nav::usque::Mat24) -> [f64; 2] {
+    [0usize, 12].map(|k| {
+        let eb = nalgebra::SVector::<f64, 12>::from_column_slice(&e[k..k + 12]);
+        let pb: nalgebra::SMatrix<f64, 12, 12> = p.fixed_view::<12, 12>(k, k).into_owned();
+        match pb.cholesky() {
+            Some(c) => eb.dot(&c.solve(&eb)),
+            None => f64::NAN,
+        }
+    })
 }
 
 /// Writes `calibration.csv`: per update, each calibration parameter's error against the truth

@@ -584,6 +584,7 @@ impl Session {
             bounds: None,
             // the logger has only the published 3σ, not the full covariance
             nees: Vec::new(),
+            nees_bodies: Vec::new(),
             control: self.judge.as_ref().map(|j| j.track().clone()),
         };
         let mut summary = smsnav_evaluation::summarize(&out, &self.grp);

@@ -6,8 +6,8 @@ use crate::evaluate::Evaluator;
 use crate::initial::initial_filter;
 use smsnav_config::{FilterVariant, ProcessModel, Scenario};
 pub use smsnav_evaluation::output::{
-    CalibrationTrack, ControlTrack, Row, RunOutput, nees, write_bound_csv, write_calibration_csv,
-    write_control_csv, write_csv, write_innovations_csv,
+    CalibrationTrack, ControlTrack, Row, RunOutput, nees, nees_bodies, write_bound_csv,
+    write_calibration_csv, write_control_csv, write_csv, write_innovations_csv,
 };
 use smsnav_msgs::{Commands, FLAG_END_OF_RUN, TruthState};
 use smsnav_nav::estimator::Output;
@@ -232,6 +232,7 @@ pub fn run_with_feedback(
         duration_s: s.duration_ns as f64 * 1e-9,
         bounds: None,
         nees: Vec::new(),
+        nees_bodies: Vec::new(),
         control: None,
         calibration: (!estimator.filter().config().param_sigma.is_empty()).then(|| {
             CalibrationTrack {
@@ -369,10 +370,14 @@ fn nees_of_new_rows(
         while covariances.front().is_some_and(|(t, _)| *t < r.t_ns) {
             covariances.pop_front();
         }
-        let nees = match covariances.front() {
-            Some((t, p)) if *t == r.t_ns => nees(&crate::summary::error_state(r, grp), p),
-            _ => f64::NAN,
+        let (all, bodies) = match covariances.front() {
+            Some((t, p)) if *t == r.t_ns => {
+                let e = crate::summary::error_state(r, grp);
+                (nees(&e, p), nees_bodies(&e, p))
+            }
+            _ => (f64::NAN, [f64::NAN; 2]),
         };
-        out.nees.push(nees);
+        out.nees.push(all);
+        out.nees_bodies.push(bodies);
     }
 }

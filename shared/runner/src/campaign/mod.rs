@@ -706,6 +706,10 @@ mod tests {
             chi2_quantile(96.0, -Z_975) / 4.0,
             chi2_quantile(96.0, Z_975) / 4.0,
         ];
+        let body_band = [
+            chi2_quantile(48.0, -Z_975) / 4.0,
+            chi2_quantile(48.0, Z_975) / 4.0,
+        ];
         for (j, st) in steps.iter().enumerate() {
             let mean = runs.iter().map(|r| r.nees[j]).sum::<f64>() / 4.0;
             assert!(
@@ -714,6 +718,22 @@ mod tests {
                 st.nees
             );
             assert_eq!(st.nees_band, want_band);
+            // and each body's, of its 12 states alone
+            for b in 0..2 {
+                let mean = runs.iter().map(|r| r.nees_bodies[j][b]).sum::<f64>() / 4.0;
+                assert!(
+                    (st.nees_bodies[b] - mean).abs() <= 1e-9 * mean,
+                    "step {j}, body {b}: {} vs {mean}",
+                    st.nees_bodies[b]
+                );
+            }
+            for k in 0..2 {
+                assert!(
+                    (st.nees_body_band[k] - body_band[k]).abs() <= 1e-12 * body_band[k],
+                    "{:?} vs {body_band:?}",
+                    st.nees_body_band
+                );
+            }
         }
         assert!(
             steps

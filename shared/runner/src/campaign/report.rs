@@ -76,6 +76,10 @@ pub struct Figures {
     pub nees_inside_all: f64,
     /// Mean of the average NEES after [`SETTLE_S`].
     pub nees_mean: f64,
+    /// Its course: over each third of the run after [`SETTLE_S`], the mean of the average
+    /// NEES of all 24 states and of each body's 12 alone (what the whole holds beyond the two
+    /// is the bodies' cross-correlation).
+    pub nees_course: Vec<NeesWindow>,
     /// Share of update steps after [`SETTLE_S`] with the average NIS inside its band.
     pub nis_inside: f64,
     /// Mean of the average NIS over the mean degrees of freedom after [`SETTLE_S`].
@@ -96,6 +100,17 @@ pub struct Figures {
     pub max_inconsistent: u64,
     /// Stretches of at least 1 s where under half the runs are inside ±3σ on a component.
     pub stretches: Vec<Stretch>,
+}
+
+/// The average NEES over a stretch of the run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NeesWindow {
+    /// Start and end of the stretch, s.
+    pub span_s: [f64; 2],
+    /// Mean of the average NEES of all 24 states, and its band's mean.
+    pub all: (f64, [f64; 2]),
+    /// The same for each body's 12 states alone (base, EE), and one body's band's mean.
+    pub bodies: ([f64; 2], [f64; 2]),
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -184,6 +199,28 @@ impl Figures {
             nees_inside: share(&mut late.iter().map(|s| s.nees_inside())),
             nees_inside_all: share(&mut steps.iter().map(|s| s.nees_inside())),
             nees_mean: mean(late.iter().map(|s| s.nees)),
+            nees_course: (0..3)
+                .map(|k| {
+                    let span = (t_end - settle_s) / 3.0;
+                    let span_s = [settle_s + k as f64 * span, settle_s + (k + 1) as f64 * span];
+                    let w: Vec<&&EnsembleStep> = late
+                        .iter()
+                        .filter(|s| t_s(s) >= span_s[0] && (t_s(s) < span_s[1] || k == 2))
+                        .collect();
+                    let m = |f: &dyn Fn(&EnsembleStep) -> f64| mean(w.iter().map(|s| f(s)));
+                    NeesWindow {
+                        span_s,
+                        all: (
+                            m(&|s| s.nees),
+                            [m(&|s| s.nees_band[0]), m(&|s| s.nees_band[1])],
+                        ),
+                        bodies: (
+                            [m(&|s| s.nees_bodies[0]), m(&|s| s.nees_bodies[1])],
+                            [m(&|s| s.nees_body_band[0]), m(&|s| s.nees_body_band[1])],
+                        ),
+                    }
+                })
+                .collect(),
             nis_inside: share(&mut late.iter().filter_map(|s| s.nis_inside())),
             nis_over_dof: mean(
                 late.iter()
@@ -380,6 +417,10 @@ pub fn write_stats_csv(path: &Path, steps: &[EnsembleStep]) -> Result<(), RunErr
         "nees",
         "nees_lo",
         "nees_hi",
+        "nees_base",
+        "nees_ee",
+        "nees_body_lo",
+        "nees_body_hi",
         "nis",
         "nis_lo",
         "nis_hi",
@@ -401,6 +442,10 @@ pub fn write_stats_csv(path: &Path, steps: &[EnsembleStep]) -> Result<(), RunErr
             format!("{:e}", st.nees),
             format!("{:e}", st.nees_band[0]),
             format!("{:e}", st.nees_band[1]),
+            format!("{:e}", st.nees_bodies[0]),
+            format!("{:e}", st.nees_bodies[1]),
+            format!("{:e}", st.nees_body_band[0]),
+            format!("{:e}", st.nees_body_band[1]),
             format!("{:e}", st.nis),
             format!("{:e}", st.nis_band[0]),
             format!("{:e}", st.nis_band[1]),
@@ -699,6 +744,26 @@ pub fn report_markdown(
         100.0 * f.nees_inside,
         100.0 * f.nees_inside_all
     );
+    let _ = writeln!(
+        t,
+        "- its course, and each body's 12 states alone (what the whole holds beyond the two is the bodies' cross-correlation):\n\n| stretch | all 24 (band) | base 12 | EE 12 (one body's band) |\n|---|---|---|---|"
+    );
+    for w in &f.nees_course {
+        let _ = writeln!(
+            t,
+            "| {:.0}–{:.0} s | {} ({}–{}) | {} | {} ({}–{}) |",
+            w.span_s[0],
+            w.span_s[1],
+            fmt(w.all.0, 2),
+            fmt(w.all.1[0], 2),
+            fmt(w.all.1[1], 2),
+            fmt(w.bodies.0[0], 2),
+            fmt(w.bodies.0[1], 2),
+            fmt(w.bodies.1[0], 2),
+            fmt(w.bodies.1[1], 2)
+        );
+    }
+    let _ = writeln!(t);
     let _ = writeln!(
         t,
         "- average NIS: {} × its degrees of freedom on average; inside its band on {:.1} % of the update steps;",
