@@ -413,8 +413,8 @@ impl NavModel {
     /// Measured, not used by the filter: the forward dynamics run at the read joint angles,
     /// not at the plan's the feed-forward was made for, and the joint accelerations they give
     /// drift from the drives' reference; integrated into the base's rate against read joint
-    /// rates, that drift is a momentum the system does not have (on the tuning scenario 2.6e-6
-    /// rad/s per axis after 60 s, against 1.0e-6 for
+    /// rates, that drift is a momentum the system does not have (on the tuning scenario 2.0e-6
+    /// rad/s per axis after 60 s, against 0.92e-6 for
     /// [`NavModel::base_accelerations_referenced`]; runner test `process_model`).
     #[allow(clippy::too_many_arguments)]
     pub fn base_accelerations_calibrated(
@@ -442,12 +442,12 @@ impl NavModel {
     /// and the base reacts to that motion (flying-base inverse dynamics under the commanded
     /// base wrench and the per-link orbital gravity). The rate and the acceleration are the
     /// reference's own pair, so the base's integrated reaction keeps the momentum the joints'
-    /// motion has (the encoders' 10 ms differences are quantization-limited at 1e-4 rad/s and carry
-    /// the joints' deflection). The
-    /// calibrated filter runs it with the centre's calibration and moves every other sigma
-    /// point by the first-order change of its own (`∂a/∂c`): with the centre's for all, the
-    /// base's motion moved with each update of the calibration without the covariance knowing
-    /// (tried: inconsistent below the scenario's PSDs).
+    /// motion has (the encoders' 10 ms differences are quantization-limited at 1e-4 rad/s and
+    /// carry the joints' deflection). The calibrated filter runs it with the centre's
+    /// calibration and moves every other sigma point by the first-order change of its own
+    /// (`∂a/∂c`): with the centre's for all, the base's motion moved with each update of the
+    /// calibration without the covariance knowing (tried: inconsistent below the scenario's
+    /// PSDs).
     #[allow(clippy::too_many_arguments)]
     pub fn base_accelerations_referenced(
         &self,
