@@ -314,14 +314,7 @@ impl Estimator {
             cp.last_joints.qd_link_rad_s = j.qd;
         }
         if let Some(c) = c {
-            cp.last_command.header = Header::new(Source::Truth, 0, c.t_ns);
-            cp.last_command.n_joints = n;
-            cp.last_command.torque_base_body_nm = c.torque_body;
-            cp.last_command.force_base_body_n = c.force_body;
-            cp.last_command.tau_joint_nm = c.tau;
-            cp.last_command.q_ref_rad = c.q_ref;
-            cp.last_command.qd_ref_rad_s = c.qd_ref;
-            cp.last_command.qdd_ref_rad_s2 = c.qdd_ref;
+            cp.last_command = c.message(Source::Truth, n);
         }
         cp
     }

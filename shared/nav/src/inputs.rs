@@ -3,7 +3,7 @@
 //! time until the next), kept in simulation-time order.
 
 use crate::NavError;
-use smsnav_msgs::{Commands, JointReadings, MAX_JOINTS};
+use smsnav_msgs::{Commands, Header, JointReadings, MAX_JOINTS, Source};
 use std::collections::VecDeque;
 
 /// Joint angles and rates at one time.
@@ -37,6 +37,35 @@ pub struct CommandSample {
 }
 
 impl CommandSample {
+    /// The sample a command message carries.
+    pub fn of(c: &Commands) -> CommandSample {
+        CommandSample {
+            t_ns: c.header.t_sim_ns,
+            torque_body: c.torque_base_body_nm,
+            force_body: c.force_base_body_n,
+            tau: c.tau_joint_nm,
+            q_ref: c.q_ref_rad,
+            qd_ref: c.qd_ref_rad_s,
+            qdd_ref: c.qdd_ref_rad_s2,
+        }
+    }
+
+    /// The command message of this sample (`n_joints` joints, from `source`): what a
+    /// checkpoint carries, so that [`CommandSample::of`] gives this sample back.
+    pub fn message(&self, source: Source, n_joints: u32) -> Commands {
+        Commands {
+            header: Header::new(source, 0, self.t_ns),
+            n_joints,
+            torque_base_body_nm: self.torque_body,
+            force_base_body_n: self.force_body,
+            tau_joint_nm: self.tau,
+            q_ref_rad: self.q_ref,
+            qd_ref_rad_s: self.qd_ref,
+            qdd_ref_rad_s2: self.qdd_ref,
+            ..Commands::default()
+        }
+    }
+
     /// The drives' reference rate and acceleration at `t_ns` (at or after the sample's time):
     /// the rate ramped with the acceleration (the first `qd.len()` joints).
     pub fn reference_motion_at(&self, t_ns: u64, qd: &mut [f64], qdd: &mut [f64]) {
@@ -176,15 +205,7 @@ impl Inputs {
     pub fn push_commands(&mut self, c: &Commands) -> Result<(), InputRejection> {
         let t = c.header.t_sim_ns;
         self.check(c.n_joints as usize, t, self.commands.back().map(|s| s.t_ns))?;
-        self.commands.push_back(CommandSample {
-            t_ns: t,
-            torque_body: c.torque_base_body_nm,
-            force_body: c.force_base_body_n,
-            tau: c.tau_joint_nm,
-            q_ref: c.q_ref_rad,
-            qd_ref: c.qd_ref_rad_s,
-            qdd_ref: c.qdd_ref_rad_s2,
-        });
+        self.commands.push_back(CommandSample::of(c));
         Ok(())
     }
 
