@@ -62,6 +62,7 @@ pub struct Reference {
 }
 
 /// The arm's redundancy at one posture.
+#[derive(Debug, Clone)]
 struct Redundancy {
     j: Matrix6xX<f64>,
     chol: Option<nalgebra::Cholesky<f64, nalgebra::U6>>,
@@ -83,7 +84,16 @@ impl Redundancy {
 
 /// `J Jᵀ` of a 6 × n Jacobian, without allocating.
 fn jjt(j: &Matrix6xX<f64>) -> Matrix6<f64> {
-    Matrix6::from_fn(|r, c| j.row(r).dot(&j.row(c)))
+    let mut m = Matrix6::zeros();
+    for c in 0..6 {
+        for r in 0..=c {
+            // the same products in the same order either way round: exactly symmetric
+            let v = j.row(r).dot(&j.row(c));
+            m[(r, c)] = v;
+            m[(c, r)] = v;
+        }
+    }
+    m
 }
 
 /// `Jᵀ y`.
@@ -125,7 +135,14 @@ pub struct Guidance {
     limits: Vec<(f64, f64)>,
     period_s: f64,
     ws: RefCell<Workspace>,
+    /// The last redundancy computed and its posture (bit for bit): a tick's converged solution
+    /// is the next tick's start.
+    last_redundancy: RefCell<Option<(Vec<f64>, Redundancy)>>,
+    /// The last base poses computed, by the bits of their time.
+    base_poses: RefCell<[BasePoseMemo; 4]>,
 }
+
+type BasePoseMemo = (Option<u64>, (Vector3<f64>, Rotation3<f64>));
 
 const DIFF_H_S: f64 = 5e-3;
 /// Gain of the self-motion towards mid-range, 1/s.
@@ -202,12 +219,27 @@ impl Guidance {
             limits,
             period_s: scenario.truth_period_ns as f64 * 1e-9,
             ws: RefCell::new(Workspace::new(&arm)),
+            last_redundancy: RefCell::new(None),
+            base_poses: RefCell::new([(None, (Vector3::zeros(), Rotation3::identity())); 4]),
             arm,
         })
     }
 
-    /// Base position (LVLH) and attitude at `t_s`.
+    /// Base position (LVLH) and attitude at `t_s`, remembered for the last few times asked (a
+    /// reference asks for the same three times through the base's rates and the tool poses).
     fn base_pose(&self, t_s: f64) -> (Vector3<f64>, Rotation3<f64>) {
+        let key = t_s.to_bits();
+        let mut memo = self.base_poses.borrow_mut();
+        if let Some((_, pose)) = memo.iter().find(|(k, _)| *k == Some(key)) {
+            return *pose;
+        }
+        let pose = self.base_pose_uncached(t_s);
+        memo.rotate_right(1);
+        memo[0] = (Some(key), pose);
+        pose
+    }
+
+    fn base_pose_uncached(&self, t_s: f64) -> (Vector3<f64>, Rotation3<f64>) {
         let s = self.progress.at(t_s);
         let p = self.start + (self.end - self.start) * s.p[0];
         // point the camera (not the CoM) at the target: the camera offset moves with the attitude
@@ -305,7 +337,7 @@ impl Guidance {
                 q: &q,
                 qd: &qd,
             };
-            ws.kinematics(&self.arm, &st)
+            ws.kinematics_poses(&self.arm, &st)
                 .expect("lengths match the arm (invariant)");
             let pose = ws.world_from_body(self.tool.0) * self.tool.1;
             let e_rot = (target.rotation * pose.rotation.inverse()).scaled_axis();
@@ -378,6 +410,18 @@ impl Guidance {
     /// tool (minimum-norm IK continuation alone lets a joint run into its limit over a long
     /// run), and the projector `J⁺J` onto task motions (to predict IK starts).
     fn redundancy(&self, q: &[f64]) -> Redundancy {
+        let same = |a: &[f64]| a.iter().zip(q).all(|(x, y)| x.to_bits() == y.to_bits());
+        if let Some((at, r)) = self.last_redundancy.borrow().as_ref()
+            && same(at)
+        {
+            return r.clone();
+        }
+        let r = self.redundancy_at(q);
+        *self.last_redundancy.borrow_mut() = Some((q.to_vec(), r.clone()));
+        r
+    }
+
+    fn redundancy_at(&self, q: &[f64]) -> Redundancy {
         let n = self.arm.n_joints();
         let mut ws = self.ws.borrow_mut();
         let (id, zero, qd) = (Isometry3::identity(), Vector6::zeros(), vec![0.0; n]);
@@ -387,7 +431,7 @@ impl Guidance {
             q,
             qd: &qd,
         };
-        ws.kinematics(&self.arm, &st)
+        ws.kinematics_poses(&self.arm, &st)
             .expect("lengths match the arm (invariant)");
         let mut j = Matrix6xX::zeros(n);
         ws.point_jacobian(
@@ -461,7 +505,8 @@ impl Guidance {
                     .collect()
             }
         };
-        let q0 = self.ik(&tool(t_s), &start, t_s, pull)?;
+        let target = tool(t_s);
+        let q0 = self.ik(&target, &start, t_s, pull)?;
         // the neighbours continue q0 with the same self-motion, so q̇ and q̈ include it
         let r0 = self.redundancy(&q0);
         let qd_task = prev.map_or_else(|| DVector::zeros(q0.len()), |p| r0.task_part(&p.qd));
@@ -486,7 +531,7 @@ impl Guidance {
             .collect();
         Ok(Reference {
             base: self.base(t_s),
-            base_from_tool: tool(t_s),
+            base_from_tool: target,
             q: q0,
             qd,
             qdd,
@@ -496,5 +541,39 @@ impl Guidance {
     /// The rest posture the IK starts from and is pulled towards.
     pub fn rest_posture(&self) -> &[f64] {
         &self.q_rest
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Setup: the default scenario's guidance continued tick by tick over 300 s; in three 1 s
+    /// stretches, each reference computed by the running guidance (its remembered base poses
+    /// and redundancy warm) and by a fresh one. Expected: bit-identical references (what it
+    /// remembers is keyed by the exact time and posture), and the running one's memo used.
+    #[test]
+    fn a_reference_does_not_depend_on_what_the_guidance_computed_before() {
+        let p =
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/default.toml");
+        let s = smsnav_config::Scenario::load(&p).unwrap();
+        let robot = Model::from_urdf_file(&s.urdf_path, BaseKind::Floating).unwrap();
+        let g = Guidance::new(&s, &robot).unwrap();
+        let mut prev = g.initial_reference().unwrap();
+        for k in 0..30_000 {
+            let t = k as f64 * 0.01;
+            let r = g.reference(t, &prev).unwrap();
+            if k < 100 || (25_000..25_100).contains(&k) || k >= 29_900 {
+                let fresh = Guidance::new(&s, &robot).unwrap();
+                assert_eq!(r, fresh.reference(t, &prev).unwrap(), "t = {t} s");
+                assert!(
+                    g.base_poses
+                        .borrow()
+                        .iter()
+                        .any(|(k, _)| *k == Some(t.to_bits()))
+                );
+            }
+            prev = r;
+        }
     }
 }

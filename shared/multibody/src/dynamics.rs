@@ -31,6 +31,17 @@ pub struct State<'a> {
     pub qd: &'a [f64],
 }
 
+/// What a kinematics pass computes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Pass {
+    /// World poses, `^iX_parent`, twists and velocity-product accelerations.
+    Full,
+    /// All but the world poses.
+    Local,
+    /// The world poses alone.
+    Poses,
+}
+
 /// Scratch space for one model: every per-body array the algorithms need, allocated once.
 #[derive(Debug, Clone)]
 pub struct Workspace {
@@ -133,22 +144,30 @@ impl Workspace {
     /// Forward kinematics and twists: poses of all bodies, `^iX_parent`, body twists and
     /// velocity-product accelerations. Every other call runs this first.
     pub fn kinematics(&mut self, model: &Model, st: &State) -> Result<(), DynamicsError> {
-        self.kinematics_impl(model, st, true)
+        self.kinematics_impl(model, st, Pass::Full)
+    }
+
+    /// [`Workspace::kinematics`]'s world poses alone (the rates are not used): enough
+    /// for poses and [`Workspace::point_jacobian`] (inverse kinematics), not for anything that
+    /// reads twists or `^iX_parent`, which then see stale ones. The poses are the same bits.
+    pub fn kinematics_poses(&mut self, model: &Model, st: &State) -> Result<(), DynamicsError> {
+        self.kinematics_impl(model, st, Pass::Poses)
     }
 
     /// [`Workspace::kinematics`] without the world poses: enough for
     /// [`Workspace::aba_after_kinematics`] and body twists, not for anything that reads poses
     /// (Jacobians, momentum, gravity wrenches), which then see stale poses.
     pub fn kinematics_local(&mut self, model: &Model, st: &State) -> Result<(), DynamicsError> {
-        self.kinematics_impl(model, st, false)
+        self.kinematics_impl(model, st, Pass::Local)
     }
 
     fn kinematics_impl(
         &mut self,
         model: &Model,
         st: &State,
-        world: bool,
+        pass: Pass,
     ) -> Result<(), DynamicsError> {
+        let world = pass != Pass::Local;
         let n = model.n_joints();
         check("q", st.q.len(), n)?;
         check("qd", st.qd.len(), n)?;
@@ -188,6 +207,11 @@ impl Workspace {
                     UnitQuaternion::identity(),
                 ),
             };
+            if pass == Pass::Poses {
+                self.world_from_body[i] =
+                    self.world_from_body[p] * b.parent_from_joint * joint_from_body();
+                continue;
+            }
             self.x_up[i] = match self.s_axis[i] {
                 Some(k) if k < 3 => {
                     let (sn, cs) = (2.0 * sh * ch, (ch - sh) * (ch + sh));

@@ -710,3 +710,35 @@ fn convention_converters_round_trip_and_preserve_physics() {
         epsilon = 1e-12
     );
 }
+
+/// Setup: random trees and the chaser at random states, kinematics in full and poses only
+/// (from a workspace left with another state's kinematics). Expected: every world pose and
+/// the point Jacobian bit for bit the same (inverse kinematics relies on it), whatever the
+/// rates.
+#[test]
+fn a_poses_only_pass_gives_the_full_pass_s_poses_bit_for_bit() {
+    let mut rng = ChaCha8Rng::seed_from_u64(77);
+    for m in models() {
+        let (mut full, mut poses) = (Workspace::new(&m), Workspace::new(&m));
+        for _ in 0..10 {
+            let s = random_sample_for(&mut rng, &m);
+            let other = random_sample_for(&mut rng, &m);
+            poses.kinematics(&m, &other.state()).unwrap();
+            full.kinematics(&m, &s.state()).unwrap();
+            poses.kinematics_poses(&m, &s.state()).unwrap();
+            for i in 0..m.bodies.len() {
+                assert_eq!(
+                    full.world_from_body(i),
+                    poses.world_from_body(i),
+                    "body {i}"
+                );
+            }
+            let k = m.bodies.len() - 1;
+            let (mut ja, mut jb) = (Matrix6xX::zeros(m.nv()), Matrix6xX::zeros(m.nv()));
+            let p = Vector3::new(0.1, -0.2, 0.3);
+            full.point_jacobian(&m, k, &p, &mut ja);
+            poses.point_jacobian(&m, k, &p, &mut jb);
+            assert_eq!(ja, jb);
+        }
+    }
+}
