@@ -25,7 +25,7 @@
 //!   after `healthy_updates_to_resume` healthy filter updates. Each transition is an event.
 
 use crate::capture::{BodyMotion, CaptureMonitor, Grasp, smooth};
-use crate::guidance::{BodyRef, Guidance, GuidanceError, Reference};
+use crate::guidance::{BodyRef, Guidance, GuidanceError, Posture, Reference};
 use nalgebra::{DVector, Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
 use smsnav_config::{ControlMode, Scenario};
 use smsnav_multibody::{Force, Model, Motion, State, Workspace};
@@ -578,8 +578,8 @@ pub struct Controller {
     period_ns: u64,
     /// The previous tick's reference (with the sequence's rates), or the initial one.
     prev: Reference,
-    /// The reference one tick ahead, computed at the last tick.
-    next_reference: Option<Reference>,
+    /// The posture one tick ahead, computed at the last tick.
+    next_reference: Option<Posture>,
     /// The next tick expected.
     next_tick_ns: u64,
     closed: Option<ClosedLoop>,
@@ -749,29 +749,40 @@ impl Controller {
         // is injected tick by tick; the guidance's own q̇, q̈ (IK neighbours at ±5 ms continuing
         // q_k with a frozen self-motion) miss its rate of change by up to 7e-4 rad/s², and a
         // feed-forward built on them turned the open-loop base by 2.6° in 60 s. So the rates the
-        // controller uses are the central differences of the sequence itself, one tick ahead.
-        let current = match self.next_reference.take() {
-            Some(r) => r,
-            None => self.plan(s_now, t_s, &self.prev)?,
+        // controller uses are the central differences of the sequence itself, one tick ahead,
+        // and the sequence predicts its own next IK start: one IK solve a tick.
+        let (current, prev_q, seed_qd) = match self.next_reference.take() {
+            Some(current) => {
+                // this tick's rate predicted from the sequence, its backward difference and the
+                // last tick's acceleration: q_k + T q̇ ≈ 2q_k − 3q_{k−1} + q_{k−2}, O(T³) off
+                let seed = (0..n)
+                    .map(|i| {
+                        (current.q[i] - self.prev.q[i]) / period_s + period_s * self.prev.qdd[i]
+                    })
+                    .collect();
+                (current, self.prev.q.clone(), seed)
+            }
+            None => {
+                // before the run: the guidance's own rates (IK neighbours at ±5 ms) extrapolate
+                // one tick back and seed the next tick
+                let r = self.plan_with_rates(s_now, t_s, &self.prev)?;
+                let back = (0..n)
+                    .map(|i| r.q[i] - period_s * r.qd[i] + 0.5 * period_s * period_s * r.qdd[i])
+                    .collect();
+                let seed = r.qd.clone();
+                (Posture::from(r), back, seed)
+            }
         };
-        let next = self.plan(s_next, t_s + period_s, &current)?;
-        let prev_q: Vec<f64> = if t_ns == 0 {
-            // before the run: the guidance's own derivatives extrapolate one tick back
-            (0..n)
-                .map(|i| {
-                    current.q[i] - period_s * current.qd[i]
-                        + 0.5 * period_s * period_s * current.qdd[i]
-                })
-                .collect()
-        } else {
-            self.prev.q.clone()
-        };
-        let mut reference = current.clone();
-        for (i, q_prev) in prev_q.iter().enumerate() {
-            reference.qd[i] = (next.q[i] - q_prev) / (2.0 * period_s);
-            reference.qdd[i] = (next.q[i] - 2.0 * current.q[i] + q_prev) / (period_s * period_s);
-        }
-        // `current` keeps the guidance's rates: they seed the IK predictor of the next tick
+        let next = self.plan(s_next, t_s + period_s, &current.q, &seed_qd)?;
+        let (qd, qdd) = (0..n)
+            .map(|i| {
+                (
+                    (next.q[i] - prev_q[i]) / (2.0 * period_s),
+                    (next.q[i] - 2.0 * current.q[i] + prev_q[i]) / (period_s * period_s),
+                )
+            })
+            .unzip();
+        let mut reference = current.with_rates(qd, qdd);
         self.next_reference = Some(next);
         if self.closed.is_some() {
             // the base plan on the mission clock: v = ṡ v_s, a = ṡ² a_s + s̈ v_s
@@ -858,15 +869,34 @@ impl Controller {
         Ok(cmd)
     }
 
-    /// The guidance's reference at plan time `s` (real time `t_s`) continuing `prev`.
-    fn plan(&self, s: f64, t_s: f64, prev: &Reference) -> Result<Reference, ControlError> {
+    /// The guidance's posture at plan time `s` (real time `t_s`) continuing the last tick's
+    /// `q_prev`, moving at `qd_prev`.
+    fn plan(
+        &self,
+        s: f64,
+        t_s: f64,
+        q_prev: &[f64],
+        qd_prev: &[f64],
+    ) -> Result<Posture, ControlError> {
+        let g = &self.guidance;
         Ok(match &self.closed {
-            None => self.guidance.reference(s, prev)?,
-            Some(c) => {
-                let g = &self.guidance;
-                self.guidance
-                    .reference_to(s, prev, &|u| c.tool(g, u, t_s + (u - s)))?
-            }
+            None => g.posture(s, q_prev, qd_prev)?,
+            Some(c) => g.posture_to(s, q_prev, qd_prev, &|u| c.tool(g, u, t_s + (u - s)))?,
+        })
+    }
+
+    /// The first tick's reference, with the guidance's own rates (IK neighbours at ±5 ms),
+    /// continuing `prev` (the initial reference): no sequence lies behind it yet.
+    fn plan_with_rates(
+        &self,
+        s: f64,
+        t_s: f64,
+        prev: &Reference,
+    ) -> Result<Reference, ControlError> {
+        let g = &self.guidance;
+        Ok(match &self.closed {
+            None => g.reference(s, prev)?,
+            Some(c) => g.reference_to(s, prev, &|u| c.tool(g, u, t_s + (u - s)))?,
         })
     }
 
@@ -1073,5 +1103,70 @@ mod tests {
         assert_eq!(events.len(), 2, "{events:?}");
         assert!(events[0].text.contains("no estimate for"), "{events:?}");
         assert!(events[1].text.contains("resume"), "{events:?}");
+    }
+}
+
+#[cfg(test)]
+mod sequence_tests {
+    use super::*;
+
+    /// Setup: the default scenario's 600 s of 10 ms ticks, the joint sequence solved twice:
+    /// the controller's (each tick's IK started from the rate the sequence predicts, one solve a
+    /// tick) and one started from the guidance's own rates (its IK neighbours at ±5 ms, three
+    /// solves a tick). Expected: both follow the same tool poses, so they differ only by where
+    /// the minimum-norm IK lands along the arm's self-motion (a start moved along the task
+    /// directions moves it at second order, and the injected self-motion decays it over 20 s):
+    /// ≤ 2e-6 rad and ≤ 2e-6 rad/s; and the controller's sequence is at least as smooth (the RMS
+    /// tick-to-tick change of its accelerations).
+    #[test]
+    fn the_sequence_s_own_predictor_resolves_the_redundancy_as_the_guidance_s_rates_do() {
+        let p =
+            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/default.toml");
+        let s = Scenario::load(&p).unwrap();
+        let robot =
+            Model::from_urdf_file(&s.urdf_path, smsnav_multibody::BaseKind::Floating).unwrap();
+        let g = Guidance::new(&s, &robot).unwrap();
+        let mut c = Controller::new(&s, &robot, true).unwrap();
+        let period_s = s.truth_period_ns as f64 * 1e-9;
+        let ticks = (s.duration_ns / s.truth_period_ns) as usize;
+        let mut own = g.reference(0.0, &g.initial_reference().unwrap()).unwrap();
+        let (mut ours, mut theirs) = (Vec::new(), Vec::new());
+        for k in 0..ticks {
+            ours.push(c.command(k as u64 * s.truth_period_ns).unwrap().q_ref);
+            theirs.push(own.q.clone());
+            own = g.reference((k + 1) as f64 * period_s, &own).unwrap();
+        }
+        let n = own.q.len();
+        let (mut q_err, mut qd_err) = (0.0f64, 0.0f64);
+        // RMS change of the second difference from tick to tick, rad/s² per tick
+        let (mut jerk_ours, mut jerk_theirs) = (0.0, 0.0);
+        let dd = |x: &[Vec<f64>], k: usize, i: usize| {
+            (x[k + 1][i] - 2.0 * x[k][i] + x[k - 1][i]) / (period_s * period_s)
+        };
+        for k in 1..ticks - 2 {
+            for i in 0..n {
+                q_err = q_err.max((ours[k][i] - theirs[k][i]).abs());
+                let qd = |x: &[Vec<f64>]| (x[k + 1][i] - x[k - 1][i]) / (2.0 * period_s);
+                qd_err = qd_err.max((qd(&ours) - qd(&theirs)).abs());
+                jerk_ours += (dd(&ours, k + 1, i) - dd(&ours, k, i)).powi(2);
+                jerk_theirs += (dd(&theirs, k + 1, i) - dd(&theirs, k, i)).powi(2);
+            }
+        }
+        let m = ((ticks - 3) * n) as f64;
+        let (jerk_ours, jerk_theirs) = ((jerk_ours / m).sqrt(), (jerk_theirs / m).sqrt());
+        println!(
+            "largest difference: q {q_err:.2e} rad, q̇ {qd_err:.2e} rad/s; RMS change of q̈ a tick: \
+             {jerk_ours:.2e} (one solve) vs {jerk_theirs:.2e} (three) rad/s²"
+        );
+        assert!(
+            q_err > 0.0,
+            "the two predictors start the IK at different points"
+        );
+        assert!(q_err <= 2e-6, "q differs by {q_err:e} rad");
+        assert!(qd_err <= 2e-6, "q̇ differs by {qd_err:e} rad/s");
+        assert!(
+            jerk_ours <= jerk_theirs * 1.05,
+            "{jerk_ours:e} vs {jerk_theirs:e}"
+        );
     }
 }

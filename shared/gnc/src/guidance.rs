@@ -61,6 +61,42 @@ pub struct Reference {
     pub qdd: Vec<f64>,
 }
 
+/// The plan at one instant without joint rates: what a tick of the controller's reference
+/// sequence needs (its rates are the sequence's central differences, see
+/// `control::Controller::command`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Posture {
+    /// Base.
+    pub base: BodyRef,
+    /// Desired tool pose relative to the base frame.
+    pub base_from_tool: Isometry3<f64>,
+    /// Joint angles, rad.
+    pub q: Vec<f64>,
+}
+
+impl Posture {
+    /// The reference with these joint rates and accelerations.
+    pub fn with_rates(self, qd: Vec<f64>, qdd: Vec<f64>) -> Reference {
+        Reference {
+            base: self.base,
+            base_from_tool: self.base_from_tool,
+            q: self.q,
+            qd,
+            qdd,
+        }
+    }
+}
+
+impl From<Reference> for Posture {
+    fn from(r: Reference) -> Posture {
+        Posture {
+            base: r.base,
+            base_from_tool: r.base_from_tool,
+            q: r.q,
+        }
+    }
+}
+
 /// The arm's redundancy at one posture.
 #[derive(Debug, Clone)]
 struct Redundancy {
@@ -491,19 +527,9 @@ impl Guidance {
         tool: &dyn Fn(f64) -> Isometry3<f64>,
     ) -> Result<Reference, GuidanceError> {
         let h = DIFF_H_S;
-        // Starts: the previous solution moved by the self-motion, plus the task part of the
-        // previous rate as a predictor. Minimum-norm IK steps have no self-motion component, so
-        // the predictor only saves iterations; the self-motion is exactly the one injected.
-        let start: Vec<f64> = match prev {
+        let start = match prev {
             None => self.q_rest.clone(),
-            Some(p) => {
-                let r = self.redundancy(&p.q);
-                let step = r.self_motion.clone() + r.task_part(&p.qd);
-                p.q.iter()
-                    .zip(step.iter())
-                    .map(|(q, v)| q + v * self.period_s)
-                    .collect()
-            }
+            Some(p) => self.continued_start(&p.q, &p.qd),
         };
         let target = tool(t_s);
         let q0 = self.ik(&target, &start, t_s, pull)?;
@@ -536,6 +562,51 @@ impl Guidance {
             qd,
             qdd,
         })
+    }
+
+    /// The IK start continuing the solution `q` of one truth period earlier moving at `qd`:
+    /// the self-motion the guidance injects plus the task part of `qd` as a predictor.
+    /// Minimum-norm IK steps have no self-motion component at the start, but the arm's task
+    /// directions turn along the way, so where the start lies along them moves the solution
+    /// along the self-motion at second order (≈ 1e-11 rad a tick for a start 1e-7 rad off).
+    fn continued_start(&self, q: &[f64], qd: &[f64]) -> Vec<f64> {
+        let r = self.redundancy(q);
+        let step = r.self_motion.clone() + r.task_part(qd);
+        q.iter()
+            .zip(step.iter())
+            .map(|(q, v)| q + v * self.period_s)
+            .collect()
+    }
+
+    /// The plan at `t_s` with the joint solution continuing `q_prev` (one truth period
+    /// earlier) moving at `qd_prev` (see [`Guidance::continued_start`]), for the tool pose
+    /// relative to the base `tool` (a function of the plan time: the plan's keypoints, or the
+    /// closed loop's corrected poses). One IK solve: no neighbours for rates, which the
+    /// controller takes from the sequence of its ticks instead.
+    pub fn posture_to(
+        &self,
+        t_s: f64,
+        q_prev: &[f64],
+        qd_prev: &[f64],
+        tool: &dyn Fn(f64) -> Isometry3<f64>,
+    ) -> Result<Posture, GuidanceError> {
+        let target = tool(t_s);
+        let q = self.ik(&target, &self.continued_start(q_prev, qd_prev), t_s, false)?;
+        Ok(Posture {
+            base: self.base(t_s),
+            base_from_tool: target,
+            q,
+        })
+    }
+
+    /// [`Guidance::posture_to`] along the plan's own tool poses.
+    pub fn posture(
+        &self,
+        t_s: f64,
+        q_prev: &[f64],
+        qd_prev: &[f64],
+    ) -> Result<Posture, GuidanceError> {
+        self.posture_to(t_s, q_prev, qd_prev, &|s| self.base_from_tool(s))
     }
 
     /// The rest posture the IK starts from and is pulled towards.

@@ -14,4 +14,4 @@ pub mod minjerk;
 
 pub use capture::{BodyMotion, CaptureErrors, CaptureMonitor, Grasp};
 pub use control::{ControlError, ControlEvent, Controller, DriveCommand, Ephemeris, NavSample};
-pub use guidance::{Guidance, GuidanceError, Reference};
+pub use guidance::{Guidance, GuidanceError, Posture, Reference};
