@@ -43,6 +43,9 @@ enum Pass {
 }
 
 /// Scratch space for one model: every per-body array the algorithms need, allocated once.
+/// Calls may pass that model or one of the same structure (the same tree, joint axes and
+/// placement rotations: a calibration's `Model::with_joint_offsets`), which is what the
+/// joint-axis fast paths read from the workspace.
 #[derive(Debug, Clone)]
 pub struct Workspace {
     x_up: Vec<Transform>,
@@ -51,6 +54,9 @@ pub struct Workspace {
     /// `Some(k)` where the motion subspace `S` is exactly the unit vector `e_k` (every URDF joint
     /// about or along a body axis): `S·x` and `Sᵀf` are then reads, not products.
     s_axis: Vec<Option<usize>>,
+    /// Whether body `i`'s tree placement is a translation alone (its articulated inertia then
+    /// moves to the parent by a plane rotation and a shift).
+    shift_only: Vec<bool>,
     /// `(sin q, cos q)` of the revolute joints about a body axis, from the last kinematics.
     joint_sc: Vec<(f64, f64)>,
     v: Vec<Motion>,
@@ -124,6 +130,11 @@ impl Workspace {
                         JointKind::Prismatic => k + 3,
                     })
                 })
+                .collect(),
+            shift_only: model
+                .bodies
+                .iter()
+                .map(|b| b.x_tree.rot == Matrix3::identity())
                 .collect(),
             joint_sc: vec![(0.0, 1.0); n],
             v: vec![Motion::zeros(); n],
@@ -460,71 +471,87 @@ impl Workspace {
             check("fext", fext.len(), model.bodies.len())?;
         }
         let nb = model.bodies.len();
+        let gravity_base = self.gravity_base(model);
+        // every per-body array as a slice of the tree's length: indices below nb need no check
+        let bodies = &model.bodies[..nb];
+        let ia = &mut self.ia[..nb];
+        let pa = &mut self.pa[..nb];
+        let (v, c, a) = (&self.v[..nb], &self.c[..nb], &mut self.a[..nb]);
+        let (s, s_axis) = (&self.s[..nb], &self.s_axis[..nb]);
+        let (x_up, joint_sc) = (&self.x_up[..nb], &self.joint_sc[..nb]);
+        let shift_only = &self.shift_only[..nb];
+        let (u_col, dd, uus) = (&mut self.u_col[..nb], &mut self.d[..nb], &mut self.uu[..nb]);
+        let off = model.base_dof();
+        let tau_j = &tau[off..off + nb - 1];
+        let qdd_out = &mut qdd_out[..nb - 1];
+        let s_dot = |i: usize, f: &Force| match s_axis[i] {
+            Some(k) => f[k],
+            None => s[i].dot(f),
+        };
         for i in 0..nb {
-            let inertia = &model.bodies[i].inertia;
-            inertia.write_matrix(&mut self.ia[i]);
-            self.pa[i] = cross_force(&self.v[i], &inertia.mul(&self.v[i]));
+            let inertia = &bodies[i].inertia;
+            inertia.write_matrix(&mut ia[i]);
+            pa[i] = cross_force(&v[i], &inertia.mul(&v[i]));
             if !fext.is_empty() {
-                self.pa[i] -= fext[i];
+                pa[i] -= fext[i];
             }
         }
-        let off = model.base_dof();
         for i in (1..nb).rev() {
-            let p = model.bodies[i].parent.expect("Model invariant");
-            let u = match self.s_axis[i] {
-                Some(k) => self.ia[i].column(k).into_owned(),
-                None => self.ia[i] * self.s[i],
+            let p = bodies[i].parent.expect("Model invariant");
+            let u = match s_axis[i] {
+                Some(k) => ia[i].column(k).into_owned(),
+                None => ia[i] * s[i],
             };
-            let d = self.s_dot(i, &u) + model.armature_of(i - 1);
+            let d = s_dot(i, &u) + model.armature_of(i - 1);
             if d.is_nan() || d.abs() <= 1e-300 {
                 return Err(DynamicsError::Singular(i));
             }
-            let uu = tau[off + i - 1] - self.s_dot(i, &self.pa[i]);
-            self.u_col[i] = u;
-            self.d[i] = d;
-            self.uu[i] = uu;
+            let uu = tau_j[i - 1] - s_dot(i, &pa[i]);
+            u_col[i] = u;
+            dd[i] = d;
+            uus[i] = uu;
             // Iᵃ − U Uᵀ/D in place (Iᵃ of body i is not needed after this), exactly symmetric
             let ud = u / d;
-            let ia = &mut self.ia[i];
-            for c in 0..6 {
-                for r in 0..=c {
-                    let v = ia[(r, c)] - u[r] * ud[c];
-                    ia[(r, c)] = v;
-                    ia[(c, r)] = v;
+            let ia_i = &mut ia[i];
+            for cc in 0..6 {
+                for r in 0..=cc {
+                    let val = ia_i[(r, cc)] - u[r] * ud[cc];
+                    ia_i[(r, cc)] = val;
+                    ia_i[(cc, r)] = val;
                 }
             }
-            let pa = self.pa[i] + *ia * self.c[i] + u * (uu / d);
+            let pa_i = pa[i] + *ia_i * c[i] + u * (uu / d);
             // to the parent: Xᵀ Iᵃ X with X = X_J(q) X_tree; for a joint about a body axis on a
             // translation-only placement (most URDF joints), two plane rotations and a shift
-            let (before, from_i) = self.ia.split_at_mut(i);
-            let (ia, ia_p) = (&mut from_i[0], &mut before[p]);
-            match self.s_axis[i] {
-                Some(k) if k < 3 && model.bodies[i].x_tree.rot == Matrix3::identity() => {
-                    let (sn, cs) = self.joint_sc[i];
-                    rotate_inertia_about_axis(ia, k, sn, cs);
-                    add_shifted_inertia(ia, &model.bodies[i].x_tree.trans, ia_p);
+            let (before, from_i) = ia.split_at_mut(i);
+            let (ia_i, ia_p) = (&mut from_i[0], &mut before[p]);
+            match s_axis[i] {
+                Some(k) if k < 3 && shift_only[i] => {
+                    let (sn, cs) = joint_sc[i];
+                    rotate_inertia_about_axis(ia_i, k, sn, cs);
+                    add_shifted_inertia(ia_i, &bodies[i].x_tree.trans, ia_p);
                 }
-                _ => *ia_p += self.x_up[i].transform_inertia_to_a(ia),
+                _ => *ia_p += x_up[i].transform_inertia_to_a(ia_i),
             }
-            self.pa[p] += self.x_up[i].inv_apply_force(&pa);
+            pa[p] += x_up[i].inv_apply_force(&pa_i);
         }
         let a0 = if self.floating {
             let wrench = Force::from_column_slice(&tau[..6]);
-            solve_spd6(&self.ia[0], &(wrench - self.pa[0])).ok_or(DynamicsError::Singular(0))?
+            solve_spd6(&ia[0], &(wrench - pa[0])).ok_or(DynamicsError::Singular(0))?
         } else {
-            -self.gravity_base(model)
+            -gravity_base
         };
-        self.a[0] = a0;
+        a[0] = a0;
         for i in 1..nb {
-            let p = model.bodies[i].parent.expect("Model invariant");
-            let ai = self.x_up[i].apply_motion(&self.a[p]) + self.c[i];
-            let qdd = (self.uu[i] - self.u_col[i].dot(&ai)) / self.d[i];
+            let p = bodies[i].parent.expect("Model invariant");
+            let ai = x_up[i].apply_motion(&a[p]) + c[i];
+            let qdd = (uus[i] - u_col[i].dot(&ai)) / dd[i];
             qdd_out[i - 1] = qdd;
-            self.a[i] = ai + self.s[i] * qdd;
+            a[i] = ai + s[i] * qdd;
         }
         // Uniform gravity moves a free system as a whole: add it to the base afterwards.
         *base_acc_out = if self.floating {
-            a0 + self.gravity_base(model)
+            a0 + gravity_base
         } else {
             Motion::zeros()
         };
