@@ -1026,16 +1026,7 @@ impl ClosedLoop {
 mod tests {
     use super::*;
 
-    /// A scenario of `configs/` and its robot.
-    fn scenario(name: &str) -> (Scenario, Model) {
-        let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../configs")
-            .join(name);
-        let s = Scenario::load(&p).unwrap();
-        let robot =
-            Model::from_urdf_file(&s.urdf_path, smsnav_multibody::BaseKind::Floating).unwrap();
-        (s, robot)
-    }
+    use crate::test_scenario as scenario;
 
     fn sample(t_ns: u64) -> NavSample {
         let body = BodyMotion {
@@ -1104,11 +1095,6 @@ mod tests {
         assert!(events[0].text.contains("no estimate for"), "{events:?}");
         assert!(events[1].text.contains("resume"), "{events:?}");
     }
-}
-
-#[cfg(test)]
-mod sequence_tests {
-    use super::*;
 
     /// Setup: the default scenario's 600 s of 10 ms ticks, the joint sequence solved twice:
     /// the controller's (each tick's IK started from the rate the sequence predicts, one solve a
@@ -1120,11 +1106,7 @@ mod sequence_tests {
     /// tick-to-tick change of its accelerations).
     #[test]
     fn the_sequence_s_own_predictor_resolves_the_redundancy_as_the_guidance_s_rates_do() {
-        let p =
-            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/default.toml");
-        let s = Scenario::load(&p).unwrap();
-        let robot =
-            Model::from_urdf_file(&s.urdf_path, smsnav_multibody::BaseKind::Floating).unwrap();
+        let (s, robot) = crate::test_scenario("default.toml");
         let g = Guidance::new(&s, &robot).unwrap();
         let mut c = Controller::new(&s, &robot, true).unwrap();
         let period_s = s.truth_period_ns as f64 * 1e-9;

@@ -625,10 +625,7 @@ mod tests {
     /// remembers is keyed by the exact time and posture), and the running one's memo used.
     #[test]
     fn a_reference_does_not_depend_on_what_the_guidance_computed_before() {
-        let p =
-            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs/default.toml");
-        let s = smsnav_config::Scenario::load(&p).unwrap();
-        let robot = Model::from_urdf_file(&s.urdf_path, BaseKind::Floating).unwrap();
+        let (s, robot) = crate::test_scenario("default.toml");
         let g = Guidance::new(&s, &robot).unwrap();
         let mut prev = g.initial_reference().unwrap();
         for k in 0..30_000 {

@@ -15,3 +15,16 @@ pub mod minjerk;
 pub use capture::{BodyMotion, CaptureErrors, CaptureMonitor, Grasp};
 pub use control::{ControlError, ControlEvent, Controller, DriveCommand, Ephemeris, NavSample};
 pub use guidance::{Guidance, GuidanceError, Posture, Reference};
+
+/// A scenario of `configs/` and its robot (floating base), for the tests.
+#[cfg(test)]
+pub(crate) fn test_scenario(name: &str) -> (smsnav_config::Scenario, smsnav_multibody::Model) {
+    let p = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../configs")
+        .join(name);
+    let s = smsnav_config::Scenario::load(&p).unwrap();
+    let robot =
+        smsnav_multibody::Model::from_urdf_file(&s.urdf_path, smsnav_multibody::BaseKind::Floating)
+            .unwrap();
+    (s, robot)
+}
