@@ -179,3 +179,67 @@ fn the_mount_parameters_move_the_filter_s_cameras_onto_the_truth_s() {
         "nominal mounts off by only {nominal_off:e} m"
     );
 }
+
+/// Setup: the default run's truth; every 0.5 s after 60 s, the link rates the calibrated filter
+/// uses (`Inputs::joint_rates_tracking` over the last 1 s) against the truth's, per joint, with
+/// the σ the filter publishes for them (the encoders' quantization through the fit). Measured:
+/// RMS 0.9–5.3e-7 rad/s (1–5.6× that σ, the wrist's joints the largest), worst 8.5e-6 rad/s at
+/// 139.5–140.5 s, where the reference's accelerations swing by 2e-2 rad/s² within 2 s: a part
+/// of the links' rate the motor-side readings do not hold (no shorter or higher fit finds it)
+/// and the published covariance does not yet carry (docs/results.md). Expected: RMS ≤ 7e-7 and
+/// worst ≤ 1.2e-5 per joint, and the worst of the wrist above 20× the σ (the finding stands).
+#[test]
+fn the_fitted_joint_rates_miss_the_links_where_the_reference_turns() {
+    let s = scenario();
+    let model = NavModel::new(&s, 500_000_000).unwrap();
+    let mut truth = TruthRun::new(&s, smsnav_plant::Options::default()).unwrap();
+    let mut enc = EncoderStep::new(&s);
+    let mut inputs = Inputs::new(s.n_joints);
+    let nj = s.n_joints;
+    let (mut sq, mut worst, mut var_sum, mut n) = (vec![0.0f64; nj], vec![0.0f64; nj], 0.0, 0.0);
+    while let Some(x) = truth.next_sample() {
+        let (o, ts, cmd, _) = x.unwrap();
+        let last = ts.header.flags & FLAG_END_OF_RUN != 0;
+        inputs.push_commands(&cmd).unwrap();
+        let Some(j) = enc.on_truth(&ts, last).unwrap() else {
+            continue;
+        };
+        inputs.push_joints(&j).unwrap();
+        let t = o.t_ns;
+        if t < 60_000_000_000 || t % 500_000_000 != 0 {
+            continue;
+        }
+        let (mut q, mut qd) = ([0.0; 16], [0.0; 16]);
+        inputs.joints_at(t, &mut q, &mut qd).unwrap();
+        let f = inputs
+            .joint_rates_tracking(t - JOINT_RATE_WINDOW_NS, t, &mut qd)
+            .unwrap();
+        var_sum += f * model.encoder_angle_var_rad2[0];
+        for i in 0..nj {
+            let e = qd[i] - o.qd_link[i];
+            sq[i] += e * e;
+            worst[i] = worst[i].max(e.abs());
+        }
+        n += 1.0;
+        inputs.prune_before(t.saturating_sub(JOINT_RATE_WINDOW_NS));
+    }
+    let sigma = (var_sum / n).sqrt();
+    let rms: Vec<f64> = sq.iter().map(|v| (v / n).sqrt()).collect();
+    let fmt = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:.2e}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    };
+    eprintln!(
+        "published σ {sigma:.2e} rad/s; RMS {}; worst {}",
+        fmt(&rms),
+        fmt(&worst)
+    );
+    assert!(rms.iter().all(|r| *r <= 7e-7), "{rms:?}");
+    assert!(worst.iter().all(|w| *w <= 1.2e-5), "{worst:?}");
+    assert!(
+        worst[4..].iter().all(|w| *w > 20.0 * sigma),
+        "{worst:?} vs {sigma:e}"
+    );
+}
