@@ -98,7 +98,6 @@ impl From<Reference> for Posture {
 }
 
 /// The arm's redundancy at one posture.
-#[derive(Debug, Clone)]
 struct Redundancy {
     j: Matrix6xX<f64>,
     chol: Option<nalgebra::Cholesky<f64, nalgebra::U6>>,
@@ -171,9 +170,6 @@ pub struct Guidance {
     limits: Vec<(f64, f64)>,
     period_s: f64,
     ws: RefCell<Workspace>,
-    /// The last redundancy computed and its posture (bit for bit): a tick's converged solution
-    /// is the next tick's start.
-    last_redundancy: RefCell<Option<(Vec<f64>, Redundancy)>>,
     /// The last base poses computed, by the bits of their time.
     base_poses: RefCell<[BasePoseMemo; 4]>,
 }
@@ -255,7 +251,6 @@ impl Guidance {
             limits,
             period_s: scenario.truth_period_ns as f64 * 1e-9,
             ws: RefCell::new(Workspace::new(&arm)),
-            last_redundancy: RefCell::new(None),
             base_poses: RefCell::new([(None, (Vector3::zeros(), Rotation3::identity())); 4]),
             arm,
         })
@@ -446,18 +441,6 @@ impl Guidance {
     /// tool (minimum-norm IK continuation alone lets a joint run into its limit over a long
     /// run), and the projector `J⁺J` onto task motions (to predict IK starts).
     fn redundancy(&self, q: &[f64]) -> Redundancy {
-        let same = |a: &[f64]| a.iter().zip(q).all(|(x, y)| x.to_bits() == y.to_bits());
-        if let Some((at, r)) = self.last_redundancy.borrow().as_ref()
-            && same(at)
-        {
-            return r.clone();
-        }
-        let r = self.redundancy_at(q);
-        *self.last_redundancy.borrow_mut() = Some((q.to_vec(), r.clone()));
-        r
-    }
-
-    fn redundancy_at(&self, q: &[f64]) -> Redundancy {
         let n = self.arm.n_joints();
         let mut ws = self.ws.borrow_mut();
         let (id, zero, qd) = (Isometry3::identity(), Vector6::zeros(), vec![0.0; n]);
@@ -568,7 +551,8 @@ impl Guidance {
     /// the self-motion the guidance injects plus the task part of `qd` as a predictor.
     /// Minimum-norm IK steps have no self-motion component at the start, but the arm's task
     /// directions turn along the way, so where the start lies along them moves the solution
-    /// along the self-motion at second order (≈ 1e-11 rad a tick for a start 1e-7 rad off).
+    /// along the self-motion at second order (the controller's sequence predictor and the
+    /// neighbours' rates of [`Guidance::reference`] land ≤ 8.3e-7 rad apart over 600 s).
     fn continued_start(&self, q: &[f64], qd: &[f64]) -> Vec<f64> {
         let r = self.redundancy(q);
         let step = r.self_motion.clone() + r.task_part(qd);
@@ -621,8 +605,8 @@ mod tests {
 
     /// Setup: the default scenario's guidance continued tick by tick over 300 s; in three 1 s
     /// stretches, each reference computed by the running guidance (its remembered base poses
-    /// and redundancy warm) and by a fresh one. Expected: bit-identical references (what it
-    /// remembers is keyed by the exact time and posture), and the running one's memo used.
+    /// warm) and by a fresh one. Expected: bit-identical references (the memo is keyed by the
+    /// exact time), and the running one's memo used.
     #[test]
     fn a_reference_does_not_depend_on_what_the_guidance_computed_before() {
         let (s, robot) = crate::test_scenario("default.toml");
