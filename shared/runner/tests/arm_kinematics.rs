@@ -9,6 +9,7 @@ use smsnav_nav::inputs::Inputs;
 use smsnav_nav::usque::JOINT_RATE_WINDOW_NS;
 use smsnav_pipeline::EncoderStep;
 use smsnav_pipeline::truth::TruthRun;
+use smsnav_plant::TruthOut;
 use smsnav_runner::run::{true_params, truth_state};
 
 fn scenario() -> smsnav_config::Scenario {
@@ -17,11 +18,41 @@ fn scenario() -> smsnav_config::Scenario {
     smsnav_config::Scenario::load(&path).unwrap()
 }
 
+/// The default run's truth with the encoders read and fed to `Inputs`; every 0.5 s from
+/// `from_ns` on, `at` gets the truth and the filter's joints there (angles as read, rates from
+/// `Inputs::joint_rates_tracking` over the last 1 s, and that fit's variance factor).
+fn every_half_second(from_ns: u64, mut at: impl FnMut(&TruthOut, &[f64; 16], &[f64; 16], f64)) {
+    let s = scenario();
+    let mut truth = TruthRun::new(&s, smsnav_plant::Options::default()).unwrap();
+    let mut enc = EncoderStep::new(&s);
+    let mut inputs = Inputs::new(s.n_joints);
+    while let Some(x) = truth.next_sample() {
+        let (o, ts, cmd, _) = x.unwrap();
+        let last = ts.header.flags & FLAG_END_OF_RUN != 0;
+        inputs.push_commands(&cmd).unwrap();
+        let Some(j) = enc.on_truth(&ts, last).unwrap() else {
+            continue;
+        };
+        inputs.push_joints(&j).unwrap();
+        let t = o.t_ns;
+        if t < from_ns || t % 500_000_000 != 0 {
+            continue;
+        }
+        let (mut q, mut qd) = ([0.0; 16], [0.0; 16]);
+        inputs.joints_at(t, &mut q, &mut qd).unwrap();
+        let f = inputs
+            .joint_rates_tracking(t - JOINT_RATE_WINDOW_NS, t, &mut qd)
+            .unwrap();
+        at(&o, &q, &qd, f);
+        inputs.prune_before(t.saturating_sub(JOINT_RATE_WINDOW_NS));
+    }
+}
+
 /// Setup: the default run's truth (flexible geared joints, the truth's calibration errors),
 /// every 0.5 s: the true base composed with `ArmKinematics` of the encoder readings (angles
 /// as read, rates from the drives' reference and the tracking residual fitted over the last
 /// 1 s of readings, `Inputs::joint_rates_tracking`) with the truth's calibration, and with the
-/// nominal one. Measured: 1.3e-6 m, 4.9e-5°, 1.03e-6 rad/s, 1.6e-6 m/s RMS (what remains is the
+/// nominal one. Measured: 1.3e-6 m, 4.8e-5°, 1.03e-6 rad/s, 1.15e-6 m/s RMS (what remains is the
 /// joints' deflection and the quantization; a quadratic through the angles alone over 0.5 s
 /// left 3.8e-6 rad/s and 5.5e-6 m/s). Expected: with the truth's calibration the EE pose is
 /// within 0.1 mm and 0.001° RMS of the truth's, its rate within 2e-6 rad/s and velocity within
@@ -34,40 +65,20 @@ fn the_ee_is_the_base_through_the_calibrated_kinematics_of_the_encoders() {
     let arm = ArmKinematics::new(&model.robot, &model.tool).unwrap();
     let truth_p = true_params(&s, s.file.run.seed);
     let nominal = vec![0.0; truth_p.len()];
-    let mut truth = TruthRun::new(&s, smsnav_plant::Options::default()).unwrap();
-    let mut enc = EncoderStep::new(&s);
-    let mut inputs = Inputs::new(s.n_joints);
     // per parameter set: squared errors of position, attitude, rate, velocity; count
     let mut sums = [[0.0f64; 4]; 2];
     let mut n = 0.0;
-    while let Some(x) = truth.next_sample() {
-        let (o, ts, cmd, _) = x.unwrap();
-        let last = ts.header.flags & FLAG_END_OF_RUN != 0;
-        inputs.push_commands(&cmd).unwrap();
-        let Some(j) = enc.on_truth(&ts, last).unwrap() else {
-            continue;
-        };
-        inputs.push_joints(&j).unwrap();
-        let t = o.t_ns;
-        if t < 1_000_000_000 || t % 500_000_000 != 0 {
-            continue;
-        }
-        let (mut q, mut qd) = ([0.0; 16], [0.0; 16]);
-        inputs.joints_at(t, &mut q, &mut qd).unwrap();
-        inputs
-            .joint_rates_tracking(t - JOINT_RATE_WINDOW_NS, t, &mut qd)
-            .unwrap();
-        let x = truth_state(&o);
+    every_half_second(1_000_000_000, |o, q, qd, _| {
+        let x = truth_state(o);
         for (k, p) in [&truth_p, &nominal].into_iter().enumerate() {
-            let ee = ArmKinematics::ee_of(&x.base, &arm.tool(p, &q, &qd));
+            let ee = ArmKinematics::ee_of(&x.base, &arm.tool(p, q, qd));
             sums[k][0] += (ee.r_lvlh - x.ee.r_lvlh).norm_squared();
             sums[k][1] += ee.q_lvlh_from_body.angle_to(&x.ee.q_lvlh_from_body).powi(2);
             sums[k][2] += (ee.omega_body - x.ee.omega_body).norm_squared();
             sums[k][3] += (ee.v_lvlh - x.ee.v_lvlh).norm_squared();
         }
         n += 1.0;
-        inputs.prune_before(t.saturating_sub(JOINT_RATE_WINDOW_NS));
-    }
+    });
     let rms = sums.map(|s| s.map(|v| (v / n).sqrt()));
     for (name, r) in ["truth's calibration", "nominal"].iter().zip(&rms) {
         eprintln!(
@@ -192,28 +203,9 @@ fn the_mount_parameters_move_the_filter_s_cameras_onto_the_truth_s() {
 fn the_fitted_joint_rates_miss_the_links_where_the_reference_turns() {
     let s = scenario();
     let model = NavModel::new(&s, 500_000_000).unwrap();
-    let mut truth = TruthRun::new(&s, smsnav_plant::Options::default()).unwrap();
-    let mut enc = EncoderStep::new(&s);
-    let mut inputs = Inputs::new(s.n_joints);
     let nj = s.n_joints;
     let (mut sq, mut worst, mut var_sum, mut n) = (vec![0.0f64; nj], vec![0.0f64; nj], 0.0, 0.0);
-    while let Some(x) = truth.next_sample() {
-        let (o, ts, cmd, _) = x.unwrap();
-        let last = ts.header.flags & FLAG_END_OF_RUN != 0;
-        inputs.push_commands(&cmd).unwrap();
-        let Some(j) = enc.on_truth(&ts, last).unwrap() else {
-            continue;
-        };
-        inputs.push_joints(&j).unwrap();
-        let t = o.t_ns;
-        if t < 60_000_000_000 || t % 500_000_000 != 0 {
-            continue;
-        }
-        let (mut q, mut qd) = ([0.0; 16], [0.0; 16]);
-        inputs.joints_at(t, &mut q, &mut qd).unwrap();
-        let f = inputs
-            .joint_rates_tracking(t - JOINT_RATE_WINDOW_NS, t, &mut qd)
-            .unwrap();
+    every_half_second(60_000_000_000, |o, _, qd, f| {
         var_sum += f * model.encoder_angle_var_rad2[0];
         for i in 0..nj {
             let e = qd[i] - o.qd_link[i];
@@ -221,8 +213,7 @@ fn the_fitted_joint_rates_miss_the_links_where_the_reference_turns() {
             worst[i] = worst[i].max(e.abs());
         }
         n += 1.0;
-        inputs.prune_before(t.saturating_sub(JOINT_RATE_WINDOW_NS));
-    }
+    });
     let sigma = (var_sum / n).sqrt();
     let rms: Vec<f64> = sq.iter().map(|v| (v / n).sqrt()).collect();
     let fmt = |v: &[f64]| {
