@@ -23,6 +23,8 @@ pub enum Stream {
     ProcessNoise = 6,
     /// Camera mount errors of the truth (index: camera).
     CameraMount = 7,
+    /// Photon and read noise of rendered images (index: camera, frame).
+    Image = 8,
 }
 
 /// The generator of `stream` at `index` for the scenario `seed`.

@@ -504,10 +504,82 @@ pub struct Encoders {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Sensors {
+    /// Where the cameras' features come from: the projected markers with Gaussian noise (the
+    /// paper's model) or rendered images and a marker extractor.
+    #[serde(default)]
+    pub pipeline: SensorPipeline,
+    /// The image chain's scene, optics and detector (used when `pipeline = "images"`).
+    #[serde(default)]
+    pub images: Images,
     /// Cameras.
     pub cameras: Cameras,
     /// Encoders.
     pub encoders: Encoders,
+}
+
+/// Source of the feature frames.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SensorPipeline {
+    /// Each visible marker's exact projection plus Gaussian pixel noise (`pixel_sigma_px`).
+    #[default]
+    Projected,
+    /// Rendered 8-bit images (AprilTag fiducials on the target's faces) and a marker extractor.
+    Images,
+}
+
+/// The image chain: the fiducials on the target, the light, the optics and the detector.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Images {
+    /// Edge of each AprilTag 36h11 fiducial including its white border (10 cells), m. Each
+    /// marker (a box corner) carries one tag on each of its three faces, flush in the corner.
+    pub tag_size_m: f64,
+    /// Albedo of the target's faces around the tags.
+    pub face_albedo: f64,
+    /// Albedo of a tag's white cells.
+    pub tag_white_albedo: f64,
+    /// Albedo of a tag's black cells.
+    pub tag_black_albedo: f64,
+    /// Albedo of the arm's links.
+    pub arm_albedo: f64,
+    /// Diffuse light (Earth albedo) as a fraction of direct sunlight on a face-on surface.
+    pub ambient_fraction: f64,
+    /// Signal of an albedo-1 surface lit face-on by the Sun at the cameras' exposure, DN.
+    pub sun_signal_dn: f64,
+    /// Exposure, s (the frame header's; `sun_signal_dn` is the signal at it).
+    pub exposure_s: f64,
+    /// Sensor gain, electrons per DN (shot noise: √electrons).
+    pub electrons_per_dn: f64,
+    /// Read noise, electrons (1σ).
+    pub read_noise_e: f64,
+    /// Black level of the 8-bit output, DN.
+    pub black_level_dn: f64,
+    /// Optics: 1σ of the Gaussian point-spread function, px.
+    pub psf_sigma_px: f64,
+    /// Anti-aliasing: a pixel on an edge is the mean of `supersampling²` rays, one in each row
+    /// and column of a `supersampling² × supersampling²` grid.
+    pub supersampling: u32,
+}
+
+impl Default for Images {
+    fn default() -> Self {
+        Images {
+            tag_size_m: 0.5,
+            face_albedo: 0.3,
+            tag_white_albedo: 0.85,
+            tag_black_albedo: 0.04,
+            arm_albedo: 0.5,
+            ambient_fraction: 0.02,
+            sun_signal_dn: 240.0,
+            exposure_s: 0.002,
+            electrons_per_dn: 40.0,
+            read_noise_e: 20.0,
+            black_level_dn: 4.0,
+            psf_sigma_px: 0.7,
+            supersampling: 4,
+        }
+    }
 }
 
 /// Filter variant.

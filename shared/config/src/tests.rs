@@ -470,3 +470,48 @@ fn a_closed_loop_needs_frames_on_encoder_readings_and_a_latency() {
     assert_eq!(found[0].field, "control.latency_s");
     assert!(found[0].allowed.contains("one truth period"), "{found:?}");
 }
+
+#[test]
+fn the_image_chain_needs_corner_markers_tags_that_fit_and_sane_optics() {
+    let found = issues(load_edited(|t| {
+        set(t, "sensors.pipeline", "images".into());
+        let mut images = toml::Table::new();
+        images.insert("tag_size_m".into(), 0.7.into());
+        images.insert("tag_white_albedo".into(), 0.02.into());
+        images.insert("supersampling".into(), 0.into());
+        set(t, "sensors.images", images.into());
+        let marker = t["target"]["markers"].as_array().unwrap()[0].clone();
+        let mut moved = marker.as_table().unwrap().clone();
+        moved.insert(
+            "position_body_m".into(),
+            toml::Value::Array(vec![0.5.into(), 0.8.into(), 0.6.into()]),
+        );
+        let markers = t
+            .get_mut("target")
+            .unwrap()
+            .as_table_mut()
+            .unwrap()
+            .get_mut("markers")
+            .unwrap()
+            .as_array_mut()
+            .unwrap();
+        markers[0] = moved.into();
+    }));
+    let fields: Vec<&str> = found.iter().map(|i| i.field.as_str()).collect();
+    for f in [
+        "sensors.images.tag_size_m",
+        "sensors.images.tag_white_albedo",
+        "sensors.images.supersampling",
+        "target.markers[0].position_body_m",
+    ] {
+        assert!(fields.contains(&f), "{f} not in {found:?}");
+    }
+    // the projected pipeline places no such demands on the markers or the tag size
+    let s = load_edited(|t| {
+        let mut images = toml::Table::new();
+        images.insert("tag_size_m".into(), 0.7.into());
+        set(t, "sensors.images", images.into());
+    })
+    .unwrap();
+    assert_eq!(s.file.sensors.pipeline, SensorPipeline::Projected);
+}

@@ -1008,7 +1008,80 @@ pub(crate) fn check_sensors(
         true,
         true,
     );
+    check_images(c, &s.images);
     (b, e, enc)
+}
+
+/// With rendered images, every marker is a box corner carrying a tag on each of its faces, and
+/// two tags fit side by side along every edge.
+pub(crate) fn check_fiducials(c: &mut Checker, s: &Sensors, t: &Target) {
+    if s.pipeline != SensorPipeline::Images {
+        return;
+    }
+    let shortest = t.size_m.iter().copied().fold(f64::INFINITY, f64::min);
+    if 2.0 * s.images.tag_size_m > shortest {
+        c.issue(
+            "sensors.images.tag_size_m",
+            s.images.tag_size_m,
+            format!(
+                "at most half the target's shortest edge ({shortest} m) with pipeline = \"images\""
+            ),
+        );
+    }
+    for (k, m) in t.markers.iter().enumerate() {
+        let corner = (0..3).all(|a| (m.position_body_m[a].abs() - t.size_m[a] / 2.0).abs() < 1e-9);
+        if !corner {
+            c.issue(
+                format!("target.markers[{k}].position_body_m"),
+                m.position_body_m,
+                "a corner of the box (±size_m/2 on every axis) with pipeline = \"images\"",
+            );
+        }
+    }
+}
+
+fn check_images(c: &mut Checker, i: &Images) {
+    let f = |s: &str| format!("sensors.images.{s}");
+    c.range(&f("tag_size_m"), i.tag_size_m, 0.0, 10.0, false, true);
+    for (name, v) in [
+        ("face_albedo", i.face_albedo),
+        ("tag_white_albedo", i.tag_white_albedo),
+        ("tag_black_albedo", i.tag_black_albedo),
+        ("arm_albedo", i.arm_albedo),
+        ("ambient_fraction", i.ambient_fraction),
+    ] {
+        c.range(&f(name), v, 0.0, 1.0, true, true);
+    }
+    if i.tag_white_albedo <= i.tag_black_albedo {
+        c.issue(
+            f("tag_white_albedo"),
+            i.tag_white_albedo,
+            format!("above tag_black_albedo ({})", i.tag_black_albedo),
+        );
+    }
+    c.range(&f("sun_signal_dn"), i.sun_signal_dn, 0.0, 1e5, false, true);
+    c.range(&f("exposure_s"), i.exposure_s, 0.0, 1.0, false, true);
+    c.range(
+        &f("electrons_per_dn"),
+        i.electrons_per_dn,
+        0.0,
+        1e6,
+        false,
+        true,
+    );
+    c.range(&f("read_noise_e"), i.read_noise_e, 0.0, 1e4, true, true);
+    c.range(
+        &f("black_level_dn"),
+        i.black_level_dn,
+        0.0,
+        255.0,
+        true,
+        false,
+    );
+    c.range(&f("psf_sigma_px"), i.psf_sigma_px, 0.0, 10.0, true, true);
+    if !(1..=8).contains(&i.supersampling) {
+        c.issue(f("supersampling"), i.supersampling, "1..=8");
+    }
 }
 
 /// Error-state dimension of the filter (two attitudes, positions, rates, velocities).

@@ -76,6 +76,28 @@ impl Intrinsics {
         nalgebra::Matrix2::new(self.fx, 0.0, 0.0, self.fy) * dd * dn
     }
 
+    /// The normalized image coordinates `(x/z, y/z)` of the ray through pixel `uv`: the inverse
+    /// of [`Intrinsics::project`] (distortion inverted by fixed-point iteration, exact to
+    /// ≈ 1e-12 for the distortions a camera calibration gives).
+    pub fn unproject(&self, uv: &Vector2<f64>) -> Vector2<f64> {
+        let xd = (uv.x - self.cx) / self.fx;
+        let yd = (uv.y - self.cy) / self.fy;
+        if self.distortion == [0.0; 5] {
+            return Vector2::new(xd, yd);
+        }
+        let (mut x, mut y) = (xd, yd);
+        for _ in 0..20 {
+            let (dx, dy) = self.distort(x, y);
+            let (ex, ey) = (dx - xd, dy - yd);
+            x -= ex;
+            y -= ey;
+            if ex.abs().max(ey.abs()) < 1e-14 {
+                break;
+            }
+        }
+        Vector2::new(x, y)
+    }
+
     /// Whether a pixel lies inside the image with at least `margin_px` to every border.
     pub fn inside(&self, uv: &Vector2<f64>, margin_px: f64) -> bool {
         let [w, h] = self.size_px;
@@ -313,6 +335,21 @@ mod tests {
             Vector2::new(1662.8 * xd + 960.0, 1650.0 * yd + 600.0),
             epsilon = 1e-9
         );
+    }
+
+    #[test]
+    fn unprojection_inverts_projection() {
+        for d in [[0.0; 5], [-0.2, 0.05, 1e-3, -2e-3, 0.01]] {
+            let c = cam(d);
+            for p in [
+                Vector3::new(1.0, -0.5, 10.0),
+                Vector3::new(-3.0, 2.0, 8.0),
+                Vector3::new(0.01, 0.02, 15.0),
+            ] {
+                let xy = c.unproject(&c.project(&p).unwrap());
+                assert_relative_eq!(xy, Vector2::new(p.x / p.z, p.y / p.z), epsilon = 1e-11);
+            }
+        }
     }
 
     #[test]

@@ -1,0 +1,610 @@
+//! Synthetic camera images of the target: the box's faces lit by the Sun (Lambert + ambient, dark
+//! in the Earth's shadow), the fiducials of [`smsnav_vision::fiducials`] printed on them, the arm's
+//! links (the visibility model's capsules) in front of the base camera, a Gaussian point-spread
+//! function, photon and read noise, 8-bit output written into the caller's buffer (a loaned
+//! shared-memory sample in the render process: no copy).
+//!
+//! The geometry is the camera model's ([`smsnav_sensors::Intrinsics`], the [`Scene`] of the
+//! visibility check): each sample ray is the model's unprojection of a pixel position, so a point
+//! the model projects to `uv` is drawn at `uv` (test `a_vertex_is_drawn_where_the_camera_model_projects_it`).
+//!
+//! Cost: only the target's image rectangle (its eight vertices' projections, widened by the PSF)
+//! is ray-traced; a pixel whose corners and centre see the same flat patch takes the centre's
+//! value, the others are supersampled with `n²` rays (the scene is piecewise constant on the
+//! box, so this is exact up to the supersampling on every edge). The rest of the frame is black sky with
+//! read noise from a quantile table (a random byte a pixel). The arm is drawn only inside that
+//! rectangle, where it can hide the target; elsewhere in the base camera's view it is left out.
+
+use image::{ImageBuffer, Luma};
+use nalgebra::{Matrix3, Vector2, Vector3};
+use rand::RngCore;
+use rand_distr::{Distribution, StandardNormal};
+use smsnav_config::Images;
+use smsnav_config::random::{Stream, stream};
+use smsnav_sensors::{Capsule, Intrinsics, Scene};
+use smsnav_vision::fiducials::{CELLS, Layout};
+
+/// What the renderer says about a frame (the image's header in shared memory).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrameHeader {
+    /// Frame time, ns.
+    pub t_ns: u64,
+    /// Frame index of this camera (`t_ns / period`).
+    pub frame_index: u64,
+    /// Camera (0 base, 1 EE).
+    pub camera: u32,
+    /// Width, px.
+    pub width: u32,
+    /// Height, px.
+    pub height: u32,
+    /// Exposure, s.
+    pub exposure_s: f64,
+    /// Gain, electrons per DN.
+    pub electrons_per_dn: f64,
+}
+
+/// Bookkeeping of one rendering (diagnostics, not part of the image).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct RenderStats {
+    /// The ray-traced rectangle `[x0, y0, x1, y1)`, px (empty when the target is out of view).
+    pub roi: [u32; 4],
+    /// Pixels supersampled (on an edge).
+    pub edge_pixels: u32,
+}
+
+/// A face of the box in the camera frame.
+#[derive(Debug, Clone)]
+struct Face {
+    n: Vector3<f64>,
+    c: Vector3<f64>,
+    nc: f64,
+    ea: Vector3<f64>,
+    eb: Vector3<f64>,
+    half: [f64; 2],
+    /// Irradiance as a fraction of face-on sunlight.
+    light: f64,
+    /// The tags at the face's corners.
+    tags: Vec<FaceTag>,
+    id: u32,
+}
+
+/// A tag as its face sees it, in face coordinates `(a, b)`.
+#[derive(Debug, Clone, Copy)]
+struct FaceTag {
+    /// Index into the layout.
+    index: usize,
+    /// The tag's x and y axes.
+    x: [f64; 2],
+    y: [f64; 2],
+    /// The box vertex it sits against.
+    vertex: [f64; 2],
+}
+
+/// A link capsule in the camera frame.
+#[derive(Debug, Clone, Copy)]
+struct Link {
+    a: Vector3<f64>,
+    b: Vector3<f64>,
+    r: f64,
+}
+
+/// The scene of one frame in the camera frame.
+struct Frame<'a> {
+    faces: Vec<Face>,
+    links: Vec<Link>,
+    sun: Vector3<f64>,
+    lit: bool,
+    layout: &'a Layout,
+    img: &'a Images,
+}
+
+// A surface id: the face in bits 12.., the tag slot in 9..12, the tag cell in 2..9 and the
+// albedo class in 0..2 (0 plain face, 1 white cell, 2 black cell); links apart.
+const SKY: u32 = 0;
+const LINK: u32 = 1 << 30;
+const CELL_SHIFT: u32 = 2;
+const SLOT_SHIFT: u32 = 9;
+const FACE_SHIFT: u32 = 12;
+/// The id with the cell index cleared: patches of one albedo on one tag compare equal.
+fn class(id: u32) -> u32 {
+    if id >= LINK {
+        id
+    } else {
+        id & !(0x7f << CELL_SHIFT)
+    }
+}
+
+impl Frame<'_> {
+    /// Surface id and signal (DN before noise) seen along normalized image coordinates `(x, y)`.
+    fn sample(&self, x: f64, y: f64) -> (u32, f32) {
+        let d = Vector3::new(x, y, 1.0);
+        let mut best = f64::INFINITY;
+        let mut out = (SKY, 0.0f32);
+        for f in &self.faces {
+            let nd = f.n.dot(&d);
+            if nd >= 0.0 {
+                continue;
+            }
+            let lambda = f.nc / nd;
+            let p = d * lambda - f.c;
+            let (a, b) = (f.ea.dot(&p), f.eb.dot(&p));
+            if a.abs() > f.half[0] || b.abs() > f.half[1] {
+                continue;
+            }
+            best = lambda;
+            let (id, albedo) = self.face_albedo(f, a, b);
+            out = (id, (albedo * f.light * self.img.sun_signal_dn) as f32);
+            break; // a convex box: one front face per ray
+        }
+        if !self.links.is_empty() {
+            let dn = d / d.norm();
+            for (k, l) in self.links.iter().enumerate() {
+                if let Some(t) = capsule_hit(&dn, l)
+                    && t * dn.z < best * d.z
+                {
+                    best = t * dn.z / d.z;
+                    let p = dn * t;
+                    let ba = l.b - l.a;
+                    let h = ((p - l.a).dot(&ba) / ba.norm_squared()).clamp(0.0, 1.0);
+                    let normal = (p - (l.a + ba * h)) / l.r;
+                    let light = if self.lit {
+                        self.img.ambient_fraction + normal.dot(&self.sun).max(0.0)
+                    } else {
+                        0.0
+                    };
+                    out = (
+                        LINK + k as u32,
+                        (self.img.arm_albedo * light * self.img.sun_signal_dn) as f32,
+                    );
+                }
+            }
+        }
+        out
+    }
+
+    fn face_albedo(&self, f: &Face, a: f64, b: f64) -> (u32, f64) {
+        let s = self.layout.tag_size_m;
+        for (i, t) in f.tags.iter().enumerate() {
+            let (da, db) = (a - t.vertex[0], b - t.vertex[1]);
+            let tx = t.x[0] * da + t.x[1] * db;
+            let ty = t.y[0] * da + t.y[1] * db;
+            if (0.0..s).contains(&tx) && (0.0..s).contains(&ty) {
+                let col = ((tx / s * CELLS as f64) as usize).min(CELLS - 1);
+                let row = ((ty / s * CELLS as f64) as usize).min(CELLS - 1);
+                let white = self.layout.tags[t.index].white[row][col];
+                let id = f.id
+                    | (i as u32) << SLOT_SHIFT
+                    | ((row * CELLS + col) as u32) << CELL_SHIFT
+                    | if white { 1 } else { 2 };
+                let albedo = if white {
+                    self.img.tag_white_albedo
+                } else {
+                    self.img.tag_black_albedo
+                };
+                return (id, albedo);
+            }
+        }
+        (f.id, self.img.face_albedo)
+    }
+}
+
+/// Ray `t·d` (|d| = 1) against a capsule: the nearest positive `t`.
+fn capsule_hit(d: &Vector3<f64>, l: &Link) -> Option<f64> {
+    let ba = l.b - l.a;
+    let oa = -l.a;
+    let baba = ba.dot(&ba);
+    let bard = ba.dot(d);
+    let baoa = ba.dot(&oa);
+    let rdoa = d.dot(&oa);
+    let oaoa = oa.dot(&oa);
+    let a = baba - bard * bard;
+    let b = baba * rdoa - baoa * bard;
+    let c = baba * oaoa - baoa * baoa - l.r * l.r * baba;
+    let h = b * b - a * c;
+    if h < 0.0 || a <= 0.0 {
+        return None;
+    }
+    let t = (-b - h.sqrt()) / a;
+    let y = baoa + t * bard;
+    if y > 0.0 && y < baba {
+        return (t > 0.0).then_some(t);
+    }
+    let oc = if y <= 0.0 { oa } else { -l.b };
+    let b = d.dot(&oc);
+    let c = oc.dot(&oc) - l.r * l.r;
+    let h = b * b - c;
+    if h <= 0.0 {
+        return None;
+    }
+    let t = -b - h.sqrt();
+    (t > 0.0).then_some(t)
+}
+
+/// Renders both cameras of a scenario.
+pub struct Renderer {
+    layout: Layout,
+    img: Images,
+    intrinsics: [Intrinsics; 2],
+    seed: u64,
+    sky: [u8; 256],
+}
+
+/// Why a frame cannot be rendered.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum RenderError {
+    /// The output buffer is not width × height bytes.
+    #[error("image buffer of {got} bytes for a {width} × {height} camera")]
+    BufferSize {
+        /// Bytes given.
+        got: usize,
+        /// Camera width, px.
+        width: u32,
+        /// Camera height, px.
+        height: u32,
+    },
+}
+
+impl Renderer {
+    /// The renderer of `scenario`'s cameras and target.
+    pub fn new(scenario: &smsnav_config::Scenario) -> Renderer {
+        let f = &scenario.file;
+        let img = f.sensors.images.clone();
+        Renderer {
+            layout: Layout::new(&f.target, &img),
+            intrinsics: [&f.sensors.cameras.base, &f.sensors.cameras.ee]
+                .map(Intrinsics::from_config),
+            seed: f.run.seed,
+            sky: sky_table(&img),
+            img,
+        }
+    }
+
+    /// The fiducial layout drawn.
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// Camera `c`'s intrinsics.
+    pub fn intrinsics(&self, c: usize) -> &Intrinsics {
+        &self.intrinsics[c]
+    }
+
+    /// Renders camera `camera`'s frame `frame_index` at `t_ns` of `scene` into `out` (row-major,
+    /// width × height bytes, 8-bit).
+    pub fn render(
+        &self,
+        camera: usize,
+        frame_index: u64,
+        t_ns: u64,
+        scene: &Scene,
+        out: &mut [u8],
+    ) -> Result<(FrameHeader, RenderStats), RenderError> {
+        let intr = &self.intrinsics[camera];
+        let [w, h] = intr.size_px;
+        if out.len() != w as usize * h as usize {
+            return Err(RenderError::BufferSize {
+                got: out.len(),
+                width: w,
+                height: h,
+            });
+        }
+        let header = FrameHeader {
+            t_ns,
+            frame_index,
+            camera: camera as u32,
+            width: w,
+            height: h,
+            exposure_s: self.img.exposure_s,
+            electrons_per_dn: self.img.electrons_per_dn,
+        };
+        let mut rng = stream(
+            self.seed,
+            Stream::Image,
+            (camera as u64) << 48 | frame_index,
+        );
+        // black sky: a random byte a pixel through the read noise's quantile table
+        rng.fill_bytes(out);
+        for px in out.iter_mut() {
+            *px = self.sky[*px as usize];
+        }
+        let frame = self.frame(scene);
+        let Some(roi) = self.roi(intr, scene, &frame) else {
+            return Ok((header, RenderStats::default()));
+        };
+        let (signal, edge_pixels) = self.trace(intr, &frame, roi);
+        let signal = if self.img.psf_sigma_px > 0.0 {
+            imageproc::filter::gaussian_blur_f32(&signal, self.img.psf_sigma_px as f32)
+        } else {
+            signal
+        };
+        let g = self.img.electrons_per_dn;
+        let read2 = self.img.read_noise_e * self.img.read_noise_e;
+        for (y, row) in signal.rows().enumerate() {
+            let start = (roi[1] as usize + y) * w as usize + roi[0] as usize;
+            for (px, s) in out[start..].iter_mut().zip(row) {
+                let e = (s.0[0] as f64 * g).max(0.0);
+                let n: f64 = StandardNormal.sample(&mut rng);
+                let v = self.img.black_level_dn + (e + (e + read2).sqrt() * n) / g;
+                *px = v.round().clamp(0.0, 255.0) as u8;
+            }
+        }
+        Ok((header, RenderStats { roi, edge_pixels }))
+    }
+
+    /// The scene in the camera frame: front faces with their light and tags, the links.
+    fn frame<'a>(&'a self, scene: &Scene) -> Frame<'a> {
+        let r_cl = scene.camera.rotation.inverse();
+        let r_ct = r_cl * scene.target;
+        let centre = r_cl * -scene.camera.translation.vector;
+        let sun = r_cl * scene.sun_dir;
+        let half = self.layout.half_size_m;
+        let mut faces = Vec::new();
+        for axis in 0..3 {
+            for sign in [1.0, -1.0] {
+                let mut nb = Vector3::zeros();
+                nb[axis] = sign;
+                let n = r_ct * nb;
+                let c = centre + n * half[axis];
+                let nc = n.dot(&c);
+                if nc >= 0.0 {
+                    continue; // turned away
+                }
+                let (ka, kb) = ((axis + 1) % 3, (axis + 2) % 3);
+                let (ea, eb) = (r_ct * unit(ka), r_ct * unit(kb));
+                let light = if scene.in_shadow {
+                    0.0
+                } else {
+                    self.img.ambient_fraction + n.dot(&sun).max(0.0)
+                };
+                let tags = self
+                    .layout
+                    .tags
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, t)| t.axis == axis && t.normal_body[axis] == sign)
+                    .map(|(index, t)| FaceTag {
+                        index,
+                        x: [t.x_body[ka], t.x_body[kb]],
+                        y: [t.y_body[ka], t.y_body[kb]],
+                        vertex: [t.vertex_body[ka], t.vertex_body[kb]],
+                    })
+                    .collect();
+                let id = (1 + 2 * axis as u32 + (sign < 0.0) as u32) << FACE_SHIFT;
+                faces.push(Face {
+                    n,
+                    c,
+                    nc,
+                    ea,
+                    eb,
+                    half: [half[ka], half[kb]],
+                    light,
+                    tags,
+                    id,
+                });
+            }
+        }
+        let links = scene
+            .occluders
+            .iter()
+            .map(|c: &Capsule| Link {
+                a: r_cl * (c.a - scene.camera.translation.vector),
+                b: r_cl * (c.b - scene.camera.translation.vector),
+                r: c.radius,
+            })
+            .collect();
+        Frame {
+            faces,
+            links,
+            sun,
+            lit: !scene.in_shadow,
+            layout: &self.layout,
+            img: &self.img,
+        }
+    }
+
+    /// The rectangle holding the target's image, widened for the PSF; `None` out of view.
+    fn roi(&self, intr: &Intrinsics, scene: &Scene, frame: &Frame) -> Option<[u32; 4]> {
+        if frame.faces.is_empty() {
+            return None;
+        }
+        let [w, h] = intr.size_px;
+        let half = self.layout.half_size_m;
+        let (mut lo, mut hi) = (
+            Vector2::repeat(f64::INFINITY),
+            Vector2::repeat(f64::NEG_INFINITY),
+        );
+        for k in 0..8 {
+            let v = Vector3::new(
+                if k & 1 == 0 { half.x } else { -half.x },
+                if k & 2 == 0 { half.y } else { -half.y },
+                if k & 4 == 0 { half.z } else { -half.z },
+            );
+            let p = scene
+                .camera
+                .inverse_transform_point(&nalgebra::Point3::from(scene.target * v))
+                .coords;
+            match intr.project(&p) {
+                Some(uv) if p.z > 1e-3 => {
+                    lo = lo.inf(&uv);
+                    hi = hi.sup(&uv);
+                }
+                // a vertex behind the lens: the whole frame
+                _ => {
+                    lo = Vector2::zeros();
+                    hi = Vector2::new(w as f64, h as f64);
+                }
+            }
+        }
+        let pad = 4.0 * self.img.psf_sigma_px + 2.0;
+        let x0 = (lo.x - pad).floor().clamp(0.0, w as f64) as u32;
+        let y0 = (lo.y - pad).floor().clamp(0.0, h as f64) as u32;
+        let x1 = (hi.x + pad).ceil().clamp(0.0, w as f64) as u32;
+        let y1 = (hi.y + pad).ceil().clamp(0.0, h as f64) as u32;
+        (x1 > x0 && y1 > y0).then_some([x0, y0, x1, y1])
+    }
+
+    /// Signal (DN) of every pixel of `roi`, and how many pixels were supersampled.
+    ///
+    /// Coarse to fine: a block of 4 × 4 pixels whose 3 × 3 lattice of corner samples (every
+    /// second pixel corner) sees one flat patch (one tag cell, or the plain face) is filled with
+    /// it; in the other blocks each pixel whose four corners and centre see one albedo takes it,
+    /// and the rest are supersampled. A patch narrower than two pixels can hide inside a uniform
+    /// block, one narrower than a pixel inside a flat pixel: at that size no tag cell is readable.
+    fn trace(
+        &self,
+        intr: &Intrinsics,
+        frame: &Frame,
+        roi: [u32; 4],
+    ) -> (ImageBuffer<Luma<f32>, Vec<f32>>, u32) {
+        const B: usize = 4;
+        let [x0, y0, x1, y1] = roi;
+        let (nx, ny) = ((x1 - x0) as usize, (y1 - y0) as usize);
+        let at = |u: f64, v: f64| {
+            let xy = intr.unproject(&Vector2::new(u, v));
+            frame.sample(xy.x, xy.y)
+        };
+        // lattice point (i, j) is the corner (x0 + i − ½, y0 + j − ½)
+        let corner =
+            |i: usize, j: usize| at(x0 as f64 + i as f64 - 0.5, y0 as f64 + j as f64 - 0.5);
+        let (bx, by) = (nx.div_ceil(B), ny.div_ceil(B));
+        let (cw, ch) = (2 * bx + 1, 2 * by + 1);
+        let coarse: Vec<(u32, f32)> = (0..ch)
+            .flat_map(|j| (0..cw).map(move |i| (i, j)))
+            .map(|(i, j)| corner(2 * i, 2 * j))
+            .collect();
+        let rooks = rooks(self.img.supersampling.max(1) as usize);
+        let mut img = ImageBuffer::new(nx as u32, ny as u32);
+        let mut edges = 0;
+        let mut fine = [(0u32, 0f32); (B + 1) * (B + 1)];
+        for bj in 0..by {
+            for bi in 0..bx {
+                let c = |i: usize, j: usize| coarse[(2 * bj + j) * cw + 2 * bi + i];
+                let first = c(0, 0);
+                let uniform =
+                    first.0 < LINK && (0..3).all(|j| (0..3).all(|i| c(i, j).0 == first.0));
+                let (pi, pj) = (bi * B, bj * B);
+                let (wx, wy) = (B.min(nx - pi), B.min(ny - pj));
+                if uniform {
+                    for j in 0..wy {
+                        for i in 0..wx {
+                            img.put_pixel((pi + i) as u32, (pj + j) as u32, Luma([first.1]));
+                        }
+                    }
+                    continue;
+                }
+                for j in 0..=B {
+                    for i in 0..=B {
+                        fine[j * (B + 1) + i] = if i % 2 == 0 && j % 2 == 0 {
+                            c(i / 2, j / 2)
+                        } else {
+                            corner(pi + i, pj + j)
+                        };
+                    }
+                }
+                for j in 0..wy {
+                    for i in 0..wx {
+                        let (u, v) = ((x0 as usize + pi + i) as f64, (y0 as usize + pj + j) as f64);
+                        let centre = at(u, v);
+                        // one albedo at the four corners and the centre: a flat pixel
+                        let f = |a: usize, b: usize| class(fine[(j + b) * (B + 1) + i + a].0);
+                        let same = [f(0, 0), f(1, 0), f(0, 1), f(1, 1)]
+                            .iter()
+                            .all(|id| *id == class(centre.0));
+                        let value = if same {
+                            centre.1
+                        } else {
+                            edges += 1;
+                            let sum: f32 = rooks.iter().map(|(du, dv)| at(u + du, v + dv).1).sum();
+                            sum / rooks.len() as f32
+                        };
+                        img.put_pixel((pi + i) as u32, (pj + j) as u32, Luma([value]));
+                    }
+                }
+            }
+        }
+        (img, edges)
+    }
+}
+
+/// `n²` sample offsets in a pixel, one in each row and each column of an `n² × n²` grid (a
+/// rank-1 lattice with a golden-ratio generator): an edge close to a pixel row or column is
+/// resolved to 1/n² of a pixel, where an `n × n` grid would resolve it to 1/n and bias a line
+/// fitted along it (the coverage errors of neighbouring pixels along such an edge agree).
+fn rooks(n: usize) -> Vec<(f64, f64)> {
+    let count = n * n;
+    let gcd = |mut a: usize, mut b: usize| {
+        while b != 0 {
+            (a, b) = (b, a % b);
+        }
+        a
+    };
+    let golden = count as f64 / 1.618_033_988_749_895;
+    let generator = (1..count.max(2))
+        .filter(|g| gcd(*g, count) == 1)
+        .min_by(|a, b| {
+            (*a as f64 - golden)
+                .abs()
+                .total_cmp(&(*b as f64 - golden).abs())
+        })
+        .unwrap_or(1);
+    (0..count)
+        .map(|k| {
+            (
+                (k as f64 + 0.5) / count as f64 - 0.5,
+                ((k * generator) % count) as f64 / count as f64 + 0.5 / count as f64 - 0.5,
+            )
+        })
+        .collect()
+}
+
+fn unit(k: usize) -> Vector3<f64> {
+    let mut v = Vector3::zeros();
+    v[k] = 1.0;
+    v
+}
+
+/// Output DN of a dark pixel for each random byte: the quantiles of black level + read noise,
+/// rounded and clipped as a lit pixel's value is (the levels' probabilities to 1/256).
+fn sky_table(img: &Images) -> [u8; 256] {
+    let sigma = img.read_noise_e / img.electrons_per_dn;
+    let cdf = |x: f64| {
+        if sigma > 0.0 {
+            0.5 * (1.0 + libm::erf((x - img.black_level_dn) / (sigma * std::f64::consts::SQRT_2)))
+        } else if x >= img.black_level_dn {
+            1.0
+        } else {
+            0.0
+        }
+    };
+    let mut table = [0u8; 256];
+    let mut level = 0u32;
+    for (i, t) in table.iter_mut().enumerate() {
+        let p = (i as f64 + 0.5) / 256.0;
+        // the DN whose rounding interval [level − ½, level + ½) holds quantile p
+        while level < 255 && cdf(level as f64 + 0.5) < p {
+            level += 1;
+        }
+        *t = level as u8;
+    }
+    table
+}
+
+/// The pose helper the tests and the rig share: `lvlh_from_cam` looking from `eye` at `target`
+/// with image "up" towards `up` (optical frame: z forward, x right, y down).
+pub fn look_at(
+    eye: &Vector3<f64>,
+    target: &Vector3<f64>,
+    up: &Vector3<f64>,
+) -> nalgebra::Isometry3<f64> {
+    let z = (target - eye).normalize();
+    let x = z.cross(up).normalize();
+    let y = z.cross(&x);
+    let r = nalgebra::Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x, y, z]));
+    nalgebra::Isometry3::from_parts(
+        nalgebra::Translation3::from(*eye),
+        nalgebra::UnitQuaternion::from_rotation_matrix(&r),
+    )
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,290 @@
+use super::*;
+use nalgebra::{Isometry3, UnitQuaternion};
+use smsnav_sensors::TargetBox;
+
+fn scenario() -> smsnav_config::Scenario {
+    smsnav_config::Scenario::load(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/default.toml"),
+    )
+    .unwrap()
+}
+
+/// A renderer whose images carry the signal alone: no noise, no PSF, no black level.
+fn exact(mut s: smsnav_config::Scenario, uniform: bool) -> Renderer {
+    let i = &mut s.file.sensors.images;
+    i.read_noise_e = 0.0;
+    i.electrons_per_dn = 1e12;
+    i.black_level_dn = 0.0;
+    i.psf_sigma_px = 0.0;
+    if uniform {
+        i.tag_white_albedo = i.face_albedo;
+        i.tag_black_albedo = i.face_albedo;
+    }
+    Renderer::new(&s)
+}
+
+/// The base camera 10 m out along the target's +x axis, rolled by `roll_deg` about its boresight.
+fn camera_on_x(roll_deg: f64) -> Isometry3<f64> {
+    let eye = Vector3::new(10.0, 0.0, 0.0);
+    let pose = look_at(&eye, &Vector3::zeros(), &Vector3::z());
+    let roll = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll_deg.to_radians());
+    Isometry3::from_parts(pose.translation, pose.rotation * roll)
+}
+
+struct Setup {
+    camera: Isometry3<f64>,
+    target: UnitQuaternion<f64>,
+    boxed: TargetBox,
+    sun: Vector3<f64>,
+    in_shadow: bool,
+    links: Vec<Capsule>,
+}
+
+impl Setup {
+    fn new(r: &Renderer, camera: Isometry3<f64>, sun: Vector3<f64>) -> Setup {
+        Setup {
+            camera,
+            target: UnitQuaternion::identity(),
+            boxed: TargetBox {
+                half_size_m: r.layout().half_size_m,
+            },
+            sun: sun.normalize(),
+            in_shadow: false,
+            links: Vec::new(),
+        }
+    }
+
+    fn render(&self, r: &Renderer, frame: u64) -> (Vec<u8>, RenderStats) {
+        let scene = Scene {
+            camera: &self.camera,
+            target: &self.target,
+            target_box: &self.boxed,
+            sun_dir: &self.sun,
+            in_shadow: self.in_shadow,
+            occluders: &self.links,
+        };
+        let [w, h] = r.intrinsics(0).size_px;
+        let mut out = vec![0u8; (w * h) as usize];
+        let (_, stats) = r
+            .render(0, frame, frame * 1_000_000_000, &scene, &mut out)
+            .unwrap();
+        (out, stats)
+    }
+
+    fn project(&self, r: &Renderer, body: &Vector3<f64>) -> Vector2<f64> {
+        let p = self
+            .camera
+            .inverse_transform_point(&nalgebra::Point3::from(self.target * body));
+        r.intrinsics(0).project(&p.coords).unwrap()
+    }
+}
+
+#[test]
+fn a_face_is_drawn_where_the_camera_model_projects_its_vertices() {
+    // one face seen alone (+x, the camera on its normal, rolled so no edge is on a pixel row),
+    // uniform albedo, signal only: the image's area and centroid are the projected quad's
+    let r = exact(scenario(), true);
+    let s = Setup::new(&r, camera_on_x(7.0), Vector3::x());
+    let (img, stats) = s.render(&r, 0);
+    let h = r.layout().half_size_m;
+    let quad: Vec<Vector2<f64>> = [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)]
+        .iter()
+        .map(|(a, b)| s.project(&r, &Vector3::new(h.x, a * h.y, b * h.z)))
+        .collect();
+    // shoelace area and centroid of the projected quad
+    let (mut area, mut cx, mut cy) = (0.0, 0.0, 0.0);
+    for k in 0..4 {
+        let (p, q) = (quad[k], quad[(k + 1) % 4]);
+        let cross = p.x * q.y - q.x * p.y;
+        area += cross / 2.0;
+        cx += (p.x + q.x) * cross / 6.0;
+        cy += (p.y + q.y) * cross / 6.0;
+    }
+    let centroid = Vector2::new(cx, cy) / area;
+    let area = area.abs();
+    // an interior pixel is rounded to whole DN
+    let level = (r.img.face_albedo * (r.img.ambient_fraction + 1.0) * r.img.sun_signal_dn).round();
+    let w = r.intrinsics(0).size_px[0] as usize;
+    let (mut sum, mut su, mut sv) = (0.0, 0.0, 0.0);
+    for (k, v) in img.iter().enumerate() {
+        let v = *v as f64;
+        sum += v;
+        su += v * (k % w) as f64;
+        sv += v * (k / w) as f64;
+    }
+    let drawn = Vector2::new(su, sv) / sum;
+    assert!(stats.edge_pixels > 500, "the edges were supersampled");
+    assert!(
+        (sum / level / area - 1.0).abs() < 2e-3,
+        "area drawn {} px², projected {area} px²",
+        sum / level
+    );
+    assert!(
+        (drawn - centroid).norm() < 0.01,
+        "centroid drawn {drawn:?}, projected {centroid:?}"
+    );
+}
+
+#[test]
+fn a_tag_vertex_is_drawn_where_the_camera_model_projects_it() {
+    // the tags' white corners meet at the box vertex: the corner pixel straddles the projected
+    // vertex, the pixels around it are white tag or black sky as the projection says
+    let r = exact(scenario(), false);
+    let s = Setup::new(&r, camera_on_x(0.0), Vector3::x());
+    let (img, _) = s.render(&r, 0);
+    let w = r.intrinsics(0).size_px[0] as usize;
+    let white = r.img.tag_white_albedo * (r.img.ambient_fraction + 1.0) * r.img.sun_signal_dn;
+    for m in &r.layout().tags {
+        if m.axis != 0 || m.vertex_body.x < 0.0 {
+            continue;
+        }
+        let uv = s.project(&r, &m.vertex_body);
+        // towards the face centre from the vertex: white tag border; away from it: sky
+        let inward = (s.project(&r, &Vector3::new(1.0, 0.0, 0.0)) - uv).normalize();
+        let at = |p: Vector2<f64>| img[p.y.round() as usize * w + p.x.round() as usize] as f64;
+        assert!(
+            (at(uv + inward * 3.0) - white).abs() <= 1.0,
+            "white border inside"
+        );
+        assert_eq!(at(uv - inward * 3.0), 0.0, "sky outside");
+    }
+}
+
+#[test]
+fn faces_are_lambertian_with_ambient_light_and_dark_in_the_earth_s_shadow() {
+    let r = exact(scenario(), true);
+    let w = r.intrinsics(0).size_px[0] as usize;
+    let centre = |s: &Setup| {
+        let (img, _) = s.render(&r, 0);
+        let uv = s.project(&r, &Vector3::new(r.layout().half_size_m.x, 0.1, 0.1));
+        img[uv.y.round() as usize * w + uv.x.round() as usize] as f64
+    };
+    let full = r.img.face_albedo * r.img.sun_signal_dn;
+    for deg in [0.0f64, 40.0, 75.0, 100.0] {
+        let sun = Vector3::new(deg.to_radians().cos(), deg.to_radians().sin(), 0.0);
+        let s = Setup::new(&r, camera_on_x(0.0), sun);
+        let expect = full * (r.img.ambient_fraction + deg.to_radians().cos().max(0.0));
+        assert!(
+            (centre(&s) - expect).abs() <= 0.5,
+            "Sun {deg}° off the normal"
+        );
+    }
+    let mut s = Setup::new(&r, camera_on_x(0.0), Vector3::x());
+    s.in_shadow = true;
+    assert_eq!(centre(&s), 0.0);
+}
+
+#[test]
+fn pixel_noise_is_read_noise_on_the_sky_and_photon_noise_on_the_target() {
+    let mut sc = scenario();
+    sc.file.sensors.images.psf_sigma_px = 0.0;
+    let r = Renderer::new(&sc);
+    let s = Setup::new(&r, camera_on_x(0.0), Vector3::x());
+    let (img, stats) = s.render(&r, 3);
+    let w = r.intrinsics(0).size_px[0] as usize;
+    let i = &r.img;
+    let g = i.electrons_per_dn;
+    let stats_of = |vals: &[f64]| {
+        let m = vals.iter().sum::<f64>() / vals.len() as f64;
+        let v = vals.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (vals.len() - 1) as f64;
+        (m, v)
+    };
+    // the sky: rows above the traced rectangle
+    let sky: Vec<f64> = img[..stats.roi[1] as usize * w]
+        .iter()
+        .map(|v| *v as f64)
+        .collect();
+    let (m, v) = stats_of(&sky);
+    let sigma = i.read_noise_e / g;
+    assert!((m - i.black_level_dn).abs() < 0.01, "sky mean {m}");
+    // rounding adds 1/12 DN² to a σ well above a DN; below it the table is exact
+    let expect = rounded_normal_variance(i.black_level_dn, sigma);
+    assert!(
+        (v / expect - 1.0).abs() < 0.02,
+        "sky variance {v}, expected {expect}"
+    );
+    // a patch of plain face (between the tags): photon + read noise
+    let h = r.layout().half_size_m;
+    let c = s.project(&r, &Vector3::new(h.x, 0.0, 0.0));
+    let mut face = Vec::new();
+    for dy in -10..=10 {
+        for dx in -10..=10 {
+            face.push(img[(c.y as i64 + dy) as usize * w + (c.x as i64 + dx) as usize] as f64);
+        }
+    }
+    let signal = i.face_albedo * (i.ambient_fraction + 1.0) * i.sun_signal_dn;
+    let (m, v) = stats_of(&face);
+    let expect = (signal * g + i.read_noise_e.powi(2)) / (g * g) + 1.0 / 12.0;
+    assert!((m - signal - i.black_level_dn).abs() < 0.3, "face mean {m}");
+    assert!(
+        (v / expect - 1.0).abs() < 0.25,
+        "face variance {v}, expected {expect}"
+    );
+}
+
+/// Variance of `round(N(mean, σ²))`.
+fn rounded_normal_variance(mean: f64, sigma: f64) -> f64 {
+    let cdf = |x: f64| 0.5 * (1.0 + libm::erf((x - mean) / (sigma * std::f64::consts::SQRT_2)));
+    let (mut m1, mut m2) = (0.0, 0.0);
+    for k in 0..256 {
+        let p = cdf(k as f64 + 0.5) - if k == 0 { 0.0 } else { cdf(k as f64 - 0.5) };
+        m1 += p * k as f64;
+        m2 += p * (k * k) as f64;
+    }
+    m2 - m1 * m1
+}
+
+#[test]
+fn a_frame_is_a_function_of_its_seed_camera_and_index_alone() {
+    let r = Renderer::new(&scenario());
+    let s = Setup::new(&r, camera_on_x(5.0), Vector3::new(1.0, 0.3, 0.2));
+    let (a, _) = s.render(&r, 11);
+    assert_eq!(a, s.render(&r, 11).0, "same frame, same bytes");
+    assert_ne!(a, s.render(&r, 12).0, "another frame, other noise");
+}
+
+#[test]
+fn the_arm_hides_what_is_behind_it() {
+    let r = exact(scenario(), true);
+    let mut s = Setup::new(&r, camera_on_x(0.0), Vector3::x());
+    let w = r.intrinsics(0).size_px[0] as usize;
+    let uv = s.project(&r, &Vector3::new(1.0, 0.1, 0.1));
+    let at = |img: &[u8]| img[uv.y.round() as usize * w + uv.x.round() as usize] as f64;
+    let face = at(&s.render(&r, 0).0);
+    // a link across the line of sight, 5 m from the camera, lit from the camera's side
+    s.links.push(Capsule {
+        a: Vector3::new(5.0, -1.0, 0.05),
+        b: Vector3::new(5.0, 1.0, 0.05),
+        radius: 0.1,
+    });
+    let arm = at(&s.render(&r, 0).0);
+    let expect = r.img.arm_albedo * (r.img.ambient_fraction + 1.0) * r.img.sun_signal_dn;
+    assert!((face - arm).abs() > 5.0, "the face ({face}) is hidden");
+    assert!(
+        (arm - expect).abs() < 0.2 * expect,
+        "the link's lit side ({arm}, {expect})"
+    );
+}
+
+#[test]
+fn a_buffer_of_the_wrong_size_is_refused() {
+    let r = Renderer::new(&scenario());
+    let s = Setup::new(&r, camera_on_x(0.0), Vector3::x());
+    let scene = Scene {
+        camera: &s.camera,
+        target: &s.target,
+        target_box: &s.boxed,
+        sun_dir: &s.sun,
+        in_shadow: false,
+        occluders: &[],
+    };
+    let mut small = vec![0u8; 100];
+    assert_eq!(
+        r.render(0, 0, 0, &scene, &mut small).unwrap_err(),
+        RenderError::BufferSize {
+            got: 100,
+            width: 1920,
+            height: 1200
+        }
+    );
+}
