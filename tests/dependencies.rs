@@ -112,6 +112,7 @@ fn the_flight_software_links_no_simulation_crate() {
             "smsnav-pipeline",
             "smsnav-recording",
             "smsnav-sensors",
+            "smsnav-render",
         ] {
             assert!(
                 !r.contains(sim) || (who == "smsnav-estimator" && sim == "smsnav-sensors"),

@@ -2,7 +2,7 @@
 //! pipeline processes run), with `estimates.csv` and `summary.json` written to `--out`.
 
 use anyhow::Context as _;
-use smsnav_config::{CalibrationMode, FilterVariant, ProcessModel};
+use smsnav_config::{CalibrationMode, FilterVariant, ProcessModel, SensorPipeline};
 use smsnav_runner::{RunOptions, run, summarize};
 use smsnav_runtime::ProcessError;
 use std::path::PathBuf;
@@ -70,6 +70,11 @@ pub struct EstimateArgs {
     /// (rad²/s³), EE linear, EE angular, comma-separated.
     #[arg(long, value_delimiter = ',')]
     pub psd: Option<Vec<f64>>,
+    /// Where the features come from (default: the scenario's sensors.pipeline): projected
+    /// (exact projections + the scenario's pixel noise) or images (rendered frames and the
+    /// marker extractor; prints the extraction's audit against the truth).
+    #[arg(long, value_parser = ["projected", "images"])]
+    pub pipeline: Option<String>,
     /// Skip the posterior bound (bound.csv and the efficiency figures).
     #[arg(long)]
     pub no_bound: bool,
@@ -95,6 +100,14 @@ pub fn run_tool(a: &EstimateArgs) -> Result<(), ProcessError> {
             ));
         }
         f.camera_mount_states = true;
+    }
+    if let Some(p) = &a.pipeline {
+        let mut file = scenario.file.clone();
+        file.sensors.pipeline = match p.as_str() {
+            "images" => SensorPipeline::Images,
+            _ => SensorPipeline::Projected,
+        };
+        scenario = smsnav_config::Scenario::resolve(file, &a.config)?;
     }
     for w in scenario.warnings() {
         eprintln!("WARNING: {w}");
@@ -137,6 +150,12 @@ pub fn run_tool(a: &EstimateArgs) -> Result<(), ProcessError> {
     smsnav_runner::run::write_innovations_csv(&a.out.join("innovations.csv"), &out).map_err(io)?;
     let grp = smsnav_geometry::Grp::new(scenario.file.filter.grp_a, scenario.file.filter.grp_f)
         .map_err(|e| anyhow::anyhow!("{e}"))?;
+    if let Some(images) = &out.images {
+        images
+            .write_csv(&a.out.join("images.csv"))
+            .with_context(|| format!("writing {}", a.out.join("images.csv").display()))?;
+        eprint!("image chain:\n{}", images.report());
+    }
     if let Some(c) = &out.calibration {
         smsnav_runner::run::write_calibration_csv(
             &a.out.join("calibration.csv"),
@@ -190,6 +209,7 @@ pub fn run_bound(a: &BoundArgs) -> Result<(), ProcessError> {
         calibration: a.calibration,
         camera_mount_states: false,
         psd: None,
+        pipeline: None,
         no_bound: false,
     })
 }

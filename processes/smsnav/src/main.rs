@@ -12,6 +12,7 @@ mod camera_tool;
 mod campaign_tool;
 mod dynamics_tool;
 mod estimate_tool;
+mod frames_tool;
 mod probe;
 mod visibility_tool;
 
@@ -57,6 +58,9 @@ enum Command {
     /// Run a scenario's truth in-process and count, every camera frame, the markers each camera
     /// sees and why the others are not seen (CSV on stdout; the paper's Fig. 5).
     Visibility(visibility_tool::VisibilityArgs),
+    /// Run a scenario's truth in-process through the image chain and write both cameras'
+    /// frames at the given times as PNG, with the extracted markers (features.csv).
+    RenderFrames(frames_tool::FramesArgs),
     /// Run truth, sensors and the estimator in-process and write estimates.csv and summary.json
     /// (the library code of the pipeline processes; see --help for the columns).
     Estimate(estimate_tool::EstimateArgs),
@@ -92,6 +96,7 @@ fn run(command: Command) -> Result<(), ProcessError> {
         Command::Dynamics(args) => dynamics_tool::run(&args),
         Command::CameraProject(args) => camera_tool::run(&args),
         Command::Visibility(args) => visibility_tool::run(&args),
+        Command::RenderFrames(args) => frames_tool::run(&args),
         Command::Estimate(args) => estimate_tool::run_tool(&args),
         Command::Bound(args) => estimate_tool::run_bound(&args),
         Command::Campaign(cmd) => campaign_tool::run(&cmd),

@@ -154,6 +154,7 @@ pub fn frame_sample(
             marker_id: ((frame + k as u64) % 8) as u32,
             u_px: (frame * 3 + k as u64) as f64 + 0.25,
             v_px: salt as f64 + k as f64 * 0.5,
+            cov_px2: [0.0; 3],
         })
         .collect();
     (

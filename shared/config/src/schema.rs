@@ -565,7 +565,7 @@ pub struct Images {
 impl Default for Images {
     fn default() -> Self {
         Images {
-            tag_size_m: 0.5,
+            tag_size_m: 0.6,
             face_albedo: 0.3,
             tag_white_albedo: 0.85,
             tag_black_albedo: 0.04,

@@ -7,6 +7,7 @@
 pub mod control;
 pub mod ensemble;
 pub mod evaluate;
+pub mod images;
 pub mod output;
 pub mod summary;
 

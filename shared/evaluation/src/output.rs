@@ -66,6 +66,8 @@ pub struct RunOutput {
     pub nees_bodies: Vec<[f64; 2]>,
     /// A calibrated filter's calibration against the truth's (`None` without calibration).
     pub calibration: Option<CalibrationTrack>,
+    /// The image chain's extraction against the truth (`sensors.pipeline = "images"`).
+    pub images: Option<crate::images::ImageAudit>,
     /// The closed loop's track (`None` in open loop).
     pub control: Option<ControlTrack>,
 }

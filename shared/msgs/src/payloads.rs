@@ -299,7 +299,7 @@ pub struct FeatureFrameHeader {
 /// One detected marker in one image.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
-#[type_name("smsnav::Feature/v1")]
+#[type_name("smsnav::Feature/v2")]
 pub struct Feature {
     /// Camera index (< [`N_CAMERAS`]).
     pub camera: u32,
@@ -309,6 +309,16 @@ pub struct Feature {
     pub u_px: f64,
     /// Vertical pixel coordinate, px (0 = top edge of the first pixel row).
     pub v_px: f64,
+    /// The detector's covariance of `(u, v)`, px²: `[uu, uv, vv]`; all zero when the source
+    /// gives none (the projected camera: the estimator uses the scenario's `pixel_sigma_px`).
+    pub cov_px2: [f64; 3],
+}
+
+impl Feature {
+    /// Whether the source gave a covariance.
+    pub fn has_covariance(&self) -> bool {
+        self.cov_px2 != [0.0; 3]
+    }
 }
 
 /// Estimator flag: a measurement update was applied at this time.
@@ -531,7 +541,7 @@ const _: () = {
     assert!(size_of::<Commands>() == 24 + 48 + 8 + 5 * 64 + 16 + 16);
     assert!(size_of::<JointReadings>() == 24 + 8 + 3 * 64);
     assert!(size_of::<FeatureFrameHeader>() == 32);
-    assert!(size_of::<Feature>() == 24 && align_of::<Feature>() == 8);
+    assert!(size_of::<Feature>() == 24 + 24 && align_of::<Feature>() == 8);
     assert!(size_of::<Estimate>() == 24 + 208 + 192 + 8 + 16 + 8);
     assert!(size_of::<InnovationHeader>() == 40);
     assert!(size_of::<Innovation>() == 8 + 16 + 24 + 8 + 8);

@@ -99,6 +99,9 @@ pub enum FeatureDefect {
     /// A pixel coordinate is NaN or infinite.
     #[error("non-finite pixel coordinate")]
     NonFinitePixel,
+    /// The covariance is given but not positive definite (or not finite).
+    #[error("feature covariance is not positive definite")]
+    BadCovariance,
 }
 
 /// Implemented by every fixed-size payload.
@@ -289,6 +292,12 @@ impl Feature {
         }
         if !(self.u_px.is_finite() && self.v_px.is_finite()) {
             return Err(FeatureDefect::NonFinitePixel);
+        }
+        let [uu, uv, vv] = self.cov_px2;
+        if self.has_covariance()
+            && !(uu > 0.0 && vv > 0.0 && uv * uv < uu * vv && uu.is_finite() && vv.is_finite())
+        {
+            return Err(FeatureDefect::BadCovariance);
         }
         Ok(())
     }
@@ -613,6 +622,7 @@ mod tests {
             marker_id: 3,
             u_px: 10.0,
             v_px: 20.0,
+            cov_px2: [0.0; 3],
         };
         assert_eq!(validate_feature_frame(&h, &[good, good]), Ok(()));
         assert!(matches!(
@@ -653,6 +663,22 @@ mod tests {
             .check(),
             Err(FeatureDefect::NonFinitePixel)
         );
+        let measured = Feature {
+            cov_px2: [0.01, 0.002, 0.04],
+            ..good
+        };
+        assert_eq!(measured.check(), Ok(()));
+        for bad in [[0.01, 0.03, 0.04], [-0.01, 0.0, 0.04], [f64::NAN, 0.0, 1.0]] {
+            assert_eq!(
+                Feature {
+                    cov_px2: bad,
+                    ..good
+                }
+                .check(),
+                Err(FeatureDefect::BadCovariance),
+                "{bad:?}"
+            );
+        }
     }
 
     #[test]

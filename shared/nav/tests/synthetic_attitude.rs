@@ -63,6 +63,7 @@ fn features(model: &NavModel, x: &NavState, t_s: f64, rng: &mut impl rand::Rng) 
                 marker_id: id,
                 u_px: uv.x,
                 v_px: uv.y,
+                cov_px2: [0.0; 3],
             });
         }
     }

@@ -57,6 +57,9 @@ impl SensorDigest {
             fnv(d, ((f.camera as u64) << 32) | f.marker_id as u64);
             fnv(d, f.u_px.to_bits());
             fnv(d, f.v_px.to_bits());
+            for c in f.cov_px2 {
+                fnv(d, c.to_bits());
+            }
         }
     }
 

@@ -5,6 +5,7 @@
 //! "Time, determinism and flow control"). No IPC here: payloads are plain `repr(C)` values.
 
 pub mod digest;
+pub mod images;
 pub mod sensors;
 pub mod truth;
 

@@ -1,12 +1,15 @@
 //! The camera and encoder processes' work on one truth sample.
 
+use crate::images::ImageChain;
 use nalgebra::{Isometry3, Translation3, Vector3};
+use smsnav_config::SensorPipeline;
+use smsnav_evaluation::images::ImageAudit;
 use smsnav_geometry::quat_from_xyzw;
 use smsnav_msgs::{
     FLAG_END_OF_RUN, Feature, FeatureFrameHeader, Header, JointReadings, MAX_JOINTS, Source,
     TruthState,
 };
-use smsnav_sensors::{CameraRig, EncoderError, Encoders, RigError, Truth};
+use smsnav_sensors::{CameraRig, EncoderError, Encoders, Frame, RigError, Truth};
 
 /// Why a truth sample could not be turned into measurements.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -22,6 +25,9 @@ pub enum StepError {
     /// The camera rig refused the sample.
     #[error(transparent)]
     Rig(#[from] RigError),
+    /// The marker extractor failed on an image.
+    #[error(transparent)]
+    Vision(#[from] smsnav_vision::VisionError),
     /// The encoders refused the sample.
     #[error(transparent)]
     Encoders(#[from] EncoderError),
@@ -43,6 +49,7 @@ fn pose(field: &'static str, r: &[f64; 3], q: &[f64; 4]) -> Result<Isometry3<f64
 /// function of simulation time, so a restarted process numbers as its predecessor did).
 pub struct CameraStep {
     rig: CameraRig,
+    images: Option<ImageChain>,
     frames: u64,
     features: Vec<Feature>,
 }
@@ -50,14 +57,27 @@ pub struct CameraStep {
 impl CameraStep {
     /// The scenario's cameras (the arm's links capsules of `chaser.link_radius_m` for
     /// occlusion).
-    pub fn new(
-        scenario: &smsnav_config::Scenario,
-    ) -> Result<CameraStep, smsnav_multibody::ModelError> {
+    pub fn new(scenario: &smsnav_config::Scenario) -> Result<CameraStep, String> {
+        let images = match scenario.file.sensors.pipeline {
+            SensorPipeline::Projected => None,
+            SensorPipeline::Images => Some(ImageChain::new(scenario).map_err(|e| e.to_string())?),
+        };
         Ok(CameraStep {
-            rig: CameraRig::new(scenario)?,
+            rig: CameraRig::new(scenario).map_err(|e| e.to_string())?,
+            images,
             frames: 0,
             features: Vec::with_capacity(64),
         })
+    }
+
+    /// Camera `c`'s last rendered image (`pipeline = "images"`).
+    pub fn image(&self, c: usize) -> Option<&[u8]> {
+        self.images.as_ref().map(|i| i.image(c))
+    }
+
+    /// The image chain's audit (`pipeline = "images"`).
+    pub fn image_audit(&self) -> Option<&ImageAudit> {
+        self.images.as_ref().map(|i| i.audit())
     }
 
     /// Frames produced by this step so far.
@@ -97,17 +117,35 @@ impl CameraStep {
                 sun_dir: &sun,
                 in_shadow: t.in_shadow == 1,
             };
-            for (c, frame) in self.rig.frames(t_ns, &truth)?.iter().enumerate() {
-                let Some(frame) = frame else { continue };
+            let frames: [Option<(Frame, Vec<[f64; 3]>)>; 2] = match &mut self.images {
+                None => self
+                    .rig
+                    .frames(t_ns, &truth)?
+                    .map(|f| f.map(|f| (f, Vec::new()))),
+                Some(chain) => {
+                    self.rig.prepare(t_ns, &truth)?;
+                    let mut out = [None, None];
+                    for (c, o) in out.iter_mut().enumerate() {
+                        if self.rig.is_frame_time(c, t_ns) {
+                            let scene = self.rig.scene(c, &truth);
+                            *o = Some(chain.frame(&self.rig, c, t_ns, &scene)?);
+                        }
+                    }
+                    out
+                }
+            };
+            for (c, frame) in frames.iter().enumerate() {
+                let Some((frame, covs)) = frame else { continue };
                 if frame.delivered {
                     mask |= 1 << c;
                 }
                 self.features
-                    .extend(frame.detections.iter().map(|d| Feature {
+                    .extend(frame.detections.iter().enumerate().map(|(k, d)| Feature {
                         camera: c as u32,
                         marker_id: d.marker_id,
                         u_px: d.uv.x,
                         v_px: d.uv.y,
+                        cov_px2: covs.get(k).copied().unwrap_or([0.0; 3]),
                     }));
             }
         }

@@ -138,3 +138,69 @@ fn a_driven_truth_and_a_restored_snapshot_reproduce_the_in_process_truth() {
     );
     assert!(truth::TruthSnapshot::from_bytes(&[0u8; 40]).is_none());
 }
+
+/// The image chain in the camera step: the features of a frame come from rendered images with
+/// the extractor's covariance, within a small fraction of a pixel of the noise-free
+/// projections, the same bytes from two steps (a restarted camera process renders what its
+/// predecessor did), and an outage delivers no image.
+#[test]
+fn the_image_chain_gives_covariance_carrying_features_at_the_projections() {
+    let s = scenario(|t| {
+        t.replacen(
+            "[sensors.cameras.base]",
+            "[sensors]\npipeline = \"images\"\n\n[sensors.cameras.base]",
+            1,
+        )
+    });
+    assert_eq!(
+        s.file.sensors.pipeline,
+        smsnav_config::SensorPipeline::Images
+    );
+    // the same scene without pixel noise, through the projected camera
+    let exact = scenario(|t| t.replace("pixel_sigma_px = 1.0", "pixel_sigma_px = 0.0"));
+    // a mid-run view (the first minute shows few markers)
+    let mut truth = truth::TruthRun::new(&s, Options::default()).unwrap();
+    let state = loop {
+        let (_, state, _, _) = truth.next_sample().unwrap().unwrap();
+        if state.header.t_sim_ns == 200_000_000_000 {
+            break state;
+        }
+    };
+    let (mut a, mut b) = (CameraStep::new(&s).unwrap(), CameraStep::new(&s).unwrap());
+    let (_, fa) = a.on_truth(&state, false).unwrap().unwrap();
+    let fa = fa.to_vec();
+    let (_, fb) = b.on_truth(&state, false).unwrap().unwrap();
+    assert_eq!(fa, fb, "a frame is a function of its inputs");
+    let mut p = CameraStep::new(&exact).unwrap();
+    let (_, fp) = p.on_truth(&state, false).unwrap().unwrap();
+    assert!(fa.len() >= 5, "the view shows markers: {fa:?}");
+    for f in &fa {
+        assert!(f.has_covariance() && f.check().is_ok(), "{f:?}");
+        let q = fp
+            .iter()
+            .find(|x| x.camera == f.camera && x.marker_id == f.marker_id)
+            .expect("the projected camera reports it too");
+        let e = ((f.u_px - q.u_px).powi(2) + (f.v_px - q.v_px).powi(2)).sqrt();
+        assert!(e < 0.3, "{f:?} is {e} px from its projection");
+        assert!(
+            f.cov_px2[0].sqrt() < 0.2 && f.cov_px2[2].sqrt() < 0.2,
+            "{f:?}"
+        );
+    }
+    assert!(fp.iter().all(|f| !f.has_covariance()));
+    let audit = a.image_audit().unwrap();
+    assert_eq!(audit.frames, 2);
+    assert_eq!(audit.wrong_identity, [0, 0]);
+    // a camera outage: no image, no bit in the mask
+    let out = scenario(|t| {
+        t.replacen(
+            "[sensors.cameras.base]",
+            "[sensors]\npipeline = \"images\"\n\n[sensors.cameras.base]",
+            1,
+        ) + "\n[[faults]]\nkind = \"camera_outage\"\ncamera = \"ee\"\nstart_s = 190.0\nend_s = 210.0\n"
+    });
+    let mut step = CameraStep::new(&out).unwrap();
+    let (h, f) = step.on_truth(&state, false).unwrap().unwrap();
+    assert_eq!(h.camera_mask, 0b01);
+    assert!(f.iter().all(|x| x.camera == 0));
+}

@@ -586,6 +586,7 @@ impl Session {
             nees: Vec::new(),
             nees_bodies: Vec::new(),
             control: self.judge.as_ref().map(|j| j.track().clone()),
+            images: None,
         };
         let mut summary = smsnav_evaluation::summarize(&out, &self.grp);
         summary.events = c

@@ -463,9 +463,9 @@ impl Renderer {
             let xy = intr.unproject(&Vector2::new(u, v));
             frame.sample(xy.x, xy.y)
         };
-        // lattice point (i, j) is the corner (x0 + i − ½, y0 + j − ½)
-        let corner =
-            |i: usize, j: usize| at(x0 as f64 + i as f64 - 0.5, y0 as f64 + j as f64 - 0.5);
+        // pixel (i, j) covers [i, i + 1) × [j, j + 1) (the feature contract's pixel coordinates:
+        // 0 is the left edge of the first column); lattice point (i, j) is the corner (x0 + i, y0 + j)
+        let corner = |i: usize, j: usize| at(x0 as f64 + i as f64, y0 as f64 + j as f64);
         let (bx, by) = (nx.div_ceil(B), ny.div_ceil(B));
         let (cw, ch) = (2 * bx + 1, 2 * by + 1);
         let coarse: Vec<(u32, f32)> = (0..ch)
@@ -503,7 +503,10 @@ impl Renderer {
                 }
                 for j in 0..wy {
                     for i in 0..wx {
-                        let (u, v) = ((x0 as usize + pi + i) as f64, (y0 as usize + pj + j) as f64);
+                        let (u, v) = (
+                            (x0 as usize + pi + i) as f64 + 0.5,
+                            (y0 as usize + pj + j) as f64 + 0.5,
+                        );
                         let centre = at(u, v);
                         // one albedo at the four corners and the centre: a flat pixel
                         let f = |a: usize, b: usize| class(fine[(j + b) * (B + 1) + i + a].0);

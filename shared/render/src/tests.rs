@@ -109,8 +109,8 @@ fn a_face_is_drawn_where_the_camera_model_projects_its_vertices() {
     for (k, v) in img.iter().enumerate() {
         let v = *v as f64;
         sum += v;
-        su += v * (k % w) as f64;
-        sv += v * (k / w) as f64;
+        su += v * ((k % w) as f64 + 0.5);
+        sv += v * ((k / w) as f64 + 0.5);
     }
     let drawn = Vector2::new(su, sv) / sum;
     assert!(stats.edge_pixels > 500, "the edges were supersampled");
@@ -141,7 +141,7 @@ fn a_tag_vertex_is_drawn_where_the_camera_model_projects_it() {
         let uv = s.project(&r, &m.vertex_body);
         // towards the face centre from the vertex: white tag border; away from it: sky
         let inward = (s.project(&r, &Vector3::new(1.0, 0.0, 0.0)) - uv).normalize();
-        let at = |p: Vector2<f64>| img[p.y.round() as usize * w + p.x.round() as usize] as f64;
+        let at = |p: Vector2<f64>| img[p.y.floor() as usize * w + p.x.floor() as usize] as f64;
         assert!(
             (at(uv + inward * 3.0) - white).abs() <= 1.0,
             "white border inside"
@@ -157,7 +157,7 @@ fn faces_are_lambertian_with_ambient_light_and_dark_in_the_earth_s_shadow() {
     let centre = |s: &Setup| {
         let (img, _) = s.render(&r, 0);
         let uv = s.project(&r, &Vector3::new(r.layout().half_size_m.x, 0.1, 0.1));
-        img[uv.y.round() as usize * w + uv.x.round() as usize] as f64
+        img[uv.y.floor() as usize * w + uv.x.floor() as usize] as f64
     };
     let full = r.img.face_albedo * r.img.sun_signal_dn;
     for deg in [0.0f64, 40.0, 75.0, 100.0] {
@@ -249,7 +249,7 @@ fn the_arm_hides_what_is_behind_it() {
     let mut s = Setup::new(&r, camera_on_x(0.0), Vector3::x());
     let w = r.intrinsics(0).size_px[0] as usize;
     let uv = s.project(&r, &Vector3::new(1.0, 0.1, 0.1));
-    let at = |img: &[u8]| img[uv.y.round() as usize * w + uv.x.round() as usize] as f64;
+    let at = |img: &[u8]| img[uv.y.floor() as usize * w + uv.x.floor() as usize] as f64;
     let face = at(&s.render(&r, 0).0);
     // a link across the line of sight, 5 m from the camera, lit from the camera's side
     s.links.push(Capsule {

@@ -51,6 +51,7 @@ fn setup() -> (smsnav_config::Scenario, Inputs, Vec<Feature>) {
             marker_id: id.marker,
             u_px: px[2 * k] + 0.7,
             v_px: px[2 * k + 1] - 0.4,
+            cov_px2: [0.0; 3],
         })
         .collect();
     (s, inputs, features)

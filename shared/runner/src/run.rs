@@ -234,6 +234,7 @@ pub fn run_with_feedback(
         nees: Vec::new(),
         nees_bodies: Vec::new(),
         control: None,
+        images: None,
         calibration: (!estimator.filter().config().param_sigma.is_empty()).then(|| {
             CalibrationTrack {
                 n_joints: s.n_joints,
@@ -356,6 +357,7 @@ pub fn run_with_feedback(
         }
         out.bounds = Some(bounds);
     }
+    out.images = camera.image_audit().cloned();
     out.wall_s = wall0.elapsed().as_secs_f64();
     Ok(out)
 }

@@ -128,6 +128,38 @@ impl CameraNoise {
         ideal: &[(u32, Result<Vector2<f64>, Rejection>)],
         all_ids: &[u32],
     ) -> Frame {
+        self.apply(frame_index, t_ns, ideal, all_ids, self.sigma_px)
+    }
+
+    /// The faults alone on measured positions (`measured`: per marker id, where an extractor
+    /// found it, or why it is not reported): the same draws as [`CameraNoise::frame`], no pixel
+    /// noise added (the image chain's noise is in its images).
+    pub fn faults_on(
+        &self,
+        frame_index: u64,
+        t_ns: u64,
+        measured: &[(u32, Result<Vector2<f64>, Rejection>)],
+        all_ids: &[u32],
+    ) -> Frame {
+        self.apply(frame_index, t_ns, measured, all_ids, 0.0)
+    }
+
+    /// Whether camera images are delivered at `t_ns` (no outage).
+    pub fn delivers(&self, t_ns: u64) -> bool {
+        !self
+            .faults
+            .iter()
+            .any(|f| f.active(t_ns) && matches!(f.fault, CameraFault::Outage))
+    }
+
+    fn apply(
+        &self,
+        frame_index: u64,
+        t_ns: u64,
+        ideal: &[(u32, Result<Vector2<f64>, Rejection>)],
+        all_ids: &[u32],
+        sigma_px: f64,
+    ) -> Frame {
         let active: Vec<&CameraFault> = self
             .faults
             .iter()
@@ -173,7 +205,7 @@ impl CameraNoise {
             );
             let mut d = Detection {
                 marker_id: *id,
-                uv: uv + Vector2::new(nu, nv) * self.sigma_px,
+                uv: uv + Vector2::new(nu, nv) * sigma_px,
             };
             for f in &active {
                 match f {

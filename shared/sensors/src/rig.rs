@@ -1,9 +1,9 @@
 //! The scenario's two cameras as one rig: what both see at a truth sample, with noise and
 //! faults — the whole camera model in one call (in-process runs and the camera process).
 
-use crate::camera::{Intrinsics, Scene, TargetBox, arm_capsules, observe};
+use crate::camera::{Capsule, Intrinsics, Rejection, Scene, TargetBox, arm_capsules, observe};
 use crate::noise::{CameraNoise, Frame, camera_faults};
-use nalgebra::{Isometry3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, UnitQuaternion, Vector2, Vector3};
 use smsnav_multibody::{BaseKind, Model, ModelError, Workspace};
 
 /// What the rig needs from the truth at one sample (LVLH).
@@ -37,6 +37,7 @@ pub struct CameraRig {
     ws: Workspace,
     link_radius_m: f64,
     joints: usize,
+    capsules: Vec<Capsule>,
 }
 
 /// Why the rig cannot use a truth sample.
@@ -83,6 +84,7 @@ impl CameraRig {
             joints: model.n_joints(),
             model,
             link_radius_m: f.chaser.link_radius_m,
+            capsules: Vec::new(),
         })
     }
 
@@ -105,6 +107,21 @@ impl CameraRig {
     /// noise keyed by its own frame index `t_ns / period` (so cameras at different rates never
     /// share draws).
     pub fn frames(&mut self, t_ns: u64, truth: &Truth) -> Result<[Option<Frame>; 2], RigError> {
+        if !self.prepare(t_ns, truth)? {
+            return Ok([None, None]);
+        }
+        Ok([0, 1].map(|c| {
+            if !self.is_frame_time(c, t_ns) {
+                return None;
+            }
+            let ideal = self.ideal(c, &self.scene(c, truth));
+            Some(self.noise[c].frame(self.frame_index(c, t_ns), t_ns, &ideal, &self.ids))
+        }))
+    }
+
+    /// Readies a truth sample's views (the arm's capsules); `false` when it is no camera's
+    /// frame time.
+    pub fn prepare(&mut self, t_ns: u64, truth: &Truth) -> Result<bool, RigError> {
         if truth.q_link.len() != self.joints {
             return Err(RigError::JointCount {
                 got: truth.q_link.len(),
@@ -112,39 +129,65 @@ impl CameraRig {
             });
         }
         if !(0..2).any(|c| self.is_frame_time(c, t_ns)) {
-            return Ok([None, None]);
+            return Ok(false);
         }
-        let capsules = arm_capsules(
+        self.capsules = arm_capsules(
             &self.model,
             &mut self.ws,
             truth.base,
             truth.q_link,
             self.link_radius_m,
         );
-        Ok([0, 1].map(|c| {
-            if !self.is_frame_time(c, t_ns) {
-                return None;
-            }
-            let scene = Scene {
-                camera: &truth.cameras[c],
-                target: truth.target,
-                target_box: &self.target_box,
-                sun_dir: truth.sun_dir,
-                in_shadow: truth.in_shadow,
-                occluders: if self.occlusion[c] { &capsules } else { &[] },
-            };
-            let ideal: Vec<_> = self
-                .markers
-                .iter()
-                .map(|(id, p)| {
-                    (
-                        *id,
-                        observe(&self.intrinsics[c], self.margins_px[c], &scene, p),
-                    )
-                })
-                .collect();
-            Some(self.noise[c].frame(t_ns / self.periods_ns[c], t_ns, &ideal, &self.ids))
-        }))
+        Ok(true)
+    }
+
+    /// Camera `c`'s scene at the prepared sample.
+    pub fn scene<'a>(&'a self, c: usize, truth: &'a Truth) -> Scene<'a> {
+        Scene {
+            camera: &truth.cameras[c],
+            target: truth.target,
+            target_box: &self.target_box,
+            sun_dir: truth.sun_dir,
+            in_shadow: truth.in_shadow,
+            occluders: if self.occlusion[c] {
+                &self.capsules
+            } else {
+                &[]
+            },
+        }
+    }
+
+    /// Each marker's exact image in camera `c`, or why the camera model does not report it.
+    pub fn ideal(&self, c: usize, scene: &Scene) -> Vec<(u32, Result<Vector2<f64>, Rejection>)> {
+        self.markers
+            .iter()
+            .map(|(id, p)| {
+                (
+                    *id,
+                    observe(&self.intrinsics[c], self.margins_px[c], scene, p),
+                )
+            })
+            .collect()
+    }
+
+    /// Camera `c`'s frame index at `t_ns` (its noise and image streams' key).
+    pub fn frame_index(&self, c: usize, t_ns: u64) -> u64 {
+        t_ns / self.periods_ns[c]
+    }
+
+    /// Camera `c`'s noise and faults.
+    pub fn noise(&self, c: usize) -> &CameraNoise {
+        &self.noise[c]
+    }
+
+    /// The target's marker ids.
+    pub fn ids(&self) -> &[u32] {
+        &self.ids
+    }
+
+    /// Camera `c`'s intrinsics and border margin, px.
+    pub fn intrinsics(&self, c: usize) -> (&Intrinsics, f64) {
+        (&self.intrinsics[c], self.margins_px[c])
     }
 }
 

@@ -12,7 +12,7 @@ use std::sync::Arc;
 pub struct Feature {
     /// Marker id (the box corner).
     pub marker_id: u32,
-    /// Image of the vertex, px (OpenCV convention: pixel (0, 0)'s centre at (0, 0)).
+    /// Image of the vertex, px (the feature contract's: 0 is the left edge of the first column).
     pub uv: Vector2<f64>,
     /// Its covariance, px².
     pub cov_px2: Matrix2<f64>,
@@ -75,8 +75,8 @@ const TAG_CORNERS: [[f64; 2]; 4] = [[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0
 /// 1σ per axis of what the fit's covariance leaves out (the renderer's anti-aliasing, the
 /// edge model's Gaussian blur for the optics and the pixel), px: sized on the constructed views
 /// of `shared/render/tests/chain.rs` (systematic errors 0.01–0.07 px at 8–20 m, 16–79°
-/// incidence), not on the default run.
-const MODEL_FLOOR_PX: f64 = 0.025;
+/// incidence; there the 2-dof NEES is 1.1–1.5 with it), not on the default run (1.8–1.9).
+const MODEL_FLOOR_PX: f64 = 0.02;
 /// χ²₂ gate (99.9 %) on a tag's vertex against its marker's fused vertex.
 const CONSISTENCY_CHI2: f64 = 13.82;
 /// Edge samples closer than this to a border corner (tag units of the 2-wide border) are left out.
@@ -96,7 +96,7 @@ impl Extractor {
             .map_err(|e| VisionError::Detector(e.to_string()))?;
         // quads are found on the image decimated by 2 (kornia's default, which finds large tags
         // that its full-resolution pass misses); the refinement below reads the full image
-        config.min_white_black_difference = 20;
+        config.min_white_black_difference = 8;
         let size = ImageSize {
             width: width as usize,
             height: height as usize,
@@ -157,8 +157,9 @@ impl Extractor {
             };
             // the detector's tag → image map at the four border corners
             let corners = TAG_CORNERS.map(|[x, y]| {
+                // the detector's pixel centres are at integers, ours at half-integers
                 let p = d.quad.homography_project(x as f32, y as f32);
-                Vector2::new(p.x as f64, p.y as f64)
+                Vector2::new(p.x as f64 + 0.5, p.y as f64 + 0.5)
             });
             let Some((uv, cov, corners)) =
                 homography(&corners).and_then(|h| refine_vertex(&img, &h))
@@ -213,7 +214,7 @@ fn inv2(m: &Matrix2<f64>) -> Matrix2<f64> {
         .unwrap_or_else(|| Matrix2::identity() * 1e12)
 }
 
-/// An 8-bit image (pixel centres at integers).
+/// An 8-bit image (pixel `(x, y)` covers `[x, x + 1) × [y, y + 1)`: its centre is at half-integers).
 struct Gray<'a> {
     data: &'a [u8],
     w: usize,
@@ -304,7 +305,7 @@ fn measure_edge(img: &Gray, h: &Matrix3<f64>, a: [f64; 2], b: [f64; 2]) -> Optio
     let mut px: Vec<(Vector2<f64>, f64)> = Vec::new();
     for y in y0 as usize..=y1 as usize {
         for x in x0 as usize..=x1 as usize {
-            let p = Vector2::new(x as f64, y as f64);
+            let p = Vector2::new(x as f64 + 0.5, y as f64 + 0.5);
             let t = (p - pa).dot(&dir) / len;
             let d = (p - pa).dot(&n0);
             if t > CORNER_CLEARANCE && t < 1.0 - CORNER_CLEARANCE && d.abs() <= half_width {

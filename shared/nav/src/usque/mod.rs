@@ -737,15 +737,23 @@ impl Filter {
         let t1_s = t1_ns as f64 * 1e-9;
         let mut ids = Vec::with_capacity(features.len());
         let mut z = Vec::with_capacity(2 * features.len());
+        // each coordinate's variance: the detector's when it gives one (its u–v correlation is
+        // left out: the update takes a diagonal R), else the scenario's pixel σ
+        let mut r = Vec::with_capacity(2 * features.len());
         for f in features {
             let id = FeatureId {
                 camera: f.camera,
                 marker: f.marker_id,
             };
-            if f.u_px.is_finite() && f.v_px.is_finite() && self.model.knows(&id) {
+            if f.check().is_ok() && self.model.knows(&id) {
                 ids.push(id);
                 z.push(f.u_px);
                 z.push(f.v_px);
+                if f.has_covariance() {
+                    r.extend([f.cov_px2[0], f.cov_px2[2]]);
+                } else {
+                    r.extend([self.model.pixel_sigma_px[f.camera as usize].powi(2); 2]);
+                }
             } else {
                 report.invalid_features += 1;
             }
@@ -754,10 +762,6 @@ impl Filter {
         let mut p_plus = p_minus.clone();
         let mut flags = 0u32;
         if !ids.is_empty() {
-            let r: Vec<f64> = ids
-                .iter()
-                .flat_map(|id| [self.model.pixel_sigma_px[id.camera as usize].powi(2); 2])
-                .collect();
             // the update's sigma points are drawn from (x̄, P⁻): the propagated ones carry
             // F P Fᵀ only, and the predicted measurements' covariance must carry Q as well
             let (mut u, mut reference) = match self.points_about(&state, &p_minus, &w) {
