@@ -56,10 +56,12 @@ pub struct RenderStats {
 #[derive(Debug, Clone)]
 struct Face {
     n: Vector3<f64>,
-    c: Vector3<f64>,
     nc: f64,
     ea: Vector3<f64>,
     eb: Vector3<f64>,
+    /// `ea·c`, `eb·c` of the face centre `c`.
+    eac: f64,
+    ebc: f64,
     half: [f64; 2],
     /// Irradiance as a fraction of face-on sunlight.
     light: f64,
@@ -86,6 +88,47 @@ struct Link {
     a: Vector3<f64>,
     b: Vector3<f64>,
     r: f64,
+    /// A rectangle of normalized image coordinates outside which no ray meets it
+    /// (`[x0, y0, x1, y1]`; everything when an end is near or behind the lens).
+    bounds: [f64; 4],
+}
+
+impl Link {
+    fn new(a: Vector3<f64>, b: Vector3<f64>, r: f64) -> Link {
+        let mut bounds = [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        for p in [a, b] {
+            if p.z <= 2.0 * r {
+                bounds = [
+                    f64::NEG_INFINITY,
+                    f64::NEG_INFINITY,
+                    f64::INFINITY,
+                    f64::INFINITY,
+                ];
+                break;
+            }
+            // a sphere of radius r at p subtends at most asin(r/|p|) off its centre's ray;
+            // in normalized coordinates that is within r / (z − r) · (1 + |x| + |y|)
+            let (x, y) = (p.x / p.z, p.y / p.z);
+            let k = r / (p.z - r) * (1.0 + x.abs() + y.abs()) * 1.5;
+            bounds = [
+                bounds[0].min(x - k),
+                bounds[1].min(y - k),
+                bounds[2].max(x + k),
+                bounds[3].max(y + k),
+            ];
+        }
+        Link { a, b, r, bounds }
+    }
+
+    /// Whether the ray through normalized coordinates `(x, y)` can meet it.
+    fn may_hit(&self, x: f64, y: f64) -> bool {
+        x >= self.bounds[0] && y >= self.bounds[1] && x <= self.bounds[2] && y <= self.bounds[3]
+    }
 }
 
 /// The scene of one frame in the camera frame.
@@ -125,9 +168,10 @@ impl Frame<'_> {
             if nd >= 0.0 {
                 continue;
             }
+            // the ray meets the face's plane at λd; its face coordinates ea·(λd − c), eb·(λd − c)
             let lambda = f.nc / nd;
-            let p = d * lambda - f.c;
-            let (a, b) = (f.ea.dot(&p), f.eb.dot(&p));
+            let a = lambda * f.ea.dot(&d) - f.eac;
+            let b = lambda * f.eb.dot(&d) - f.ebc;
             if a.abs() > f.half[0] || b.abs() > f.half[1] {
                 continue;
             }
@@ -136,9 +180,12 @@ impl Frame<'_> {
             out = (id, (albedo * f.light * self.img.sun_signal_dn) as f32);
             break; // a convex box: one front face per ray
         }
-        if !self.links.is_empty() {
+        if self.links.iter().any(|l| l.may_hit(x, y)) {
             let dn = d / d.norm();
             for (k, l) in self.links.iter().enumerate() {
+                if !l.may_hit(x, y) {
+                    continue;
+                }
                 if let Some(t) = capsule_hit(&dn, l)
                     && t * dn.z < best * d.z
                 {
@@ -164,13 +211,20 @@ impl Frame<'_> {
 
     fn face_albedo(&self, f: &Face, a: f64, b: f64) -> (u32, f64) {
         let s = self.layout.tag_size_m;
-        for (i, t) in f.tags.iter().enumerate() {
+        let cells_per_m = CELLS as f64 / s;
+        // only the tag of the corner on this quadrant's side can hold the point
+        for (i, t) in f
+            .tags
+            .iter()
+            .enumerate()
+            .filter(|(_, t)| t.vertex[0] * a >= 0.0 && t.vertex[1] * b >= 0.0)
+        {
             let (da, db) = (a - t.vertex[0], b - t.vertex[1]);
             let tx = t.x[0] * da + t.x[1] * db;
             let ty = t.y[0] * da + t.y[1] * db;
             if (0.0..s).contains(&tx) && (0.0..s).contains(&ty) {
-                let col = ((tx / s * CELLS as f64) as usize).min(CELLS - 1);
-                let row = ((ty / s * CELLS as f64) as usize).min(CELLS - 1);
+                let col = ((tx * cells_per_m) as usize).min(CELLS - 1);
+                let row = ((ty * cells_per_m) as usize).min(CELLS - 1);
                 let white = self.layout.tags[t.index].white[row][col];
                 let id = f.id
                     | (i as u32) << SLOT_SHIFT
@@ -372,8 +426,9 @@ impl Renderer {
                 let id = (1 + 2 * axis as u32 + (sign < 0.0) as u32) << FACE_SHIFT;
                 faces.push(Face {
                     n,
-                    c,
                     nc,
+                    eac: ea.dot(&c),
+                    ebc: eb.dot(&c),
                     ea,
                     eb,
                     half: [half[ka], half[kb]],
@@ -386,10 +441,12 @@ impl Renderer {
         let links = scene
             .occluders
             .iter()
-            .map(|c: &Capsule| Link {
-                a: r_cl * (c.a - scene.camera.translation.vector),
-                b: r_cl * (c.b - scene.camera.translation.vector),
-                r: c.radius,
+            .map(|c: &Capsule| {
+                Link::new(
+                    r_cl * (c.a - scene.camera.translation.vector),
+                    r_cl * (c.b - scene.camera.translation.vector),
+                    c.radius,
+                )
             })
             .collect();
         Frame {
@@ -459,9 +516,15 @@ impl Renderer {
         const B: usize = 4;
         let [x0, y0, x1, y1] = roi;
         let (nx, ny) = ((x1 - x0) as usize, (y1 - y0) as usize);
+        let pinhole = intr.distortion == [0.0; 5];
+        let (ifx, ify) = (1.0 / intr.fx, 1.0 / intr.fy);
         let at = |u: f64, v: f64| {
-            let xy = intr.unproject(&Vector2::new(u, v));
-            frame.sample(xy.x, xy.y)
+            if pinhole {
+                frame.sample((u - intr.cx) * ifx, (v - intr.cy) * ify)
+            } else {
+                let xy = intr.unproject(&Vector2::new(u, v));
+                frame.sample(xy.x, xy.y)
+            }
         };
         // pixel (i, j) covers [i, i + 1) × [j, j + 1) (the feature contract's pixel coordinates:
         // 0 is the left edge of the first column); lattice point (i, j) is the corner (x0 + i, y0 + j)
@@ -480,8 +543,9 @@ impl Renderer {
             for bi in 0..bx {
                 let c = |i: usize, j: usize| coarse[(2 * bj + j) * cw + 2 * bi + i];
                 let first = c(0, 0);
-                let uniform =
-                    first.0 < LINK && (0..3).all(|j| (0..3).all(|i| c(i, j).0 == first.0));
+                let uniform = first.0 < LINK
+                    && (0..3).all(|j| (0..3).all(|i| class(c(i, j).0) == class(first.0)));
+
                 let (pi, pj) = (bi * B, bj * B);
                 let (wx, wy) = (B.min(nx - pi), B.min(ny - pj));
                 if uniform {
