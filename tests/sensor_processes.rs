@@ -145,3 +145,28 @@ fn a_nan_pixel_fault_reaches_the_feature_stream_only_when_configured() {
         "NaN pixels are reported, not dropped"
     );
 }
+
+/// Setup: a 20 s run with `sensors.pipeline = "images"`: the camera process renders each
+/// frame and extracts its markers. Expected: every feature carries the extractor's covariance,
+/// and the process publishes bit for bit what the in-process camera step computes.
+#[test]
+fn the_image_chain_gives_the_same_features_through_ipc_as_in_process() {
+    let images = "\n[sensors]\npipeline = \"images\"\n";
+    let a = pipeline("sens-img", &scenario_with("sens-img", 20.0, images));
+    assert_eq!(json_u64(&a, "frames"), Some(21), "{a}");
+    assert_eq!(json_u64(&a, "errors"), Some(0), "{a}");
+    let (_, frames, features, local) = in_process(&scenario_with("sens-img", 20.0, images));
+    assert!(
+        features > 0,
+        "the image chain finds markers in the first 20 s"
+    );
+    assert_eq!(json_u64(&a, "frames"), Some(frames), "{a}");
+    assert_eq!(json_u64(&a, "features"), Some(features), "{a}");
+    assert_eq!(digest(&a), local, "IPC vs in-process: {a}");
+    let projected = pipeline("sens-proj", &scenario_with("sens-proj", 20.0, ""));
+    assert_ne!(
+        digest(&a),
+        digest(&projected),
+        "the images are not the projections"
+    );
+}
