@@ -112,6 +112,7 @@ impl Scenario {
         check_control(&mut c, &file.control, truth_period, file.run.duration_s);
         let (cam_b, cam_e, enc) = check_sensors(&mut c, &file.sensors, truth_period);
         check_fiducials(&mut c, &file.sensors, &file.target);
+        check_image_faults(&mut c, &file.faults, &file.sensors);
         check_filter(&mut c, &file.filter, file.joints.gear_ratio.len());
         check_tuned_on(&mut c, &file.filter, dir, path);
         let filter_timing = check_filter_timing(&mut c, &file.filter, [cam_b, cam_e]);

@@ -795,6 +795,29 @@ pub enum FaultEffect {
     },
     /// The process exits abnormally (the supervisor must restart it).
     Crash,
+    /// The image chain's camera sees something its images should not hold
+    /// (`sensors.pipeline = "images"`).
+    Image(ImageFault),
+}
+
+/// What goes wrong in a rendered image.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ImageFault {
+    /// The Sun in the field of view: a saturated disk and its glare over the target's side of
+    /// the frame.
+    SunInView,
+    /// The sensor reads out nothing: black level only.
+    BlackFrame,
+    /// The optics out of focus: the point-spread function `blur_px` (1σ) instead of the nominal.
+    Blur {
+        /// 1σ of the defocused PSF, px.
+        blur_px: f64,
+    },
+    /// A spurious bright blob (a specular glint, debris) next to the target.
+    BrightBlob {
+        /// Its radius, px.
+        radius_px: f64,
+    },
 }
 
 impl From<FaultSpec> for Fault {
@@ -860,6 +883,44 @@ impl From<FaultSpec> for Fault {
             FaultSpec::ProcessCrash { process, at_s } => {
                 (w(at_s, at_s), T::Process(process), E::Crash)
             }
+            FaultSpec::SunInView {
+                camera,
+                start_s,
+                end_s,
+            } => (
+                w(start_s, end_s),
+                T::Camera(camera),
+                E::Image(ImageFault::SunInView),
+            ),
+            FaultSpec::BlackFrame {
+                camera,
+                start_s,
+                end_s,
+            } => (
+                w(start_s, end_s),
+                T::Camera(camera),
+                E::Image(ImageFault::BlackFrame),
+            ),
+            FaultSpec::BlurredFrame {
+                camera,
+                start_s,
+                end_s,
+                blur_px,
+            } => (
+                w(start_s, end_s),
+                T::Camera(camera),
+                E::Image(ImageFault::Blur { blur_px }),
+            ),
+            FaultSpec::BrightBlob {
+                camera,
+                start_s,
+                end_s,
+                radius_px,
+            } => (
+                w(start_s, end_s),
+                T::Camera(camera),
+                E::Image(ImageFault::BrightBlob { radius_px }),
+            ),
         };
         Fault {
             window,
@@ -928,6 +989,28 @@ impl From<Fault> for FaultSpec {
                     _ => ProcessId::Truth,
                 },
                 at_s: start_s,
+            },
+            E::Image(ImageFault::SunInView) => FaultSpec::SunInView {
+                camera,
+                start_s,
+                end_s,
+            },
+            E::Image(ImageFault::BlackFrame) => FaultSpec::BlackFrame {
+                camera,
+                start_s,
+                end_s,
+            },
+            E::Image(ImageFault::Blur { blur_px }) => FaultSpec::BlurredFrame {
+                camera,
+                start_s,
+                end_s,
+                blur_px,
+            },
+            E::Image(ImageFault::BrightBlob { radius_px }) => FaultSpec::BrightBlob {
+                camera,
+                start_s,
+                end_s,
+                radius_px,
             },
         }
     }
@@ -1038,5 +1121,45 @@ pub enum FaultSpec {
         process: ProcessId,
         /// Time, s.
         at_s: f64,
+    },
+    /// Image chain: the Sun in the camera's field of view.
+    SunInView {
+        /// Camera.
+        camera: CameraId,
+        /// Start, s.
+        start_s: f64,
+        /// End, s.
+        end_s: f64,
+    },
+    /// Image chain: black frames (nothing read out).
+    BlackFrame {
+        /// Camera.
+        camera: CameraId,
+        /// Start, s.
+        start_s: f64,
+        /// End, s.
+        end_s: f64,
+    },
+    /// Image chain: defocused frames.
+    BlurredFrame {
+        /// Camera.
+        camera: CameraId,
+        /// Start, s.
+        start_s: f64,
+        /// End, s.
+        end_s: f64,
+        /// 1σ of the defocused PSF, px.
+        blur_px: f64,
+    },
+    /// Image chain: a spurious bright blob next to the target.
+    BrightBlob {
+        /// Camera.
+        camera: CameraId,
+        /// Start, s.
+        start_s: f64,
+        /// End, s.
+        end_s: f64,
+        /// Its radius, px.
+        radius_px: f64,
     },
 }

@@ -515,3 +515,25 @@ fn the_image_chain_needs_corner_markers_tags_that_fit_and_sane_optics() {
     .unwrap();
     assert_eq!(s.file.sensors.pipeline, SensorPipeline::Projected);
 }
+
+#[test]
+fn image_faults_need_the_image_chain_and_sane_sizes() {
+    let text = default_text()
+        + "\n[[faults]]\nkind = \"blurred_frame\"\ncamera = \"base\"\nstart_s = 10.0\nend_s = 20.0\nblur_px = -1.0\n\
+           [[faults]]\nkind = \"sun_in_view\"\ncamera = \"ee\"\nstart_s = 10.0\nend_s = 20.0\n";
+    let found = issues(Scenario::from_toml(&text, &default_path()));
+    let fields: Vec<&str> = found.iter().map(|i| i.field.as_str()).collect();
+    for f in ["faults[0].blur_px", "faults[0].kind", "faults[1].kind"] {
+        assert!(fields.contains(&f), "{f} not in {found:?}");
+    }
+    let with_images =
+        text.replace("blur_px = -1.0", "blur_px = 3.0") + "\n[sensors]\npipeline = \"images\"\n";
+    let s = Scenario::from_toml(&with_images, &default_path()).unwrap();
+    assert_eq!(
+        s.file.faults[0].effect,
+        FaultEffect::Image(ImageFault::Blur { blur_px: 3.0 })
+    );
+    // the file form round-trips
+    let again = Scenario::from_toml(&toml::to_string(&s.file).unwrap(), &default_path()).unwrap();
+    assert_eq!(again.file.faults, s.file.faults);
+}

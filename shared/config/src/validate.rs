@@ -1012,6 +1012,19 @@ pub(crate) fn check_sensors(
     (b, e, enc)
 }
 
+/// Image faults need images to act on.
+pub(crate) fn check_image_faults(c: &mut Checker, faults: &[Fault], s: &Sensors) {
+    for (i, fault) in faults.iter().enumerate() {
+        if matches!(fault.effect, FaultEffect::Image(_)) && s.pipeline != SensorPipeline::Images {
+            c.issue(
+                format!("faults[{i}].kind"),
+                fault.describe(),
+                "an image fault with sensors.pipeline = \"images\"",
+            );
+        }
+    }
+}
+
 /// With rendered images, every marker is a box corner carrying a tag on each of its faces, and
 /// two tags fit side by side along every edge.
 pub(crate) fn check_fiducials(c: &mut Checker, s: &Sensors, t: &Target) {
@@ -1298,7 +1311,16 @@ pub(crate) fn check_faults(
             FaultEffect::EncoderBias { bias_deg } => {
                 c.range(&f("bias_deg"), bias_deg, -180.0, 180.0, true, true);
             }
-            FaultEffect::Outage | FaultEffect::EncoderStuck | FaultEffect::Crash => {}
+            FaultEffect::Image(ImageFault::Blur { blur_px }) => {
+                c.range(&f("blur_px"), blur_px, 0.0, 50.0, false, true);
+            }
+            FaultEffect::Image(ImageFault::BrightBlob { radius_px }) => {
+                c.range(&f("radius_px"), radius_px, 0.0, 500.0, false, true);
+            }
+            FaultEffect::Outage
+            | FaultEffect::EncoderStuck
+            | FaultEffect::Crash
+            | FaultEffect::Image(_) => {}
         }
         if let FaultTarget::Joint(joint) = fault.target {
             let n = n_joints.unwrap_or(MAX_JOINTS);

@@ -38,6 +38,12 @@ pub struct ImageAudit {
     pub unknown_tags: [u64; 2],
     /// Per camera: markers dropped because their tags disagreed.
     pub inconsistent: [u64; 2],
+    /// Per camera: decoded tags whose border could not be measured (too small or thin).
+    pub unrefined_tags: [u64; 2],
+    /// Per camera: decoded tags rejected for a saturated border (the Sun, a glint).
+    pub saturated_tags: [u64; 2],
+    /// Per camera: decoded tags rejected for a blurred border (defocus).
+    pub blurred_tags: [u64; 2],
     /// Every extracted feature of a visible marker, with its error.
     pub features: Vec<AuditedFeature>,
     /// Every visible marker not extracted (its `error_px` and covariance zero).
@@ -97,13 +103,16 @@ impl ImageAudit {
         for c in 0..2 {
             let pct = 100.0 * self.detected[c] as f64 / self.visible[c].max(1) as f64;
             out += &format!(
-                "camera {c}: {} of {} visible markers extracted ({pct:.1} %), {} more the model does not report, {} wrong identities, {} unknown codes, {} markers with disagreeing tags\n",
+                "camera {c}: {} of {} visible markers extracted ({pct:.1} %), {} more the model does not report, {} wrong identities, {} unknown codes, {} markers with disagreeing tags; tags rejected: {} unmeasurable, {} saturated, {} blurred\n",
                 self.detected[c],
                 self.visible[c],
                 self.extra[c],
                 self.wrong_identity[c],
                 self.unknown_tags[c],
                 self.inconsistent[c],
+                self.unrefined_tags[c],
+                self.saturated_tags[c],
+                self.blurred_tags[c],
             );
             if let Some((b, s)) = self.error_stats(c, f64::INFINITY) {
                 out += &format!(

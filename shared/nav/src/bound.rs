@@ -54,6 +54,9 @@ pub struct TruthFrame {
     pub state: NavState,
     /// Features reported in this frame.
     pub features: Vec<FeatureId>,
+    /// Each feature's pixel variances (u, v), px², where its source gave them (the image
+    /// chain's extractor); zero, or the list empty: the scenario's `pixel_sigma_px`.
+    pub variances: Vec<[f64; 2]>,
 }
 
 /// A bound at one frame.
@@ -272,12 +275,17 @@ fn columns(states: &[NavState], grp: &smsnav_geometry::Grp) -> DMatrix<f64> {
     f
 }
 
-fn r_diag(filter: &Filter, f: &[FeatureId]) -> DVector<f64> {
+fn r_diag(filter: &Filter, fr: &TruthFrame) -> DVector<f64> {
     let sigma_px = filter.model().pixel_sigma_px;
     DVector::from_iterator(
-        2 * f.len(),
-        f.iter()
-            .flat_map(|id| [sigma_px[id.camera as usize].powi(2); 2]),
+        2 * fr.features.len(),
+        fr.features
+            .iter()
+            .enumerate()
+            .flat_map(|(k, id)| match fr.variances.get(k) {
+                Some(v) if v[0] > 0.0 && v[1] > 0.0 => *v,
+                _ => [sigma_px[id.camera as usize].powi(2); 2],
+            }),
     )
 }
 
@@ -378,7 +386,7 @@ pub fn posterior_bound(
             );
             let mut h = DMatrix::zeros(h24.nrows(), n);
             h.view_mut((0, 0), (h24.nrows(), 24)).copy_from(&h24);
-            p = joseph_update(&p, &h, &r_diag(&setup.propagator, &fr.features))
+            p = joseph_update(&p, &h, &r_diag(&setup.propagator, fr))
                 .ok_or_else(|| NavError::Model("innovation covariance not positive".into()))?;
         }
         if p.iter().any(|v| !v.is_finite()) {
@@ -428,7 +436,7 @@ pub fn batch_limit(
             // `H` along the model's trajectory too they differ by up to 6 % (EE attitude)
             let h = pixel_jacobian(propagator, &fr.state, fr.t_ns as f64 * 1e-9, &fr.features);
             let hphi = h * &phi;
-            let r_inv = r_diag(propagator, &fr.features).map(|r| 1.0 / r);
+            let r_inv = r_diag(propagator, fr).map(|r| 1.0 / r);
             j += hphi.transpose() * DMatrix::from_diagonal(&r_inv) * &hphi;
         }
         let pk = mapped_inverse(&phi, &j)?;
@@ -671,7 +679,7 @@ fn chart_recursion(
         let x = centre(fr);
         if !fr.features.is_empty() {
             let h = prop.chart_pixel_jacobian(&x, fr.t_ns, &fr.features, inputs)?;
-            p = joseph_update(&p, &h, &r_diag(prop, &fr.features))
+            p = joseph_update(&p, &h, &r_diag(prop, fr))
                 .ok_or_else(|| NavError::Model("innovation covariance not positive".into()))?;
         }
         rows.push(chart_row(prop, &x, fr, &p, inputs)?);
@@ -711,7 +719,7 @@ fn chart_batch(
             // `H` at the truth, as in the recursion (see `batch_limit`)
             let h = prop.chart_pixel_jacobian(&x, fr.t_ns, &fr.features, inputs)?;
             let hphi = h * &phi;
-            let r_inv = r_diag(prop, &fr.features).map(|r| 1.0 / r);
+            let r_inv = r_diag(prop, fr).map(|r| 1.0 / r);
             j += hphi.transpose() * DMatrix::from_diagonal(&r_inv) * &hphi;
         }
         let pk = mapped_inverse(&phi, &j)?;
@@ -731,7 +739,7 @@ pub fn offset_bounds(filter: &Filter, truth: &[TruthFrame]) -> Vec<OffsetRow> {
                 DMatrix::zeros(24, 24)
             } else {
                 let h = pixel_jacobian(filter, &fr.state, fr.t_ns as f64 * 1e-9, &fr.features);
-                let r_inv = r_diag(filter, &fr.features).map(|r| 1.0 / r);
+                let r_inv = r_diag(filter, fr).map(|r| 1.0 / r);
                 h.transpose() * DMatrix::from_diagonal(&r_inv) * h
             };
             let frame_info = [0usize, 1].map(|b| body_block(&hrh, b));

@@ -92,6 +92,9 @@ impl ImageChain {
         let a = &mut self.audit;
         a.unknown_tags[c] += ex.unknown_tags as u64;
         a.inconsistent[c] += ex.inconsistent_markers as u64;
+        a.unrefined_tags[c] += ex.unrefined_tags as u64;
+        a.saturated_tags[c] += ex.saturated_tags as u64;
+        a.blurred_tags[c] += ex.blurred_tags as u64;
         let ideal = rig.ideal(c, scene);
         let (intr, _) = rig.intrinsics(c);
         let layout = self.renderer.layout();

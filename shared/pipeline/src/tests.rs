@@ -204,3 +204,65 @@ fn the_image_chain_gives_covariance_carrying_features_at_the_projections() {
     assert_eq!(h.camera_mask, 0b01);
     assert!(f.iter().all(|x| x.camera == 0));
 }
+
+/// Image faults, each over its own window: the Sun in the base camera's view, black EE frames,
+/// a defocused base camera, a glint beside the target in the EE camera. Expected: no panic, no
+/// wrong identity published, each fault's effect rejected and counted (saturated or blurred
+/// tags, no features from a black frame), and the frames after the faults as before them.
+#[test]
+fn image_faults_are_rejected_and_counted_never_published_as_wrong_markers() {
+    let faults = "\n[sensors]\npipeline = \"images\"\n\
+        [[faults]]\nkind = \"sun_in_view\"\ncamera = \"base\"\nstart_s = 200.0\nend_s = 204.0\n\
+        [[faults]]\nkind = \"black_frame\"\ncamera = \"ee\"\nstart_s = 204.0\nend_s = 208.0\n\
+        [[faults]]\nkind = \"blurred_frame\"\ncamera = \"base\"\nstart_s = 208.0\nend_s = 212.0\nblur_px = 4.0\n\
+        [[faults]]\nkind = \"bright_blob\"\ncamera = \"ee\"\nstart_s = 212.0\nend_s = 216.0\nradius_px = 8.0\n";
+    let s = scenario(|t| t + faults);
+    let mut truth = truth::TruthRun::new(&s, Options::default()).unwrap();
+    let mut step = CameraStep::new(&s).unwrap();
+    let mut per_window = std::collections::BTreeMap::<(u64, u32), usize>::new();
+    while let Some(sample) = truth.next_sample() {
+        let (_, state, _, _) = sample.unwrap();
+        let t = state.header.t_sim_ns;
+        if t < 196_000_000_000 {
+            continue;
+        }
+        if t > 220_000_000_000 {
+            break;
+        }
+        if let Some((_, f)) = step.on_truth(&state, false).unwrap() {
+            for x in f {
+                assert!(x.check().is_ok(), "{x:?}");
+                *per_window.entry((t / 4_000_000_000, x.camera)).or_default() += 1;
+            }
+        }
+    }
+    let a = step.image_audit().unwrap();
+    assert_eq!(a.wrong_identity, [0, 0], "{}", a.report());
+    let n = |w: u64, c: u32| per_window.get(&(w, c)).copied().unwrap_or(0);
+    // black EE frames over [204, 208) s: nothing from the EE camera
+    assert_eq!(n(51, 1), 0, "{per_window:?}");
+    assert!(
+        n(49, 1) > 0 && n(55, 1) > 0,
+        "the EE camera before and after: {per_window:?}"
+    );
+    // the defocused base camera over [208, 212) s: its tags are rejected as blurred or not
+    // decoded at all, never measured
+    assert!(n(52, 0) == 0 || a.blurred_tags[0] > 0, "{per_window:?}");
+    assert!(
+        n(51, 0) > 0 && n(53, 0) > 0,
+        "the base camera before and after"
+    );
+    // what is measured next to the Sun's glare [200, 204) and the glint [212, 216) stays within
+    // its own covariance (the edge model's planar background takes the glare)
+    for f in a
+        .features
+        .iter()
+        .filter(|f| (200..216).contains(&(f.t_ns / 1_000_000_000)))
+    {
+        let [uu, uv, vv] = f.cov_px2;
+        let (x, y) = (f.error_px.x, f.error_px.y);
+        let d2 = (vv * x * x - 2.0 * uv * x * y + uu * y * y) / (uu * vv - uv * uv);
+        assert!(d2 < 20.0, "{f:?}: d² = {d2}");
+    }
+    eprintln!("{}\n{per_window:?}", a.report());
+}

@@ -19,8 +19,8 @@ use image::{ImageBuffer, Luma};
 use nalgebra::{Matrix3, Vector2, Vector3};
 use rand::RngCore;
 use rand_distr::{Distribution, StandardNormal};
-use smsnav_config::Images;
 use smsnav_config::random::{Stream, stream};
+use smsnav_config::{FaultEffect, ImageFault, Images};
 use smsnav_sensors::{Capsule, Intrinsics, Scene};
 use smsnav_vision::fiducials::{CELLS, Layout};
 
@@ -281,6 +281,8 @@ pub struct Renderer {
     intrinsics: [Intrinsics; 2],
     seed: u64,
     sky: [u8; 256],
+    /// Per camera: the scenario's image faults, `[start, end)` ns.
+    faults: [Vec<(u64, u64, ImageFault)>; 2],
 }
 
 /// Why a frame cannot be rendered.
@@ -303,6 +305,17 @@ impl Renderer {
     pub fn new(scenario: &smsnav_config::Scenario) -> Renderer {
         let f = &scenario.file;
         let img = f.sensors.images.clone();
+        let ns = |s: f64| (s * 1e9).round() as u64;
+        let faults = [0, 1].map(|c| {
+            f.faults
+                .iter()
+                .filter(|x| x.camera_index() == Some(c))
+                .filter_map(|x| match x.effect {
+                    FaultEffect::Image(k) => Some((ns(x.window.start_s), ns(x.window.end_s), k)),
+                    _ => None,
+                })
+                .collect()
+        });
         Renderer {
             layout: Layout::new(&f.target, &img),
             intrinsics: [&f.sensors.cameras.base, &f.sensors.cameras.ee]
@@ -310,7 +323,16 @@ impl Renderer {
             seed: f.run.seed,
             sky: sky_table(&img),
             img,
+            faults,
         }
+    }
+
+    /// The image faults of camera `c` acting at `t_ns`.
+    fn faults_at(&self, c: usize, t_ns: u64) -> impl Iterator<Item = ImageFault> + '_ {
+        self.faults[c]
+            .iter()
+            .filter(move |(a, b, _)| t_ns >= *a && t_ns < *b)
+            .map(|(_, _, k)| *k)
     }
 
     /// The fiducial layout drawn.
@@ -361,13 +383,27 @@ impl Renderer {
         for px in out.iter_mut() {
             *px = self.sky[*px as usize];
         }
+        let faults: Vec<ImageFault> = self.faults_at(camera, t_ns).collect();
+        if faults.contains(&ImageFault::BlackFrame) {
+            return Ok((header, RenderStats::default()));
+        }
+        let psf = faults
+            .iter()
+            .find_map(|f| match f {
+                ImageFault::Blur { blur_px } => Some(*blur_px),
+                _ => None,
+            })
+            .unwrap_or(self.img.psf_sigma_px);
         let frame = self.frame(scene);
-        let Some(roi) = self.roi(intr, scene, &frame) else {
+        let Some(roi) = self.roi(intr, scene, &frame, psf) else {
             return Ok((header, RenderStats::default()));
         };
-        let (signal, edge_pixels) = self.trace(intr, &frame, roi);
-        let signal = if self.img.psf_sigma_px > 0.0 {
-            imageproc::filter::gaussian_blur_f32(&signal, self.img.psf_sigma_px as f32)
+        let (mut signal, edge_pixels) = self.trace(intr, &frame, roi);
+        for f in &faults {
+            light_fault(&mut signal, *f);
+        }
+        let signal = if psf > 0.0 {
+            imageproc::filter::gaussian_blur_f32(&signal, psf as f32)
         } else {
             signal
         };
@@ -460,7 +496,13 @@ impl Renderer {
     }
 
     /// The rectangle holding the target's image, widened for the PSF; `None` out of view.
-    fn roi(&self, intr: &Intrinsics, scene: &Scene, frame: &Frame) -> Option<[u32; 4]> {
+    fn roi(
+        &self,
+        intr: &Intrinsics,
+        scene: &Scene,
+        frame: &Frame,
+        psf_px: f64,
+    ) -> Option<[u32; 4]> {
         if frame.faces.is_empty() {
             return None;
         }
@@ -492,7 +534,7 @@ impl Renderer {
                 }
             }
         }
-        let pad = 4.0 * self.img.psf_sigma_px + 2.0;
+        let pad = 4.0 * psf_px + 2.0;
         let x0 = (lo.x - pad).floor().clamp(0.0, w as f64) as u32;
         let y0 = (lo.y - pad).floor().clamp(0.0, h as f64) as u32;
         let x1 = (hi.x + pad).ceil().clamp(0.0, w as f64) as u32;
@@ -622,6 +664,31 @@ fn rooks(n: usize) -> Vec<(f64, f64)> {
             )
         })
         .collect()
+}
+
+/// Adds what a lighting fault puts in front of the target's rectangle (before the PSF): the Sun
+/// (a disk saturating 12 px out, its glare falling as 1/r² over the rectangle) a quarter of the
+/// way in from its top-left corner, or a glint (a Gaussian blob peaking far above saturation) at
+/// its right edge, half-way down.
+fn light_fault(signal: &mut ImageBuffer<Luma<f32>, Vec<f32>>, fault: ImageFault) {
+    let (w, h) = (signal.width() as f32, signal.height() as f32);
+    match fault {
+        ImageFault::SunInView => {
+            let (cx, cy, core) = (0.25 * w, 0.25 * h, 12.0f32);
+            for (x, y, p) in signal.enumerate_pixels_mut() {
+                let r2 = (x as f32 - cx).powi(2) + (y as f32 - cy).powi(2);
+                p.0[0] += 4000.0 * (core * core / r2.max(core * core));
+            }
+        }
+        ImageFault::BrightBlob { radius_px } => {
+            let (cx, cy, r) = (0.85 * w, 0.5 * h, radius_px as f32);
+            for (x, y, p) in signal.enumerate_pixels_mut() {
+                let r2 = (x as f32 - cx).powi(2) + (y as f32 - cy).powi(2);
+                p.0[0] += 2000.0 * (-r2 / (2.0 * r * r)).exp();
+            }
+        }
+        ImageFault::BlackFrame | ImageFault::Blur { .. } => {}
+    }
 }
 
 fn unit(k: usize) -> Vector3<f64> {

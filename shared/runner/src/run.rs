@@ -274,20 +274,33 @@ pub fn run_with_feedback(
             let per = |c: u32| f.iter().filter(|x| x.camera == c).count() as u32;
             out.visible.push((h.header.t_sim_ns, [per(0), per(1)]));
             if opts.bound {
+                let used: Vec<_> = f
+                    .iter()
+                    .filter(|x| x.check().is_ok())
+                    .filter(|x| {
+                        estimator
+                            .filter()
+                            .model()
+                            .knows(&smsnav_nav::measurement::FeatureId {
+                                camera: x.camera,
+                                marker: x.marker_id,
+                            })
+                    })
+                    .collect();
                 truth_frames.push(smsnav_nav::bound::TruthFrame {
                     t_ns: h.header.t_sim_ns,
                     state: nav_truth.ok_or_else(|| {
                         RunError::Truth("the bound needs the truth's navigation state".into())
                     })?,
-                    features: f
+                    features: used
                         .iter()
-                        .filter(|x| x.check().is_ok())
                         .map(|x| smsnav_nav::measurement::FeatureId {
                             camera: x.camera,
                             marker: x.marker_id,
                         })
-                        .filter(|id| estimator.filter().model().knows(id))
                         .collect(),
+                    // the extractor's variances where it gives them (as the filter takes them)
+                    variances: used.iter().map(|x| [x.cov_px2[0], x.cov_px2[2]]).collect(),
                 });
             }
             estimator.on_frame(&h, f);

@@ -48,6 +48,10 @@ pub struct Extraction {
     pub unknown_tags: u32,
     /// Tags whose border could not be re-measured (too small, too few edge points), rejected.
     pub unrefined_tags: u32,
+    /// Tags with a saturated pixel on a border edge (the Sun, a glint), rejected.
+    pub saturated_tags: u32,
+    /// Tags whose border is blurred beyond [`MAX_BLUR_PX`] (defocus, smear), rejected.
+    pub blurred_tags: u32,
     /// Markers whose tags disagreed beyond the gate, rejected whole.
     pub inconsistent_markers: u32,
 }
@@ -68,6 +72,24 @@ pub enum VisionError {
     /// The detector failed.
     #[error("AprilTag detector: {0}")]
     Detector(String),
+}
+
+/// A pixel this bright is clipped (8-bit output).
+const SATURATED_DN: f64 = 254.0;
+/// The largest edge blur (optics and pixel, 1σ) of a tag that is measured, px: the nominal
+/// optics give 0.8; beyond this the tag is out of focus or smeared and its edges unreliable.
+pub const MAX_BLUR_PX: f64 = 2.5;
+
+/// How far a re-measured border corner may lie from the detector's, px (the detector's
+/// corners are good to a few tenths of a pixel).
+const CORNER_SHIFT_PX: f64 = 2.0;
+
+/// Why a detected tag was not measured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Reject {
+    Unmeasurable,
+    Saturated,
+    Blurred,
 }
 
 /// The black border's corners in tag coordinates, in the order the border edges join them.
@@ -161,11 +183,23 @@ impl Extractor {
                 let p = d.quad.homography_project(x as f32, y as f32);
                 Vector2::new(p.x as f64 + 0.5, p.y as f64 + 0.5)
             });
-            let Some((uv, cov, corners)) =
-                homography(&corners).and_then(|h| refine_vertex(&img, &h))
-            else {
-                out.unrefined_tags += 1;
-                continue;
+            let refined = homography(&corners)
+                .ok_or(Reject::Unmeasurable)
+                .and_then(|h| refine_vertex(&img, &h));
+            let (uv, cov, corners) = match refined {
+                Ok(r) => r,
+                Err(Reject::Unmeasurable) => {
+                    out.unrefined_tags += 1;
+                    continue;
+                }
+                Err(Reject::Saturated) => {
+                    out.saturated_tags += 1;
+                    continue;
+                }
+                Err(Reject::Blurred) => {
+                    out.blurred_tags += 1;
+                    continue;
+                }
             };
             out.tags.push(TagVertex {
                 tag_id: d.id,
@@ -261,10 +295,11 @@ fn phi(x: f64) -> (f64, f64) {
 /// The border edge of a tag from tag point `a` to `b` (a side of the black square), fitted to
 /// the pixels themselves: each pixel of a band across the edge is `lo + (hi − lo) Φ(d / s)` with
 /// `d` its signed distance to the line (positive towards the white ring) and `s` the blur of
-/// the optics and the pixel together, by Gauss–Newton over (angle, offset, lo, hi, s). A model
+/// the optics and the pixel together, plus a background gradient along the edge (glare), by
+/// Gauss–Newton over (angle, offset, lo, hi, s, gradient). A model
 /// of the pixels, not of interpolated samples: no pull towards the pixel grid. The line's
 /// covariance is the fit's, with the residuals' variance.
-fn measure_edge(img: &Gray, h: &Matrix3<f64>, a: [f64; 2], b: [f64; 2]) -> Option<Line> {
+fn measure_edge(img: &Gray, h: &Matrix3<f64>, a: [f64; 2], b: [f64; 2]) -> Result<Line, Reject> {
     let pa = apply(h, a[0], a[1]);
     let pb = apply(h, b[0], b[1]);
     let along = pb - pa;
@@ -294,13 +329,13 @@ fn measure_edge(img: &Gray, h: &Matrix3<f64>, a: [f64; 2], b: [f64; 2]) -> Optio
     // cell wide), at most 3 px; along the edge, clear of the corners
     let half_width = (0.5 * n0.dot(&cell)).min(3.0);
     if len < 6.0 || half_width < 0.9 {
-        return None;
+        return Err(Reject::Unmeasurable);
     }
     let (lo_p, hi_p) = (pa.inf(&pb), pa.sup(&pb));
     let (x0, x1) = ((lo_p.x - half_width).floor(), (hi_p.x + half_width).ceil());
     let (y0, y1) = ((lo_p.y - half_width).floor(), (hi_p.y + half_width).ceil());
     if x0 < 0.0 || y0 < 0.0 || x1 >= img.w as f64 || y1 >= img.h as f64 {
-        return None;
+        return Err(Reject::Unmeasurable);
     }
     let mut px: Vec<(Vector2<f64>, f64)> = Vec::new();
     for y in y0 as usize..=y1 as usize {
@@ -314,7 +349,11 @@ fn measure_edge(img: &Gray, h: &Matrix3<f64>, a: [f64; 2], b: [f64; 2]) -> Optio
         }
     }
     if px.len() < 12 {
-        return None;
+        return Err(Reject::Unmeasurable);
+    }
+    // a clipped edge is no erf: the Sun, a glint
+    if px.iter().any(|(_, v)| *v >= SATURATED_DN) {
+        return Err(Reject::Saturated);
     }
     let c: Vector2<f64> = px.iter().map(|(p, _)| p).sum::<Vector2<f64>>() / px.len() as f64;
     let (mut lo, mut hi) = px
@@ -323,50 +362,59 @@ fn measure_edge(img: &Gray, h: &Matrix3<f64>, a: [f64; 2], b: [f64; 2]) -> Optio
             (l.min(*v), h.max(*v))
         });
     if hi - lo < 8.0 {
-        return None;
+        return Err(Reject::Unmeasurable);
     }
-    // parameters: the angle's change, the offset (d at c), lo, hi, the blur
+    // parameters: the angle's change, the offset (d at c), lo, hi, the blur, and a background
+    // gradient along the edge (glare, an uneven light; across it, a gradient is one with the
+    // levels on a band a few pixels wide)
     let base = n0.y.atan2(n0.x);
+    let t0 = Vector2::new(-n0.y, n0.x);
     let (mut theta, mut off, mut s) = (0.0f64, n0.dot(&(c - pa)), 0.8f64);
-    let mut jtj = SMatrix::<f64, 5, 5>::zeros();
+    let mut gt = 0.0f64;
+    let mut jtj = SMatrix::<f64, 6, 6>::zeros();
     let mut ssr = 0.0;
     for iter in 0..12 {
         let n = Vector2::new((base + theta).cos(), (base + theta).sin());
         let tdir = Vector2::new(-n.y, n.x);
         jtj = SMatrix::zeros();
-        let mut jtr = SVector::<f64, 5>::zeros();
+        let mut jtr = SVector::<f64, 6>::zeros();
         ssr = 0.0;
         for (p, v) in &px {
             let q = p - c;
             let d = n.dot(&q) + off;
+            let qt = t0.dot(&q);
             let (pdf, cdf) = phi(d / s);
-            let r = v - (lo + (hi - lo) * cdf);
+            let r = v - (lo + (hi - lo) * cdf + gt * qt);
             let k = (hi - lo) * pdf / s;
             // ∂d/∂θ = (∂n/∂θ)·q = tdir·q, ∂d/∂off = 1
-            let j = SVector::<f64, 5>::from([k * tdir.dot(&q), k, 1.0 - cdf, cdf, -k * d / s]);
+            let j = SVector::<f64, 6>::from([k * tdir.dot(&q), k, 1.0 - cdf, cdf, -k * d / s, qt]);
             jtj += j * j.transpose();
             jtr += j * r;
             ssr += r * r;
         }
-        let step = jtj.cholesky()?.solve(&jtr);
+        let step = jtj.cholesky().ok_or(Reject::Unmeasurable)?.solve(&jtr);
         theta += step[0];
         off += step[1];
         lo += step[2];
         hi += step[3];
         s = (s + step[4]).clamp(0.2, 5.0);
+        gt += step[5];
         if iter > 2 && step[1].abs() < 1e-5 && step[0].abs() < 1e-7 {
             break;
         }
     }
     if !(theta.abs() < 0.2 && off.abs() < 3.0 && hi - lo > 4.0) {
-        return None;
+        return Err(Reject::Unmeasurable);
+    }
+    if s > MAX_BLUR_PX {
+        return Err(Reject::Blurred);
     }
     let n = Vector2::new((base + theta).cos(), (base + theta).sin());
-    let var = ssr / (px.len() - 5) as f64;
-    let full = jtj.try_inverse()? * var;
+    let var = ssr / (px.len() - 6) as f64;
+    let full = jtj.try_inverse().ok_or(Reject::Unmeasurable)? * var;
     // the line d = 0 passes through c − off·n; moving it by +δ along n is off − δ
     let centroid = c - n * off;
-    Some(Line {
+    Ok(Line {
         n,
         rho: n.dot(&centroid),
         centroid,
@@ -416,18 +464,25 @@ fn vertex_of(lines: &[Line; 4]) -> Option<(Vector2<f64>, [Vector2<f64>; 4])> {
 fn refine_vertex(
     img: &Gray,
     h_detector: &Matrix3<f64>,
-) -> Option<(Vector2<f64>, Matrix2<f64>, [Vector2<f64>; 4])> {
+) -> Result<(Vector2<f64>, Matrix2<f64>, [Vector2<f64>; 4]), Reject> {
     // the detector samples pixel centres at integers too: its homography is in our convention
     let h = *h_detector;
     // edges: corner k to corner k + 1
     let tag = TAG_CORNERS;
     let mut lines = [None; 4];
     for k in 0..4 {
-        lines[k] = measure_edge(img, &h, tag[k], tag[(k + 1) % 4]);
+        lines[k] = Some(measure_edge(img, &h, tag[k], tag[(k + 1) % 4])?);
     }
-    let lines = [lines[0]?, lines[1]?, lines[2]?, lines[3]?];
+    let lines = lines.map(|l| l.expect("every edge measured"));
     // edge k runs from corner k to k+1: corner k joins edges k−1 and k
-    let (uv, corners) = vertex_of(&lines)?;
+    let (uv, corners) = vertex_of(&lines).ok_or(Reject::Unmeasurable)?;
+    // the re-measured border stays where the detector found it: a corner more than
+    // `CORNER_SHIFT_PX` off means an edge fit locked onto something else
+    for (k, c) in corners.iter().enumerate() {
+        if (c - apply(&h, tag[k][0], tag[k][1])).norm() > CORNER_SHIFT_PX {
+            return Err(Reject::Unmeasurable);
+        }
+    }
     // covariance: each line's (angle, offset) covariance through the vertex's Jacobian
     let mut cov = Matrix2::zeros();
     for k in 0..4 {
@@ -435,10 +490,11 @@ fn refine_vertex(
         for (col, (dt, dr)) in [(0, (1e-5, 0.0)), (1, (0.0, 1e-3))] {
             let mut pert = lines;
             pert[k] = lines[k].perturbed(dt, dr);
-            jac.set_column(col, &((vertex_of(&pert)?.0 - uv) / (dt + dr)));
+            let moved = vertex_of(&pert).ok_or(Reject::Unmeasurable)?.0;
+            jac.set_column(col, &((moved - uv) / (dt + dr)));
         }
         cov += jac * lines[k].cov * jac.transpose();
     }
     cov += Matrix2::identity() * MODEL_FLOOR_PX * MODEL_FLOOR_PX;
-    Some((uv, cov, corners))
+    Ok((uv, cov, corners))
 }
