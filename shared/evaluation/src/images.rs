@@ -48,12 +48,14 @@ pub struct ImageAudit {
     pub features: Vec<AuditedFeature>,
     /// Every visible marker not extracted (its `error_px` and covariance zero).
     pub missed: Vec<AuditedFeature>,
-    /// Wall time spent rendering and extracting, s (diagnostics: not part of any output).
-    pub render_s: f64,
-    /// Wall time spent extracting, s.
-    pub extract_s: f64,
-    /// Frames rendered.
-    pub frames: u64,
+    /// Per camera: wall time spent rendering, s (diagnostics: not part of any output).
+    pub render_s: [f64; 2],
+    /// Per camera: wall time spent extracting, s.
+    pub extract_s: [f64; 2],
+    /// Per camera: the longest render + extraction of one frame, s.
+    pub max_frame_s: [f64; 2],
+    /// Per camera: frames rendered.
+    pub frames: [u64; 2],
 }
 
 impl ImageAudit {
@@ -125,13 +127,16 @@ impl ImageAudit {
                 );
             }
         }
-        if self.frames > 0 {
-            out += &format!(
-                "cost: render {:.1} ms, extraction {:.1} ms a frame ({} frames)\n",
-                1e3 * self.render_s / self.frames as f64,
-                1e3 * self.extract_s / self.frames as f64,
-                self.frames
-            );
+        for c in 0..2 {
+            if self.frames[c] > 0 {
+                out += &format!(
+                    "camera {c} cost: render {:.1} ms, extraction {:.1} ms a frame, longest frame {:.1} ms ({} frames, one core)\n",
+                    1e3 * self.render_s[c] / self.frames[c] as f64,
+                    1e3 * self.extract_s[c] / self.frames[c] as f64,
+                    1e3 * self.max_frame_s[c],
+                    self.frames[c]
+                );
+            }
         }
         out
     }

@@ -67,9 +67,10 @@ impl ImageChain {
             .expect("the buffer is the camera's size");
         let t1 = std::time::Instant::now();
         let ex = self.extractors[c].extract(&self.images[c])?;
-        self.audit.render_s += (t1 - t0).as_secs_f64();
-        self.audit.extract_s += t1.elapsed().as_secs_f64();
-        self.audit.frames += 1;
+        self.audit.render_s[c] += (t1 - t0).as_secs_f64();
+        self.audit.extract_s[c] += t1.elapsed().as_secs_f64();
+        self.audit.max_frame_s[c] = self.audit.max_frame_s[c].max(t0.elapsed().as_secs_f64());
+        self.audit.frames[c] += 1;
         let (intr, margin) = rig.intrinsics(c);
         let inside: Vec<_> = ex
             .features

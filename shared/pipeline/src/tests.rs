@@ -189,7 +189,7 @@ fn the_image_chain_gives_covariance_carrying_features_at_the_projections() {
     }
     assert!(fp.iter().all(|f| !f.has_covariance()));
     let audit = a.image_audit().unwrap();
-    assert_eq!(audit.frames, 2);
+    assert_eq!(audit.frames, [1, 1]);
     assert_eq!(audit.wrong_identity, [0, 0]);
     // a camera outage: no image, no bit in the mask
     let out = scenario(|t| {
