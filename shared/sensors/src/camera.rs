@@ -337,44 +337,43 @@ mod tests {
         );
     }
 
+    /// Cameras without and with distortion, each with points across its field.
+    fn cases() -> impl Iterator<Item = (Intrinsics, Vector3<f64>)> {
+        [[0.0; 5], [-0.2, 0.05, 1e-3, -2e-3, 0.01]]
+            .into_iter()
+            .flat_map(|d| {
+                [
+                    Vector3::new(1.0, -0.5, 10.0),
+                    Vector3::new(-3.0, 2.0, 8.0),
+                    Vector3::new(0.01, 0.02, 15.0),
+                ]
+                .map(|p| (cam(d), p))
+            })
+    }
+
     #[test]
     fn unprojection_inverts_projection() {
-        for d in [[0.0; 5], [-0.2, 0.05, 1e-3, -2e-3, 0.01]] {
-            let c = cam(d);
-            for p in [
-                Vector3::new(1.0, -0.5, 10.0),
-                Vector3::new(-3.0, 2.0, 8.0),
-                Vector3::new(0.01, 0.02, 15.0),
-            ] {
-                let xy = c.unproject(&c.project(&p).unwrap());
-                assert_relative_eq!(xy, Vector2::new(p.x / p.z, p.y / p.z), epsilon = 1e-11);
-            }
+        for (c, p) in cases() {
+            let xy = c.unproject(&c.project(&p).unwrap());
+            assert_relative_eq!(xy, Vector2::new(p.x / p.z, p.y / p.z), epsilon = 1e-11);
         }
     }
 
     #[test]
     fn jacobian_matches_finite_differences() {
-        for d in [[0.0; 5], [-0.2, 0.05, 1e-3, -2e-3, 0.01]] {
-            let c = cam(d);
-            for p in [
-                Vector3::new(1.0, -0.5, 10.0),
-                Vector3::new(-3.0, 2.0, 8.0),
-                Vector3::new(0.01, 0.02, 15.0),
-            ] {
-                let j = c.jacobian(&p);
-                let h = 1e-6;
-                for k in 0..3 {
-                    let mut e = Vector3::zeros();
-                    e[k] = h;
-                    let fd =
-                        (c.project(&(p + e)).unwrap() - c.project(&(p - e)).unwrap()) / (2.0 * h);
-                    assert_relative_eq!(
-                        j.column(k).into_owned(),
-                        fd,
-                        epsilon = 1e-5,
-                        max_relative = 1e-7
-                    );
-                }
+        for (c, p) in cases() {
+            let j = c.jacobian(&p);
+            let h = 1e-6;
+            for k in 0..3 {
+                let mut e = Vector3::zeros();
+                e[k] = h;
+                let fd = (c.project(&(p + e)).unwrap() - c.project(&(p - e)).unwrap()) / (2.0 * h);
+                assert_relative_eq!(
+                    j.column(k).into_owned(),
+                    fd,
+                    epsilon = 1e-5,
+                    max_relative = 1e-7
+                );
             }
         }
     }
