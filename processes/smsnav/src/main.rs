@@ -13,6 +13,7 @@ mod campaign_tool;
 mod dynamics_tool;
 mod estimate_tool;
 mod frames_tool;
+mod image_bench;
 mod probe;
 mod visibility_tool;
 
@@ -61,6 +62,9 @@ enum Command {
     /// Run a scenario's truth in-process through the image chain and write both cameras'
     /// frames at the given times as PNG, with the extracted markers (features.csv).
     RenderFrames(frames_tool::FramesArgs),
+    /// Push two-camera 1920 × 1200 frames through the image topic's shared memory, zero-copy
+    /// and through a copying baseline, and print the frame rates (JSON).
+    ImageThroughput(image_bench::ThroughputArgs),
     /// Run truth, sensors and the estimator in-process and write estimates.csv and summary.json
     /// (the library code of the pipeline processes; see --help for the columns).
     Estimate(estimate_tool::EstimateArgs),
@@ -97,6 +101,7 @@ fn run(command: Command) -> Result<(), ProcessError> {
         Command::CameraProject(args) => camera_tool::run(&args),
         Command::Visibility(args) => visibility_tool::run(&args),
         Command::RenderFrames(args) => frames_tool::run(&args),
+        Command::ImageThroughput(args) => image_bench::run(&args),
         Command::Estimate(args) => estimate_tool::run_tool(&args),
         Command::Bound(args) => estimate_tool::run_bound(&args),
         Command::Campaign(cmd) => campaign_tool::run(&cmd),

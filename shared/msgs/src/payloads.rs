@@ -321,6 +321,51 @@ impl Feature {
     }
 }
 
+/// Most bytes of one image frame: both cameras' 8-bit images, up to 2048 × 1536 each.
+pub const MAX_IMAGE_BYTES: usize = 2 * 2048 * 1536;
+
+/// User header of an image frame: the rendered 8-bit images of the cameras whose frame time it
+/// is, row-major one after the other in the slice (camera 0's first).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("smsnav::ImageFrameHeader/v1")]
+pub struct ImageFrameHeader {
+    /// Common header; `t_sim_ns` is the exposure time (a truth sample's time).
+    pub header: Header,
+    /// Width of each camera's image, px (0: no image of that camera in this frame).
+    pub width: [u32; 2],
+    /// Height of each camera's image, px.
+    pub height: [u32; 2],
+    /// Bit `c` set when camera `c` had a frame time (its image may still be missing, below).
+    pub camera_mask: u32,
+    /// Bit `c` set when camera `c` delivered an image (clear during an outage).
+    pub delivered_mask: u32,
+    /// Exposure of each image, s.
+    pub exposure_s: [f64; 2],
+    /// Gain of each image, electrons per DN.
+    pub electrons_per_dn: [f64; 2],
+}
+
+impl ImageFrameHeader {
+    /// Bytes of camera `c`'s image in the slice, and where they start.
+    pub fn image_range(&self, c: usize) -> core::ops::Range<usize> {
+        let len = |k: usize| {
+            if self.delivered_mask & (1 << k) != 0 {
+                self.width[k] as usize * self.height[k] as usize
+            } else {
+                0
+            }
+        };
+        let start = (0..c).map(len).sum::<usize>();
+        start..start + len(c)
+    }
+
+    /// Bytes of all the images.
+    pub fn payload_len(&self) -> usize {
+        self.image_range(1).end
+    }
+}
+
 /// Estimator flag: a measurement update was applied at this time.
 pub const EST_FLAG_UPDATED: u32 = 1 << 0;
 /// Estimator flag: the covariance needed repair (jitter or eigenvalue clipping) in this step.
@@ -542,6 +587,7 @@ const _: () = {
     assert!(size_of::<JointReadings>() == 24 + 8 + 3 * 64);
     assert!(size_of::<FeatureFrameHeader>() == 32);
     assert!(size_of::<Feature>() == 24 + 24 && align_of::<Feature>() == 8);
+    assert!(size_of::<ImageFrameHeader>() == 24 + 8 + 8 + 8 + 16 + 16);
     assert!(size_of::<Estimate>() == 24 + 208 + 192 + 8 + 16 + 8);
     assert!(size_of::<InnovationHeader>() == 40);
     assert!(size_of::<Innovation>() == 8 + 16 + 24 + 8 + 8);

@@ -153,6 +153,30 @@ impl Topic for FeaturesTopic {
     }
 }
 
+/// Image frames, 1 Hz, one sample a frame time with every camera's image (the image chain).
+/// Each sample is megabytes: one in flight a subscriber and one for a late one, not the
+/// low-rate streams' 256 (a restarted consumer misses the frames of its downtime).
+pub struct ImagesTopic;
+impl Topic for ImagesTopic {
+    type Header = ImageFrameHeader;
+    type Payload = [u8];
+    const SPEC: ServiceSpec = ServiceSpec {
+        name: "smsnav/render/images",
+        history: 1,
+        subscriber_buffer: 2,
+        max_publishers: 2,
+        max_subscribers: 2,
+        max_nodes: 8,
+    };
+    const MAX_LEN: usize = MAX_IMAGE_BYTES;
+    fn validate(header: &ImageFrameHeader, bytes: &[u8]) -> Result<(), ValidationError> {
+        validate::validate_image_frame(header, bytes)
+    }
+    fn seq_header<'a>(header: &'a ImageFrameHeader, _: &'a [u8]) -> &'a Header {
+        &header.header
+    }
+}
+
 fixed_topic!(
     /// State estimate and 3σ, from `estimator`.
     EstimateTopic,

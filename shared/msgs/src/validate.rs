@@ -303,6 +303,43 @@ impl Feature {
     }
 }
 
+/// Structural validation of an image frame: its header, the camera masks, each delivered
+/// image's size against [`MAX_IMAGE_BYTES`], and the slice's length against the images'.
+pub fn validate_image_frame(
+    header: &ImageFrameHeader,
+    bytes: &[u8],
+) -> Result<(), ValidationError> {
+    header.header.validate()?;
+    let all = (1u32 << N_CAMERAS) - 1;
+    if header.camera_mask & !all != 0 || header.delivered_mask & !header.camera_mask != 0 {
+        return Err(ValidationError::UnknownFlags {
+            field: "image camera_mask / delivered_mask",
+            bits: header.camera_mask ^ header.delivered_mask | header.camera_mask & !all,
+        });
+    }
+    for c in 0..N_CAMERAS {
+        if header.delivered_mask & (1 << c) != 0 {
+            let (w, h) = (header.width[c] as usize, header.height[c] as usize);
+            if w == 0 || h == 0 || w * h > MAX_IMAGE_BYTES / 2 {
+                return Err(ValidationError::CountBeyondCapacity {
+                    field: "image width × height",
+                    count: w * h,
+                    capacity: MAX_IMAGE_BYTES / 2,
+                });
+            }
+            finite("exposure_s", &header.exposure_s[c..=c])?;
+        }
+    }
+    if bytes.len() != header.payload_len() {
+        return Err(ValidationError::LengthMismatch {
+            field: "image bytes",
+            declared: header.payload_len(),
+            actual: bytes.len(),
+        });
+    }
+    Ok(())
+}
+
 /// Structural validation of a feature frame: header, counts, camera mask. Individual features
 /// are checked with [`Feature::check`].
 pub fn validate_feature_frame(
@@ -678,6 +715,51 @@ mod tests {
                 Err(FeatureDefect::BadCovariance),
                 "{bad:?}"
             );
+        }
+    }
+
+    #[test]
+    fn image_frames_are_checked_against_their_images_sizes() {
+        let h = ImageFrameHeader {
+            header: Header::new(Source::Camera, 0, 1_000_000_000),
+            width: [4, 3],
+            height: [2, 2],
+            camera_mask: 0b11,
+            delivered_mask: 0b11,
+            exposure_s: [0.002; 2],
+            electrons_per_dn: [40.0; 2],
+        };
+        assert_eq!(h.image_range(0), 0..8);
+        assert_eq!(h.image_range(1), 8..14);
+        assert_eq!(validate_image_frame(&h, &[0u8; 14]), Ok(()));
+        assert!(matches!(
+            validate_image_frame(&h, &[0u8; 13]),
+            Err(ValidationError::LengthMismatch { .. })
+        ));
+        // an outage: camera 1 had its frame time, delivered nothing
+        let out = ImageFrameHeader {
+            delivered_mask: 0b01,
+            ..h
+        };
+        assert_eq!(out.image_range(1), 8..8);
+        assert_eq!(validate_image_frame(&out, &[0u8; 8]), Ok(()));
+        // delivered without a frame time, an unknown camera, an oversized image
+        for bad in [
+            ImageFrameHeader {
+                camera_mask: 0b01,
+                ..h
+            },
+            ImageFrameHeader {
+                camera_mask: 0b111,
+                ..h
+            },
+            ImageFrameHeader {
+                width: [4096, 3],
+                height: [4096, 2],
+                ..h
+            },
+        ] {
+            assert!(validate_image_frame(&bad, &[0u8; 14]).is_err(), "{bad:?}");
         }
     }
 

@@ -466,6 +466,40 @@ where
     }
 }
 
+impl<T: Topic<Payload = [u8]>> Producer<T> {
+    /// Loans a sample of `len` bytes (zeroed), lets `fill` write the payload where it lies in
+    /// shared memory, sends it with `header` and notifies: the bytes are produced in place and
+    /// never copied (the image chain renders straight into the sample). Returns `fill`'s result.
+    pub fn send_in_place<R>(
+        &self,
+        header: &T::Header,
+        len: usize,
+        fill: impl FnOnce(&mut [u8]) -> R,
+    ) -> Result<R, TransportError> {
+        if len > T::MAX_LEN {
+            return Err(TransportError::SliceTooLong {
+                service: T::SPEC.name,
+                len,
+                capacity: T::MAX_LEN,
+            });
+        }
+        let mut sample = self
+            .publisher
+            .loan_slice(len)
+            .map_err(transport(|| format!("loan on {}", T::SPEC.name)))?;
+        *sample.user_header_mut() = Stamped {
+            stamp: Stamp::now(),
+            header: *header,
+        };
+        let r = fill(sample.payload_mut());
+        sample
+            .send()
+            .map_err(transport(|| format!("send on {}", T::SPEC.name)))?;
+        self.notify()?;
+        Ok(r)
+    }
+}
+
 impl<T: Topic<Header = ()>> Producer<T>
 where
     T::Payload: Shape<()>,
