@@ -20,7 +20,8 @@ use nalgebra::{Matrix3, Vector2, Vector3};
 use rand::RngCore;
 use rand_distr::{Distribution, StandardNormal};
 use smsnav_config::random::{Stream, stream};
-use smsnav_config::{FaultEffect, ImageFault, Images};
+use smsnav_config::{ImageFault, Images};
+use smsnav_sensors::noise::{CameraFault, Windowed, camera_faults};
 use smsnav_sensors::{Capsule, Intrinsics, Scene};
 use smsnav_vision::fiducials::{CELLS, Layout};
 
@@ -281,8 +282,8 @@ pub struct Renderer {
     intrinsics: [Intrinsics; 2],
     seed: u64,
     sky: [u8; 256],
-    /// Per camera: the scenario's image faults, `[start, end)` ns.
-    faults: [Vec<(u64, u64, ImageFault)>; 2],
+    /// Per camera: the scenario's camera faults (the image ones act here).
+    faults: [Vec<Windowed>; 2],
 }
 
 /// Why a frame cannot be rendered.
@@ -305,17 +306,7 @@ impl Renderer {
     pub fn new(scenario: &smsnav_config::Scenario) -> Renderer {
         let f = &scenario.file;
         let img = f.sensors.images.clone();
-        let ns = |s: f64| (s * 1e9).round() as u64;
-        let faults = [0, 1].map(|c| {
-            f.faults
-                .iter()
-                .filter(|x| x.camera_index() == Some(c))
-                .filter_map(|x| match x.effect {
-                    FaultEffect::Image(k) => Some((ns(x.window.start_s), ns(x.window.end_s), k)),
-                    _ => None,
-                })
-                .collect()
-        });
+        let faults = [0, 1].map(|c| camera_faults(&f.faults, c));
         Renderer {
             layout: Layout::new(&f.target, &img),
             intrinsics: [&f.sensors.cameras.base, &f.sensors.cameras.ee]
@@ -331,8 +322,11 @@ impl Renderer {
     fn faults_at(&self, c: usize, t_ns: u64) -> impl Iterator<Item = ImageFault> + '_ {
         self.faults[c]
             .iter()
-            .filter(move |(a, b, _)| t_ns >= *a && t_ns < *b)
-            .map(|(_, _, k)| *k)
+            .filter(move |w| w.active(t_ns))
+            .filter_map(|w| match w.fault {
+                CameraFault::Image(k) => Some(k),
+                _ => None,
+            })
     }
 
     /// The fiducial layout drawn.

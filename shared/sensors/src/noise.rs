@@ -31,6 +31,8 @@ pub enum CameraFault {
         /// Probability per feature.
         probability: f64,
     },
+    /// Something in the image (the image chain's renderer draws it; features unaffected here).
+    Image(smsnav_config::ImageFault),
 }
 
 /// A fault with its window.
@@ -45,7 +47,8 @@ pub struct Windowed {
 }
 
 impl Windowed {
-    fn active(&self, t_ns: u64) -> bool {
+    /// Whether it acts at `t_ns`.
+    pub fn active(&self, t_ns: u64) -> bool {
         t_ns >= self.start_ns && t_ns < self.end_ns
     }
 }
@@ -73,6 +76,7 @@ pub fn camera_faults(faults: &[Fault], cam: usize) -> Vec<Windowed> {
                 FaultEffect::WrongMarkerIds { probability } => {
                     CameraFault::WrongIds { probability }
                 }
+                FaultEffect::Image(k) => CameraFault::Image(k),
                 _ => return None,
             };
             Some(Windowed {
