@@ -86,42 +86,59 @@ impl Order {
         self.counts.samples += 1;
         true
     }
+
+    /// A rejected sample whose sequence header is valid on its own is handled — by rejecting
+    /// it — when it is exactly the next one expected: the stream's progress moves past it
+    /// (its producer may be waiting for that progress: the image chain's renderer). Any other
+    /// rejected sample leaves the order as it was (its numbers are not to be trusted).
+    fn pass_rejected(&mut self, h: &smsnav_msgs::Header) {
+        if self.next == Some(h.seq) && self.last_t.is_none_or(|t| h.t_sim_ns >= t) {
+            self.next = Some(h.seq.saturating_add(1));
+            self.last_t = Some(h.t_sim_ns);
+            self.end |= h.flags & FLAG_END_OF_RUN != 0;
+        }
+    }
 }
 
 /// One stream of topic `T` whose valid, in-order samples become `E` through `map` (the
-/// topic's header — `()` for a fixed-size payload — and payload).
-pub struct Stream<T: Topic, E>
+/// topic's header — `()` for a fixed-size payload — and payload). The map runs while the
+/// sample is borrowed from shared memory: a stateful map (`F` a closure, e.g. the marker
+/// extractor's) reads a large payload in place and hands over only what it made of it.
+pub struct Stream<T: Topic, E, F = fn(&<T as Topic>::Header, &<T as Topic>::Payload) -> E>
 where
     T::Payload: Shape<T::Header>,
+    F: FnMut(&T::Header, &T::Payload) -> E,
 {
     name: &'static str,
     consumer: Consumer<T>,
-    map: fn(&T::Header, &T::Payload) -> E,
+    map: std::cell::RefCell<F>,
     order: std::cell::RefCell<Order>,
 }
 
-impl<T: Topic, E> Stream<T, E>
+impl<T: Topic, E, F> Stream<T, E, F>
 where
     T::Payload: Shape<T::Header>,
+    F: FnMut(&T::Header, &T::Payload) -> E,
 {
     /// Subscribes to `T` on `node`.
     pub fn create(
         node: &Node<ipc::Service>,
         name: &'static str,
-        map: fn(&T::Header, &T::Payload) -> E,
+        map: F,
     ) -> Result<Self, ProcessError> {
         Ok(Stream {
             name,
             consumer: Consumer::<T>::create(node)?,
-            map,
+            map: std::cell::RefCell::new(map),
             order: std::cell::RefCell::new(Order::default()),
         })
     }
 }
 
-impl<T: Topic, E> InputStream<E> for Stream<T, E>
+impl<T: Topic, E, F> InputStream<E> for Stream<T, E, F>
 where
     T::Payload: Shape<T::Header>,
+    F: FnMut(&T::Header, &T::Payload) -> E,
 {
     fn listener(&self) -> &iceoryx2::port::listener::Listener<ipc::Service> {
         self.consumer.listener()
@@ -129,18 +146,22 @@ where
     fn drain(&self, out: &mut Vec<(u64, E)>) -> Result<(), ProcessError> {
         self.consumer.drain_wakeups()?;
         let mut order = self.order.borrow_mut();
+        let mut map = self.map.borrow_mut();
         while let Some(r) = self.consumer.try_recv()? {
             match r {
                 Received::Valid(s) => {
                     let (h, p) = Consumer::<T>::parts(&s);
                     let seq = T::seq_header(h, p);
                     if order.accept(self.name, seq) {
-                        out.push((seq.t_sim_ns, (self.map)(h, p)));
+                        out.push((seq.t_sim_ns, (*map)(h, p)));
                     }
                 }
                 Received::Invalid(e) => {
                     order.counts.rejected += 1;
                     tracing::warn!(stream = self.name, "rejected sample: {e}");
+                    if let Some(h) = self.consumer.take_rejected_header() {
+                        order.pass_rejected(&h);
+                    }
                 }
             }
         }
@@ -347,5 +368,34 @@ fn log_latency<E>(streams: &[&dyn InputStream<E>]) {
                 "input latency"
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use smsnav_msgs::{Header, Source};
+
+    fn h(seq: u64) -> Header {
+        Header::new(Source::Render, seq, seq * 1_000_000_000)
+    }
+
+    /// A rejected sample moves its stream on only when it is the very next one (a renderer
+    /// waits for that progress); a rejected sample out of sequence changes nothing.
+    #[test]
+    fn a_rejected_sample_moves_the_stream_on_only_in_sequence() {
+        let mut o = Order::default();
+        assert!(o.accept("s", &h(0)));
+        o.pass_rejected(&h(1));
+        assert_eq!((o.next, o.last_t), (Some(2), Some(1_000_000_000)));
+        assert_eq!(o.counts.samples, 1, "a rejected sample is no sample");
+        o.pass_rejected(&h(7));
+        assert_eq!(
+            o.next,
+            Some(2),
+            "a rejected header out of sequence is not trusted"
+        );
+        assert!(o.accept("s", &h(2)));
+        assert_eq!(o.counts.missed, 0);
     }
 }

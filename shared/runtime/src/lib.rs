@@ -7,6 +7,7 @@ pub mod domain;
 pub mod flow;
 pub mod follow;
 pub mod health;
+pub mod inflight;
 pub mod inputs;
 pub mod transport;
 pub mod wait;
@@ -15,6 +16,7 @@ pub use domain::{DeadNodeCleanup, IpcDomain, Removal, RunId};
 pub use flow::FlowGate;
 pub use follow::{Followed, follow_truth};
 pub use health::HealthReporter;
+pub use inflight::InFlight;
 pub use inputs::{FollowedInputs, InputStream, follow_inputs};
 pub use transport::{
     Consumer, Latency, LatencySummary, Producer, Received, Stamp, Stamped, TopicSample,

@@ -487,11 +487,12 @@ impl<T: Topic<Payload = [u8]>> Producer<T> {
             .publisher
             .loan_slice(len)
             .map_err(transport(|| format!("loan on {}", T::SPEC.name)))?;
+        let r = fill(sample.payload_mut());
+        // stamped once written: the stamp is the send time, as for every other topic
         *sample.user_header_mut() = Stamped {
             stamp: Stamp::now(),
             header: *header,
         };
-        let r = fill(sample.payload_mut());
         sample
             .send()
             .map_err(transport(|| format!("send on {}", T::SPEC.name)))?;
@@ -524,6 +525,7 @@ where
     listener: Listener<Ipc>,
     received: Cell<u64>,
     rejected: Cell<u64>,
+    rejected_header: Cell<Option<smsnav_msgs::Header>>,
     latency: Latency,
 }
 
@@ -550,6 +552,7 @@ where
             subscriber,
             listener,
             received: Cell::new(0),
+            rejected_header: Cell::new(None),
             rejected: Cell::new(0),
             latency: Latency::default(),
         })
@@ -558,6 +561,14 @@ where
     /// The listener to attach to a `WaitSet`.
     pub fn listener(&self) -> &Listener<Ipc> {
         &self.listener
+    }
+
+    /// Waits at most `timeout` for a wake-up (a producer's send), consuming it.
+    pub fn wait(&self, timeout: Duration) -> Result<(), TransportError> {
+        self.listener
+            .timed_wait(|_| {}, timeout)
+            .map(|_| ())
+            .map_err(transport(|| format!("wait on {}", T::SPEC.event_name())))
     }
 
     /// Consumes pending wake-ups (a WaitSet callback must, or the WaitSet spins).
@@ -585,9 +596,18 @@ where
             Ok(()) => Received::Valid(sample),
             Err(e) => {
                 self.rejected.set(self.rejected.get() + 1);
+                let seq = T::seq_header(&header.header, payload);
+                self.rejected_header
+                    .set(smsnav_msgs::Validate::validate(seq).is_ok().then_some(*seq));
                 Received::Invalid(e)
             }
         }))
+    }
+
+    /// The sequence header of the last sample rejected by validation, when that header is
+    /// valid on its own (the rest of the sample was not), taken once.
+    pub fn take_rejected_header(&self) -> Option<smsnav_msgs::Header> {
+        self.rejected_header.take()
     }
 
     /// The topic's header and payload of a received sample.
