@@ -72,6 +72,8 @@ fn only_the_runtime_and_the_payloads_name_iceoryx2() {
     for process in [
         "smsnav-truth",
         "smsnav-camera",
+        "smsnav-render-process",
+        "smsnav-features",
         "smsnav-logger",
         "smsnav-cli",
     ] {

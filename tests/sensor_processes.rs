@@ -10,6 +10,13 @@ const LIMIT: Duration = Duration::from_secs(120);
 
 /// Runs truth, camera, encoders and the checker on `scenario`; returns the checker's summary.
 fn pipeline(tag: &str, scenario: &std::path::Path) -> String {
+    pipeline_with(tag, scenario, false).0
+}
+
+/// Runs truth, the cameras — `smsnav-camera`, or with `images` the image chain's
+/// `smsnav-render` and `smsnav-features` — encoders and the checker on `scenario`; returns the
+/// checker's summary and the camera processes' last stdout lines.
+fn pipeline_with(tag: &str, scenario: &std::path::Path, images: bool) -> (String, Vec<String>) {
     let run = TestRun::new(tag);
     let cfg = scenario.to_str().unwrap();
     let mut check = run.spawn(
@@ -17,15 +24,27 @@ fn pipeline(tag: &str, scenario: &std::path::Path) -> String {
         &bin("smsnav"),
         &["ipc-probe", "sensors", "--config", cfg],
     );
-    let mut camera = run.spawn("camera", &bin("smsnav-camera"), &["--config", cfg]);
+    let names: &[&str] = if images {
+        &["features", "render"]
+    } else {
+        &["camera"]
+    };
+    let mut cameras: Vec<_> = names
+        .iter()
+        .map(|n| run.spawn(n, &bin(&format!("smsnav-{n}")), &["--config", cfg]))
+        .collect();
     let mut encoders = run.spawn("encoders", &bin("smsnav-encoders"), &["--config", cfg]);
     let mut controller = run.spawn_controller(cfg);
+    let consumers = (3 + names.len()).to_string();
     let mut truth = run.spawn(
         "truth",
         &bin("smsnav-truth"),
-        &["--config", cfg, "--consumers", "4"],
+        &["--config", cfg, "--consumers", &consumers],
     );
-    for p in [&mut truth, &mut camera, &mut encoders, &mut check] {
+    for p in [&mut truth, &mut encoders, &mut check]
+        .into_iter()
+        .chain(cameras.iter_mut())
+    {
         let status = p.wait(LIMIT);
         assert!(status.success(), "{} failed: {}", p.name, p.stderr());
     }
@@ -35,14 +54,18 @@ fn pipeline(tag: &str, scenario: &std::path::Path) -> String {
         .find(|l| l.contains("\"role\":\"sensors\""))
         .unwrap_or_else(|| panic!("{out}"))
         .to_string();
-    drop((truth, camera, encoders, check));
+    let summaries = cameras
+        .iter()
+        .map(|c| c.stdout().lines().last().unwrap_or_default().to_string())
+        .collect();
+    drop((truth, cameras, encoders, check));
     assert!(
         controller.wait(LIMIT).success(),
         "controller: {}",
         controller.stderr()
     );
     run.assert_clean();
-    line
+    (line, summaries)
 }
 
 /// The same measurements computed in-process with the library steps the processes wrap:
@@ -146,14 +169,16 @@ fn a_nan_pixel_fault_reaches_the_feature_stream_only_when_configured() {
     );
 }
 
-/// Setup: a 20 s run with `sensors.pipeline = "images"`: the camera process renders each
-/// frame and extracts its markers. Expected: every feature carries the extractor's covariance,
-/// and the process publishes bit for bit what the in-process camera step computes.
+/// Setup: a 20 s run with `sensors.pipeline = "images"`: `smsnav-render` renders each frame
+/// into shared memory, `smsnav-features` extracts its markers there. Expected: the feature
+/// frames are bit for bit what the in-process camera step computes (both halves in one
+/// process), every frame is extracted, and the images are not the projections.
 #[test]
 fn the_image_chain_gives_the_same_features_through_ipc_as_in_process() {
     let images = "\n[sensors]\npipeline = \"images\"\n";
-    let a = pipeline("sens-img", &scenario_with("sens-img", 20.0, images));
+    let (a, procs) = pipeline_with("sens-img", &scenario_with("sens-img", 20.0, images), true);
     assert_eq!(json_u64(&a, "frames"), Some(21), "{a}");
+    assert_eq!(json_u64(&a, "missed_frames"), Some(0), "{a}");
     assert_eq!(json_u64(&a, "errors"), Some(0), "{a}");
     let (_, frames, features, local) = in_process(&scenario_with("sens-img", 20.0, images));
     assert!(
@@ -163,10 +188,32 @@ fn the_image_chain_gives_the_same_features_through_ipc_as_in_process() {
     assert_eq!(json_u64(&a, "frames"), Some(frames), "{a}");
     assert_eq!(json_u64(&a, "features"), Some(features), "{a}");
     assert_eq!(digest(&a), local, "IPC vs in-process: {a}");
+    assert_eq!(json_u64(&procs[0], "images"), Some(21), "{procs:?}");
+    assert_eq!(json_u64(&procs[1], "frames"), Some(21), "{procs:?}");
     let projected = pipeline("sens-proj", &scenario_with("sens-proj", 20.0, ""));
     assert_ne!(
         digest(&a),
         digest(&projected),
         "the images are not the projections"
     );
+}
+
+/// Setup: the image chain's 20 s run. Fault: the EE camera's frame headers corrupted over
+/// [5, 8) s (`corrupt_image_header`: a flipped high bit in the image width). Expected: the
+/// extractor's transport validation rejects those three frames and counts them, never reads
+/// their pixels, publishes no feature frame for them and goes on; what it publishes is bit for
+/// bit the in-process step's, which refuses the same frames.
+#[test]
+fn a_corrupted_image_header_is_rejected_and_counted_and_the_chain_goes_on() {
+    let cfg = "\n[sensors]\npipeline = \"images\"\n\n[[faults]]\nkind = \"corrupt_image_header\"\ncamera = \"ee\"\nstart_s = 5.0\nend_s = 8.0\n";
+    let scenario = scenario_with("sens-hdr", 20.0, cfg);
+    let (a, procs) = pipeline_with("sens-hdr", &scenario, true);
+    assert_eq!(json_u64(&procs[0], "rejected"), Some(3), "{procs:?}");
+    assert_eq!(json_u64(&procs[0], "frames"), Some(18), "{procs:?}");
+    assert_eq!(json_u64(&a, "frames"), Some(18), "{a}");
+    assert_eq!(json_u64(&a, "missed_frames"), Some(3), "{a}");
+    assert_eq!(json_u64(&a, "errors"), Some(0), "{a}");
+    let (_, frames, _, local) = in_process(&scenario);
+    assert_eq!(frames, 18);
+    assert_eq!(digest(&a), local, "IPC vs in-process: {a}");
 }

@@ -495,3 +495,74 @@ fn a_full_output_disk_stops_the_run_at_once_with_its_cause() {
     assert!(!err.contains("restarting"), "{err}");
     run.assert_clean();
 }
+
+/// Setup: a 30 s scenario with `sensors.pipeline = "images"` through the supervisor. Expected:
+/// it runs the image chain's `render` and `features` (no `camera`), completes, and its
+/// recording holds one row per estimate of the in-process run with identical values and the
+/// in-process summary (the images cross shared memory, the features are bit for bit the
+/// in-process step's); each camera view holds a JPEG image a frame; nothing is left in shared
+/// memory.
+#[test]
+fn the_image_chain_runs_supervised_and_equals_the_in_process_run() {
+    let run = TestRun::new("sup-img");
+    let scn = scenario_with("sup-img", 30.0, "\n[sensors]\npipeline = \"images\"\n");
+    let (out, dir) = supervise(&run, &scn, &[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    let logs = dir.join("logs");
+    assert!(logs.join("render.log").exists() && logs.join("features.log").exists());
+    assert!(
+        !logs.join("camera.log").exists(),
+        "no camera process with images"
+    );
+    let (segments, killed) = segments_and_killed(&dir);
+    assert_recording_matches_in_process(&run, &scn, &dir, &segments, &killed, "in-process summary");
+    let report = check_recording(
+        &segments,
+        &killed,
+        &run.artefacts.join("in-process/estimates.csv"),
+    );
+    for c in ["base", "ee"] {
+        assert_eq!(report["images"][c].as_u64(), Some(31), "{report}");
+    }
+    run.assert_clean();
+}
+
+/// Setup: the image chain's 40 s run, paced at 4× real time. Fault: the renderer SIGKILLed at
+/// 10 s, the extractor at 22 s. Expected recovery: the supervisor restarts each; the renderer
+/// resumes from truth's history (the frames it renders again are skipped downstream as
+/// already seen), the extractor from the image topic's last frame (the renderer waited for it
+/// meanwhile, so at most the frame in its buffer is lost); the run completes with an estimate
+/// at every truth second and nothing left in shared memory.
+#[test]
+fn the_image_chain_survives_its_processes_killed_mid_run() {
+    let run = TestRun::new("sup-imgkill");
+    let faults = "\n[sensors]\npipeline = \"images\"\n\
+        [[faults]]\nkind = \"process_crash\"\nprocess = \"render\"\nat_s = 10.0\n\
+        [[faults]]\nkind = \"process_crash\"\nprocess = \"features\"\nat_s = 22.0\n";
+    let scn = scenario_with("sup-imgkill", 40.0, faults);
+    let (out, dir) = supervise(&run, &scn, &["--real-time-factor", "4"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    for p in ["render", "features"] {
+        assert!(
+            err.contains(&format!("process_crash of {p}")),
+            "no crash of {p}: {err}"
+        );
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    let inproc = in_process(&scn, &run.artefacts.join("in-process"));
+    assert_eq!(summary["estimates"], inproc["estimates"], "{summary}");
+    for body in ["base", "ee"] {
+        let (got, want) = (
+            summary[body]["rms_position_mm"].as_f64().unwrap(),
+            inproc[body]["rms_position_mm"].as_f64().unwrap(),
+        );
+        assert!(
+            got < 3.0 * want + 1.0,
+            "{body}: {got} mm against {want} mm uninterrupted"
+        );
+    }
+    run.assert_clean();
+}

@@ -549,6 +549,7 @@ fn sensors(a: &SensorsArgs) -> Result<(), ProcessError> {
     // every field of both streams, as the in-process runs compute it (tests compare them)
     let mut digest = smsnav_pipeline::SensorDigest::default();
     let (mut joints, mut frames, mut features, mut nan) = (0u64, 0u64, 0u64, 0u64);
+    let (mut next_frame, mut missed_frames) = (0u64, 0u64);
     // which cameras and which time span the unusable features came from
     let (mut unusable_cameras, mut unusable_t_ns) = (0u64, (u64::MAX, 0u64));
     let mut errors: Vec<String> = Vec::new();
@@ -572,9 +573,15 @@ fn sensors(a: &SensorsArgs) -> Result<(), ProcessError> {
                 SensorIn::Frame(h, items) => {
                     let t = h.header.t_sim_ns;
                     let last = h.header.flags & FLAG_END_OF_RUN != 0;
-                    if h.header.seq != frames || (!cam_period.iter().any(|p| t % p == 0) && !last) {
+                    // a frame may be missing (an image frame refused for its header), never
+                    // out of order
+                    if h.header.seq < next_frame
+                        || (!cam_period.iter().any(|p| t % p == 0) && !last)
+                    {
                         errors.push(format!("frame #{frames}: seq {} at {t} ns", h.header.seq));
                     }
+                    missed_frames += h.header.seq.saturating_sub(next_frame);
+                    next_frame = h.header.seq + 1;
                     digest.add_frame(&h, &items);
                     for f in items.iter().filter(|f| f.check().is_err()) {
                         nan += 1;
@@ -591,7 +598,7 @@ fn sensors(a: &SensorsArgs) -> Result<(), ProcessError> {
     );
     let digest = digest.value();
     println!(
-        "{{\"role\":\"sensors\",\"joints\":{joints},\"frames\":{frames},\"features\":{features},\"unusable_features\":{nan},\"unusable_camera_mask\":{unusable_cameras},\"unusable_first_t_ns\":{},\"unusable_last_t_ns\":{},\"errors\":{},\"digest\":\"{digest:016x}\"}}",
+        "{{\"role\":\"sensors\",\"joints\":{joints},\"frames\":{frames},\"missed_frames\":{missed_frames},\"features\":{features},\"unusable_features\":{nan},\"unusable_camera_mask\":{unusable_cameras},\"unusable_first_t_ns\":{},\"unusable_last_t_ns\":{},\"errors\":{},\"digest\":\"{digest:016x}\"}}",
         if nan > 0 { unusable_t_ns.0 } else { 0 },
         unusable_t_ns.1,
         errors.len()

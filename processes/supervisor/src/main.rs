@@ -1,6 +1,7 @@
 //! `smsnav-supervisor`: one command runs a whole mission. It validates the scenario (exit 2,
 //! nothing started), gives the run a fresh id and its own iceoryx2 domain, starts the processes
-//! of `spec::SPECS` (logger, estimator, encoders, camera, controller, truth), watches them
+//! of `spec::specs` (logger, estimator, encoders, camera — or the image chain's features and
+//! render —, controller, truth), watches them
 //! (child exits, iceoryx2 dead nodes, health deadlines), restarts them by the scenario's
 //! `[supervisor]` policy (`policy::decide`; truth with `--resume`, the others from their
 //! checkpoints, journals and the publishers' history), carries out
@@ -18,7 +19,7 @@ use clap::{Parser, ValueEnum};
 use smsnav_config::Scenario;
 use smsnav_runtime::{IpcDomain, RunId};
 use smsnav_runtime::{ProcessError, exit_code, init_logging, install_signal_handlers};
-use spec::{ProcessSpec, SPECS};
+use spec::ProcessSpec;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -36,10 +37,10 @@ pub(crate) enum ProgressMode {
 #[command(
     name = "smsnav-supervisor",
     version,
-    about = "Runs a scenario through the whole pipeline (truth, controller, camera, encoders, estimator, logger), restarting crashed or hung processes",
+    about = "Runs a scenario through the whole pipeline (truth, controller, camera — or render and features with images —, encoders, estimator, logger), restarting crashed or hung processes",
     long_about = "Runs a scenario through the whole pipeline: validates it (exit 2 on a bad scenario, \
 nothing started), creates a fresh run id with its own shared-memory domain, starts truth, the \
-controller, camera, encoders, estimator and logger, restarts crashed or hung ones by the scenario's [supervisor] policy, \
+controller, camera (with sensors.pipeline = \"images\": the renderer and the marker extractor), encoders, estimator and logger, restarts crashed or hung ones by the scenario's [supervisor] policy, \
 carries out its process_crash faults, and ends when every process has finished. The recording and \
 summary go to <output dir>/<run id>/. Exit 0: the run completed; 1: it could not (the failing process \
 and why are printed, with its last error); 2: bad input; 3: a process's environment refuses and a \
@@ -109,7 +110,10 @@ fn run(args: &Args) -> Result<(), ProcessError> {
             .and_then(|e| e.parent().map(Path::to_path_buf))
             .unwrap_or_else(|| PathBuf::from(".")),
     };
-    for b in SPECS.iter().map(ProcessSpec::binary) {
+    for b in spec::specs(scenario.file.sensors.pipeline)
+        .iter()
+        .map(ProcessSpec::binary)
+    {
         if !bin_dir.join(&b).exists() {
             return Err(ProcessError::BadInput(format!(
                 "{} not found in {} (build with cargo build --release, or pass --bin-dir)",

@@ -2,6 +2,7 @@
 //! process is named once, by its `ProcessId` (the scenario's), whose name is its health
 //! source's name and its binary's suffix.
 
+use smsnav_config::SensorPipeline;
 use smsnav_config::schema::ProcessId;
 use smsnav_msgs::Source;
 use std::ffi::OsString;
@@ -43,30 +44,43 @@ const fn consumer(id: ProcessId, source: Source) -> ProcessSpec {
     }
 }
 
-/// Start order: the consumers first, then the controller, truth last (it waits for the other
-/// five to report ready). Truth and the controller whose commands it waits for are the
-/// critical path; the consumers have truth's 10 s flow window of slack.
-pub const SPECS: [ProcessSpec; 6] = [
-    ProcessSpec {
-        output_dir: true,
-        ..consumer(ProcessId::Logger, Source::Logger)
-    },
-    consumer(ProcessId::Estimator, Source::Estimator),
-    consumer(ProcessId::Encoders, Source::Encoders),
-    consumer(ProcessId::Camera, Source::Camera),
-    ProcessSpec {
+/// The processes of a run in start order: the consumers first, then the controller, truth
+/// last (it waits for every other process to report ready). Truth and the controller whose
+/// commands it waits for are the critical path; the consumers have truth's 10 s flow window
+/// of slack. The camera is one process with `sensors.pipeline = "projected"`, two with
+/// `"images"`: the extractor (`features`), then the renderer (`render`), which waits for the
+/// extractor's progress.
+pub fn specs(pipeline: SensorPipeline) -> Vec<ProcessSpec> {
+    let mut v = vec![
+        ProcessSpec {
+            output_dir: true,
+            ..consumer(ProcessId::Logger, Source::Logger)
+        },
+        consumer(ProcessId::Estimator, Source::Estimator),
+        consumer(ProcessId::Encoders, Source::Encoders),
+    ];
+    match pipeline {
+        SensorPipeline::Projected => v.push(consumer(ProcessId::Camera, Source::Camera)),
+        SensorPipeline::Images => {
+            v.push(consumer(ProcessId::Features, Source::Features));
+            v.push(consumer(ProcessId::Render, Source::Render));
+        }
+    }
+    v.push(ProcessSpec {
         niceness: 0,
         grace: true,
         ..consumer(ProcessId::Controller, Source::Controller)
-    },
-    ProcessSpec {
+    });
+    let others = v.len();
+    v.push(ProcessSpec {
         niceness: 0,
         grace: true,
         resume_flag: Some("--resume"),
-        consumers: Some(5),
+        consumers: Some(others),
         ..consumer(ProcessId::Truth, Source::Truth)
-    },
-];
+    });
+    v
+}
 
 /// The name of a process (its binary is `smsnav-<name>`).
 pub fn process_name(p: ProcessId) -> &'static str {
@@ -77,6 +91,8 @@ pub fn process_name(p: ProcessId) -> &'static str {
         ProcessId::Estimator => "estimator",
         ProcessId::Logger => "logger",
         ProcessId::Controller => "controller",
+        ProcessId::Render => "render",
+        ProcessId::Features => "features",
     }
 }
 
@@ -114,29 +130,45 @@ impl ProcessSpec {
 mod tests {
     use super::*;
 
-    /// Every process once, named as its health source, truth last and waiting for all others.
+    /// Every process once, named as its health source, truth last and waiting for all others;
+    /// the camera one process or the image chain's two, the extractor started before the
+    /// renderer that waits for it.
     #[test]
     fn the_table_names_each_process_once_and_truth_waits_for_the_rest() {
-        let mut names: Vec<&str> = SPECS.iter().map(|s| s.name()).collect();
-        for s in &SPECS {
-            assert_eq!(s.name(), s.source.name(), "{s:?}");
+        for (pipeline, n, cameras) in [
+            (SensorPipeline::Projected, 6, vec!["camera"]),
+            (SensorPipeline::Images, 7, vec!["features", "render"]),
+        ] {
+            let specs = specs(pipeline);
+            assert_eq!(specs.len(), n);
+            let mut names: Vec<&str> = specs.iter().map(|s| s.name()).collect();
+            for s in &specs {
+                assert_eq!(s.name(), s.source.name(), "{s:?}");
+            }
+            assert_eq!(specs.last().unwrap().id, ProcessId::Truth);
+            assert_eq!(specs.last().unwrap().consumers, Some(specs.len() - 1));
+            let chain: Vec<&str> = names
+                .iter()
+                .copied()
+                .filter(|n| ["camera", "features", "render"].contains(n))
+                .collect();
+            assert_eq!(chain, cameras);
+            names.sort();
+            names.dedup();
+            assert_eq!(names.len(), specs.len());
         }
-        assert_eq!(SPECS.last().unwrap().id, ProcessId::Truth);
-        assert_eq!(SPECS.last().unwrap().consumers, Some(SPECS.len() - 1));
-        names.sort();
-        names.dedup();
-        assert_eq!(names.len(), SPECS.len());
     }
 
     #[test]
     fn only_a_restarted_truth_gets_the_resume_flag() {
-        let truth = SPECS.last().unwrap();
+        let specs = specs(SensorPipeline::Projected);
+        let truth = specs.last().unwrap();
         let out = Path::new("/out");
         let first = truth.args(20.0, out, 0);
         assert!(!first.contains(&"--resume".into()));
         assert!(first.contains(&"--consumers".into()));
         assert!(truth.args(20.0, out, 1).contains(&"--resume".into()));
-        let logger = &SPECS[0];
+        let logger = &specs[0];
         assert_eq!(
             logger.args(20.0, out, 2),
             vec![OsString::from("--output-dir"), OsString::from("/out")]

@@ -4,7 +4,7 @@
 
 use crate::policy::{self, Action, Exit};
 use crate::progress::{Live, observe};
-use crate::spec::{ProcessSpec, SPECS, process_name};
+use crate::spec::{ProcessSpec, process_name, specs};
 use crate::{Args, ProgressMode, children};
 use smsnav_config::{FaultEffect, FaultTarget, Scenario};
 use smsnav_msgs::HealthState;
@@ -20,7 +20,7 @@ use std::time::{Duration, Instant};
 
 /// One supervised process.
 struct Proc {
-    spec: &'static ProcessSpec,
+    spec: ProcessSpec,
     name: &'static str,
     child: Option<Child>,
     restarts: u32,
@@ -52,10 +52,9 @@ pub fn supervise(
     let frames_in = Consumer::<FeaturesTopic>::create(&node)?;
     let now = Instant::now();
     // in the table's start order
-    let mut procs: Vec<Proc> = SPECS
-        .iter()
+    let mut procs: Vec<Proc> = specs(scenario.file.sensors.pipeline)
+        .into_iter()
         .map(|spec| Proc {
-            spec,
             name: spec.name(),
             child: None,
             restarts: 0,
@@ -64,6 +63,7 @@ pub fn supervise(
             started: now,
             last_health: now,
             log: logs.join(format!("{}.log", spec.name())),
+            spec,
         })
         .collect();
     let deadline = Duration::from_secs_f64(sup.health_deadline_s);

@@ -730,6 +730,10 @@ pub enum ProcessId {
     Logger,
     /// Controller (flight software).
     Controller,
+    /// Image renderer (`sensors.pipeline = "images"`).
+    Render,
+    /// Marker extractor (`sensors.pipeline = "images"`).
+    Features,
 }
 
 /// A scenario fault: when it acts, on what, and how.
@@ -818,6 +822,9 @@ pub enum ImageFault {
         /// Its radius, px.
         radius_px: f64,
     },
+    /// The frame's header is corrupted in transport (a flipped high bit in the camera's image
+    /// width): the whole frame must be rejected, its pixels never read.
+    CorruptHeader,
 }
 
 impl From<FaultSpec> for Fault {
@@ -921,6 +928,15 @@ impl From<FaultSpec> for Fault {
                 T::Camera(camera),
                 E::Image(ImageFault::BrightBlob { radius_px }),
             ),
+            FaultSpec::CorruptImageHeader {
+                camera,
+                start_s,
+                end_s,
+            } => (
+                w(start_s, end_s),
+                T::Camera(camera),
+                E::Image(ImageFault::CorruptHeader),
+            ),
         };
         Fault {
             window,
@@ -1011,6 +1027,11 @@ impl From<Fault> for FaultSpec {
                 start_s,
                 end_s,
                 radius_px,
+            },
+            E::Image(ImageFault::CorruptHeader) => FaultSpec::CorruptImageHeader {
+                camera,
+                start_s,
+                end_s,
             },
         }
     }
@@ -1161,5 +1182,14 @@ pub enum FaultSpec {
         end_s: f64,
         /// Its radius, px.
         radius_px: f64,
+    },
+    /// Image chain: the frames' headers corrupted between renderer and extractor.
+    CorruptImageHeader {
+        /// Camera.
+        camera: CameraId,
+        /// Start, s.
+        start_s: f64,
+        /// End, s.
+        end_s: f64,
     },
 }

@@ -1012,15 +1012,32 @@ pub(crate) fn check_sensors(
     (b, e, enc)
 }
 
-/// Image faults need images to act on.
+/// Image faults need images to act on, and a crash needs its process in the run (the camera
+/// with projected features, the renderer and the extractor with images).
 pub(crate) fn check_image_faults(c: &mut Checker, faults: &[Fault], s: &Sensors) {
+    let images = s.pipeline == SensorPipeline::Images;
     for (i, fault) in faults.iter().enumerate() {
-        if matches!(fault.effect, FaultEffect::Image(_)) && s.pipeline != SensorPipeline::Images {
+        if matches!(fault.effect, FaultEffect::Image(_)) && !images {
             c.issue(
                 format!("faults[{i}].kind"),
                 fault.describe(),
                 "an image fault with sensors.pipeline = \"images\"",
             );
+        }
+        match fault.target {
+            FaultTarget::Process(ProcessId::Camera) if images => c.issue(
+                format!("faults[{i}].process"),
+                "camera",
+                "a process of the run: with sensors.pipeline = \"images\" the camera is render and features",
+            ),
+            FaultTarget::Process(p @ (ProcessId::Render | ProcessId::Features)) if !images => {
+                c.issue(
+                    format!("faults[{i}].process"),
+                    format!("{p:?}").to_lowercase(),
+                    "a process of the run: render and features run with sensors.pipeline = \"images\"",
+                )
+            }
+            _ => {}
         }
     }
 }

@@ -56,6 +56,8 @@ pub struct ImageAudit {
     pub max_frame_s: [f64; 2],
     /// Per camera: frames rendered.
     pub frames: [u64; 2],
+    /// Frames refused whole for an invalid (corrupted) header: no features published.
+    pub refused_frames: u64,
 }
 
 impl ImageAudit {
@@ -126,6 +128,12 @@ impl ImageAudit {
                     self.mean_nees(c).unwrap_or(f64::NAN)
                 );
             }
+        }
+        if self.refused_frames > 0 {
+            out += &format!(
+                "{} frames refused whole for a corrupted header\n",
+                self.refused_frames
+            );
         }
         for c in 0..2 {
             if self.frames[c] > 0 {

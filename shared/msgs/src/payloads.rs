@@ -59,11 +59,15 @@ pub enum Source {
     Probe = 7,
     /// Flight software: guidance and control.
     Controller = 8,
+    /// Image chain: the cameras' images rendered from the truth.
+    Render = 9,
+    /// Image chain: the markers extracted from the images.
+    Features = 10,
 }
 
 impl Source {
     /// All sources, in code order.
-    pub const ALL: [Source; 8] = [
+    pub const ALL: [Source; 10] = [
         Source::Truth,
         Source::Camera,
         Source::Encoders,
@@ -72,6 +76,8 @@ impl Source {
         Source::Supervisor,
         Source::Probe,
         Source::Controller,
+        Source::Render,
+        Source::Features,
     ];
 
     /// Lower-case process name.
@@ -85,6 +91,8 @@ impl Source {
             Source::Supervisor => "supervisor",
             Source::Probe => "probe",
             Source::Controller => "controller",
+            Source::Render => "render",
+            Source::Features => "features",
         }
     }
 }
@@ -366,6 +374,41 @@ impl ImageFrameHeader {
     }
 }
 
+/// Most bytes of one preview frame: both cameras' JPEG files.
+pub const MAX_PREVIEW_BYTES: usize = 2 * 384 * 1024;
+
+/// User header of a preview frame (the recording's view of the images the extractor read):
+/// each camera's image of the frame, binned, as a JPEG file, one after the other in the slice.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("smsnav::PreviewHeader/v1")]
+pub struct PreviewHeader {
+    /// Common header: the image frame's time and sequence number.
+    pub header: Header,
+    /// Width of each camera's preview, px (0: no image).
+    pub width: [u32; 2],
+    /// Height of each camera's preview, px.
+    pub height: [u32; 2],
+    /// Bytes of each camera's JPEG file (0: no image).
+    pub jpeg_len: [u32; 2],
+    /// JPEG quality used, 1–100 (lowered until the files fit [`MAX_PREVIEW_BYTES`]).
+    pub quality: [u32; 2],
+    /// Camera pixels per preview pixel along each axis (a preview pixel is the mean of
+    /// `binning × binning` camera pixels).
+    pub binning: [u32; 2],
+}
+
+impl PreviewHeader {
+    /// Bytes of camera `c`'s JPEG file in the slice, and where they start.
+    pub fn jpeg_range(&self, c: usize) -> core::ops::Range<usize> {
+        let start = self.jpeg_len[..c]
+            .iter()
+            .map(|&n| n as usize)
+            .sum::<usize>();
+        start..start + self.jpeg_len[c] as usize
+    }
+}
+
 /// Estimator flag: a measurement update was applied at this time.
 pub const EST_FLAG_UPDATED: u32 = 1 << 0;
 /// Estimator flag: the covariance needed repair (jitter or eigenvalue clipping) in this step.
@@ -589,6 +632,7 @@ const _: () = {
     assert!(size_of::<Feature>() == 24 + 24 && align_of::<Feature>() == 8);
     assert!(size_of::<ImageFrameHeader>() == 24 + 8 + 8 + 8 + 16 + 16);
     assert!(size_of::<Estimate>() == 24 + 208 + 192 + 8 + 16 + 8);
+    assert!(size_of::<PreviewHeader>() == 24 + 40);
     assert!(size_of::<InnovationHeader>() == 40);
     assert!(size_of::<Innovation>() == 8 + 16 + 24 + 8 + 8);
     assert!(

@@ -177,6 +177,30 @@ impl Topic for ImagesTopic {
     }
 }
 
+/// Preview frames for the recording, 1 Hz, from `features`: each image it read as a JPEG.
+/// Kilobytes a sample: the history and buffers cover truth's flow window (11 frames at 1 Hz),
+/// so a logger behind by the window, or restarted, still gets every frame.
+pub struct PreviewsTopic;
+impl Topic for PreviewsTopic {
+    type Header = PreviewHeader;
+    type Payload = [u8];
+    const SPEC: ServiceSpec = ServiceSpec {
+        name: "smsnav/features/previews",
+        history: 16,
+        subscriber_buffer: 16,
+        max_publishers: 2,
+        max_subscribers: 2,
+        max_nodes: 8,
+    };
+    const MAX_LEN: usize = MAX_PREVIEW_BYTES;
+    fn validate(header: &PreviewHeader, bytes: &[u8]) -> Result<(), ValidationError> {
+        validate::validate_preview(header, bytes)
+    }
+    fn seq_header<'a>(header: &'a PreviewHeader, _: &'a [u8]) -> &'a Header {
+        &header.header
+    }
+}
+
 fixed_topic!(
     /// State estimate and 3σ, from `estimator`.
     EstimateTopic,
@@ -228,11 +252,13 @@ fixed_topic!(
 );
 
 /// Every service spec, for listings and tests.
-pub const ALL_SPECS: [ServiceSpec; 8] = [
+pub const ALL_SPECS: [ServiceSpec; 10] = [
     TruthTopic::SPEC,
     CommandsTopic::SPEC,
     JointsTopic::SPEC,
     FeaturesTopic::SPEC,
+    ImagesTopic::SPEC,
+    PreviewsTopic::SPEC,
     EstimateTopic::SPEC,
     InnovationsTopic::SPEC,
     CheckpointTopic::SPEC,
@@ -255,5 +281,14 @@ mod tests {
             assert!(s.max_publishers >= 1 && s.max_subscribers >= 1);
             assert!(s.name.starts_with("smsnav/"));
         }
+    }
+
+    /// The previews cover truth's flow window at the default 1 Hz frame rate: a logger that
+    /// far behind (or restarted within it) loses no preview.
+    #[test]
+    fn the_previews_outlast_the_flow_window() {
+        let frames_in_window = FLOW_WINDOW_SAMPLES as usize / 100 + 2;
+        assert!(PreviewsTopic::SPEC.subscriber_buffer >= frames_in_window);
+        assert!(PreviewsTopic::SPEC.history >= frames_in_window);
     }
 }

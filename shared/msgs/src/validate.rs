@@ -340,6 +340,37 @@ pub fn validate_image_frame(
     Ok(())
 }
 
+/// Structural validation of a preview frame: header, image sizes, the JPEG files' lengths
+/// against the slice's (each starts with the JPEG start-of-image marker).
+pub fn validate_preview(header: &PreviewHeader, bytes: &[u8]) -> Result<(), ValidationError> {
+    header.header.validate()?;
+    let declared = header.jpeg_len.iter().map(|&n| n as usize).sum::<usize>();
+    if declared != bytes.len() || declared > MAX_PREVIEW_BYTES {
+        return Err(ValidationError::LengthMismatch {
+            field: "preview jpeg_len",
+            declared,
+            actual: bytes.len(),
+        });
+    }
+    for c in 0..N_CAMERAS {
+        let r = header.jpeg_range(c);
+        if !r.is_empty() && !(1..=16).contains(&header.binning[c]) {
+            return Err(ValidationError::InvalidCode {
+                field: "preview binning",
+                code: header.binning[c],
+            });
+        }
+        if !r.is_empty() && !bytes[r].starts_with(&[0xFF, 0xD8]) {
+            return Err(ValidationError::LengthMismatch {
+                field: "preview JPEG start-of-image marker",
+                declared: 2,
+                actual: 0,
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Structural validation of a feature frame: header, counts, camera mask. Individual features
 /// are checked with [`Feature::check`].
 pub fn validate_feature_frame(
@@ -758,9 +789,38 @@ mod tests {
                 height: [4096, 2],
                 ..h
             },
+            // the corrupt_image_header fault: the width's high bit flipped
+            ImageFrameHeader {
+                width: [4 | 1 << 31, 3],
+                ..h
+            },
         ] {
             assert!(validate_image_frame(&bad, &[0u8; 14]).is_err(), "{bad:?}");
         }
+    }
+
+    #[test]
+    fn previews_are_checked_against_their_jpeg_files() {
+        let p = PreviewHeader {
+            header: Header::new(Source::Features, 3, 3_000_000_000),
+            width: [4, 3],
+            height: [2, 2],
+            jpeg_len: [4, 3],
+            quality: [75, 75],
+            binning: [2, 2],
+        };
+        let bytes = [0xFF, 0xD8, 1, 2, 0xFF, 0xD8, 3];
+        assert_eq!(p.jpeg_range(1), 4..7);
+        assert_eq!(validate_preview(&p, &bytes), Ok(()));
+        assert!(validate_preview(&p, &bytes[..6]).is_err(), "short slice");
+        let mut not_jpeg = bytes;
+        not_jpeg[4] = 0;
+        assert!(validate_preview(&p, &not_jpeg).is_err(), "no JPEG marker");
+        let unbinned = PreviewHeader {
+            binning: [0, 2],
+            ..p
+        };
+        assert!(validate_preview(&unbinned, &bytes).is_err(), "binning 0");
     }
 
     #[test]

@@ -1,15 +1,15 @@
 //! The camera and encoder processes' work on one truth sample.
 
-use crate::images::ImageChain;
-use nalgebra::{Isometry3, Translation3, Vector3};
+use crate::images::{FeatureStep, RenderStep};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use smsnav_config::SensorPipeline;
 use smsnav_evaluation::images::ImageAudit;
 use smsnav_geometry::quat_from_xyzw;
 use smsnav_msgs::{
-    FLAG_END_OF_RUN, Feature, FeatureFrameHeader, Header, JointReadings, MAX_JOINTS, Source,
-    TruthState,
+    FLAG_END_OF_RUN, Feature, FeatureFrameHeader, Header, ImageFrameHeader, JointReadings,
+    MAX_JOINTS, Source, TruthState, ValidationError,
 };
-use smsnav_sensors::{CameraRig, EncoderError, Encoders, Frame, RigError, Truth};
+use smsnav_sensors::{CameraRig, EncoderError, Encoders, RigError, Truth};
 
 /// Why a truth sample could not be turned into measurements.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -25,6 +25,10 @@ pub enum StepError {
     /// The camera rig refused the sample.
     #[error(transparent)]
     Rig(#[from] RigError),
+    /// An image frame refused whole: its header is invalid (corrupted), or its images are not
+    /// the scenario's cameras' size.
+    #[error("image frame: {0}")]
+    ImageFrame(#[from] ValidationError),
     /// The marker extractor failed on an image.
     #[error(transparent)]
     Vision(#[from] smsnav_vision::VisionError),
@@ -44,12 +48,65 @@ fn pose(field: &'static str, r: &[f64; 3], q: &[f64; 4]) -> Result<Isometry3<f64
     ))
 }
 
+/// What the cameras need of one truth sample, as poses (owned, for [`Truth`] to borrow).
+#[derive(Debug, Clone)]
+pub(crate) struct Poses {
+    cameras: [Isometry3<f64>; 2],
+    base: Isometry3<f64>,
+    target: UnitQuaternion<f64>,
+    sun: Vector3<f64>,
+    q_link: [f64; MAX_JOINTS],
+    n_joints: usize,
+    in_shadow: bool,
+}
+
+impl Poses {
+    /// The poses of sample `t` (its quaternions checked).
+    pub(crate) fn of(t: &TruthState) -> Result<Poses, StepError> {
+        Ok(Poses {
+            cameras: [
+                pose("camera 0", &t.r_cam_lvlh_m[0], &t.q_lvlh_from_cam_xyzw[0])?,
+                pose("camera 1", &t.r_cam_lvlh_m[1], &t.q_lvlh_from_cam_xyzw[1])?,
+            ],
+            base: pose("base", &t.base.r_lvlh_m, &t.base.q_lvlh_from_body_xyzw)?,
+            target: pose("target", &[0.0; 3], &t.q_lvlh_from_target_xyzw)?.rotation,
+            sun: Vector3::from(t.sun_dir_lvlh),
+            q_link: t.q_link_rad,
+            n_joints: (t.n_joints as usize).min(MAX_JOINTS),
+            in_shadow: t.in_shadow == 1,
+        })
+    }
+
+    /// The rig's view of them.
+    pub(crate) fn truth(&self) -> Truth<'_> {
+        Truth {
+            cameras: &self.cameras,
+            base: &self.base,
+            q_link: &self.q_link[..self.n_joints],
+            target: &self.target,
+            sun_dir: &self.sun,
+            in_shadow: self.in_shadow,
+        }
+    }
+}
+
+/// The image chain run in one process: both halves, the frame's buffer, the audit.
+struct Chain {
+    render: RenderStep,
+    features: FeatureStep,
+    header: ImageFrameHeader,
+    pixels: Vec<u8>,
+    audit: ImageAudit,
+}
+
 /// The camera process's step: one feature frame per frame time of either camera (and one,
 /// possibly empty, with the end of the run), numbered by the frame times before it (a
 /// function of simulation time, so a restarted process numbers as its predecessor did).
+/// With `pipeline = "images"` it runs the image chain's two halves in one process, as
+/// `smsnav-render` and `smsnav-features` run them in two, to the same feature frames.
 pub struct CameraStep {
     rig: CameraRig,
-    images: Option<ImageChain>,
+    images: Option<Box<Chain>>,
     frames: u64,
     features: Vec<Feature>,
 }
@@ -60,7 +117,13 @@ impl CameraStep {
     pub fn new(scenario: &smsnav_config::Scenario) -> Result<CameraStep, String> {
         let images = match scenario.file.sensors.pipeline {
             SensorPipeline::Projected => None,
-            SensorPipeline::Images => Some(ImageChain::new(scenario).map_err(|e| e.to_string())?),
+            SensorPipeline::Images => Some(Box::new(Chain {
+                render: RenderStep::new(scenario)?,
+                features: FeatureStep::new(scenario)?,
+                header: ImageFrameHeader::default(),
+                pixels: Vec::new(),
+                audit: ImageAudit::default(),
+            })),
         };
         Ok(CameraStep {
             rig: CameraRig::new(scenario).map_err(|e| e.to_string())?,
@@ -70,14 +133,16 @@ impl CameraStep {
         })
     }
 
-    /// Camera `c`'s last rendered image (`pipeline = "images"`).
+    /// Camera `c`'s last rendered image (`pipeline = "images"`; empty if it had none).
     pub fn image(&self, c: usize) -> Option<&[u8]> {
-        self.images.as_ref().map(|i| i.image(c))
+        self.images
+            .as_ref()
+            .map(|i| &i.pixels[i.header.image_range(c)])
     }
 
     /// The image chain's audit (`pipeline = "images"`).
     pub fn image_audit(&self) -> Option<&ImageAudit> {
-        self.images.as_ref().map(|i| i.audit())
+        self.images.as_ref().map(|i| &i.audit)
     }
 
     /// Frames produced by this step so far.
@@ -87,12 +152,48 @@ impl CameraStep {
 
     /// The frame of truth sample `t` (`last`: the run's final sample), if one is due: the header
     /// and the features, camera by camera in marker order. A camera contributes only at its own
-    /// frame times, and its bit in `camera_mask` says it delivered an image.
+    /// frame times, and its bit in `camera_mask` says it delivered an image. With images, a
+    /// frame whose header the transport corrupted is refused (counted in the audit) and gives
+    /// no feature frame, as the features process refuses it.
     pub fn on_truth(
         &mut self,
         t: &TruthState,
         last: bool,
     ) -> Result<Option<(FeatureFrameHeader, &[Feature])>, StepError> {
+        if let Some(chain) = self.images.as_deref_mut() {
+            let Some(header) = chain.render.due(t, last) else {
+                return Ok(None);
+            };
+            let spent = |chain: &Chain| {
+                let (r, x) = (chain.render.timing(), chain.features.timing());
+                [0, 1].map(|c| r.total_s[c] + x.total_s[c])
+            };
+            let before = spent(chain);
+            chain.pixels.resize(header.payload_len(), 0);
+            chain.render.render(t, &header, &mut chain.pixels)?;
+            chain.header = header;
+            let published = chain.render.published(&header);
+            let h = match chain.features.on_frame(&published, &chain.pixels) {
+                Ok(frame) => frame,
+                Err(StepError::ImageFrame(_)) => {
+                    chain.audit.refused_frames += 1;
+                    return Ok(None);
+                }
+                Err(e) => return Err(e),
+            };
+            let after = spent(chain);
+            let a = &mut chain.audit;
+            let (r, x) = (chain.render.timing(), chain.features.timing());
+            (a.frames, a.render_s, a.extract_s) = (r.frames, r.total_s, x.total_s);
+            for c in 0..2 {
+                a.max_frame_s[c] = a.max_frame_s[c].max(after[c] - before[c]);
+                if let Some(ex) = chain.features.extraction(c) {
+                    chain.render.audit(c, h.header.t_sim_ns, ex, a);
+                }
+            }
+            self.frames += 1;
+            return Ok(Some((h, chain.features.features())));
+        }
         let t_ns = t.header.t_sim_ns;
         let frame_time = (0..2).any(|c| self.rig.is_frame_time(c, t_ns));
         if !frame_time && !last {
@@ -101,51 +202,20 @@ impl CameraStep {
         self.features.clear();
         let mut mask = 0u32;
         if frame_time {
-            let cameras = [
-                pose("camera 0", &t.r_cam_lvlh_m[0], &t.q_lvlh_from_cam_xyzw[0])?,
-                pose("camera 1", &t.r_cam_lvlh_m[1], &t.q_lvlh_from_cam_xyzw[1])?,
-            ];
-            let base = pose("base", &t.base.r_lvlh_m, &t.base.q_lvlh_from_body_xyzw)?;
-            let target = pose("target", &[0.0; 3], &t.q_lvlh_from_target_xyzw)?.rotation;
-            let sun = Vector3::from(t.sun_dir_lvlh);
-            let n = (t.n_joints as usize).min(MAX_JOINTS);
-            let truth = Truth {
-                cameras: &cameras,
-                base: &base,
-                q_link: &t.q_link_rad[..n],
-                target: &target,
-                sun_dir: &sun,
-                in_shadow: t.in_shadow == 1,
-            };
-            let frames: [Option<(Frame, Vec<[f64; 3]>)>; 2] = match &mut self.images {
-                None => self
-                    .rig
-                    .frames(t_ns, &truth)?
-                    .map(|f| f.map(|f| (f, Vec::new()))),
-                Some(chain) => {
-                    self.rig.prepare(t_ns, &truth)?;
-                    let mut out = [None, None];
-                    for (c, o) in out.iter_mut().enumerate() {
-                        if self.rig.is_frame_time(c, t_ns) {
-                            let scene = self.rig.scene(c, &truth);
-                            *o = Some(chain.frame(&self.rig, c, t_ns, &scene)?);
-                        }
-                    }
-                    out
-                }
-            };
+            let poses = Poses::of(t)?;
+            let frames = self.rig.frames(t_ns, &poses.truth())?;
             for (c, frame) in frames.iter().enumerate() {
-                let Some((frame, covs)) = frame else { continue };
+                let Some(frame) = frame else { continue };
                 if frame.delivered {
                     mask |= 1 << c;
                 }
                 self.features
-                    .extend(frame.detections.iter().enumerate().map(|(k, d)| Feature {
+                    .extend(frame.detections.iter().map(|d| Feature {
                         camera: c as u32,
                         marker_id: d.marker_id,
                         u_px: d.uv.x,
                         v_px: d.uv.y,
-                        cov_px2: covs.get(k).copied().unwrap_or([0.0; 3]),
+                        cov_px2: [0.0; 3],
                     }));
             }
         }

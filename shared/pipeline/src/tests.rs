@@ -206,16 +206,19 @@ fn the_image_chain_gives_covariance_carrying_features_at_the_projections() {
 }
 
 /// Image faults, each over its own window: the Sun in the base camera's view, black EE frames,
-/// a defocused base camera, a glint beside the target in the EE camera. Expected: no panic, no
-/// wrong identity published, each fault's effect rejected and counted (saturated or blurred
-/// tags, no features from a black frame), and the frames after the faults as before them.
+/// a defocused base camera, a glint beside the target in the EE camera, the EE camera's frame
+/// headers corrupted. Expected: no panic, no wrong identity published, each fault's effect
+/// rejected and counted (saturated or blurred tags, no features from a black frame, the
+/// corrupted frames refused whole: no feature frame), and the frames after the faults as
+/// before them.
 #[test]
 fn image_faults_are_rejected_and_counted_never_published_as_wrong_markers() {
     let faults = "\n[sensors]\npipeline = \"images\"\n\
         [[faults]]\nkind = \"sun_in_view\"\ncamera = \"base\"\nstart_s = 200.0\nend_s = 204.0\n\
         [[faults]]\nkind = \"black_frame\"\ncamera = \"ee\"\nstart_s = 204.0\nend_s = 208.0\n\
         [[faults]]\nkind = \"blurred_frame\"\ncamera = \"base\"\nstart_s = 208.0\nend_s = 212.0\nblur_px = 4.0\n\
-        [[faults]]\nkind = \"bright_blob\"\ncamera = \"ee\"\nstart_s = 212.0\nend_s = 216.0\nradius_px = 8.0\n";
+        [[faults]]\nkind = \"bright_blob\"\ncamera = \"ee\"\nstart_s = 212.0\nend_s = 216.0\nradius_px = 8.0\n\
+        [[faults]]\nkind = \"corrupt_image_header\"\ncamera = \"ee\"\nstart_s = 216.0\nend_s = 218.0\n";
     let s = scenario(|t| t + faults);
     let mut truth = truth::TruthRun::new(&s, Options::default()).unwrap();
     let mut step = CameraStep::new(&s).unwrap();
@@ -229,6 +232,10 @@ fn image_faults_are_rejected_and_counted_never_published_as_wrong_markers() {
         if t > 220_000_000_000 {
             break;
         }
+        if t % 1_000_000_000 == 0 && (216..218).contains(&(t / 1_000_000_000)) {
+            assert!(step.on_truth(&state, false).unwrap().is_none(), "at {t}");
+            continue;
+        }
         if let Some((_, f)) = step.on_truth(&state, false).unwrap() {
             for x in f {
                 assert!(x.check().is_ok(), "{x:?}");
@@ -238,6 +245,7 @@ fn image_faults_are_rejected_and_counted_never_published_as_wrong_markers() {
     }
     let a = step.image_audit().unwrap();
     assert_eq!(a.wrong_identity, [0, 0], "{}", a.report());
+    assert_eq!(a.refused_frames, 2, "{}", a.report());
     let n = |w: u64, c: u32| per_window.get(&(w, c)).copied().unwrap_or(0);
     // black EE frames over [204, 208) s: nothing from the EE camera
     assert_eq!(n(51, 1), 0, "{per_window:?}");
@@ -265,4 +273,66 @@ fn image_faults_are_rejected_and_counted_never_published_as_wrong_markers() {
         assert!(d2 < 20.0, "{f:?}: d² = {d2}");
     }
     eprintln!("{}\n{per_window:?}", a.report());
+}
+
+/// Setup: a mid-run frame of the image chain. Expected: its preview holds each camera's image
+/// as a JPEG file that decodes to the binned image's size and, at the default quality, to
+/// within a DN of the image's 2 × 2 means on average (the recording shows what the extractor
+/// read); a frame without images gives an empty preview.
+#[test]
+fn the_preview_is_each_image_as_a_jpeg_close_to_it() {
+    use crate::images::{PREVIEW_BINNING, PREVIEW_QUALITY, RenderStep, preview};
+    let s = scenario(|t| t + "\n[sensors]\npipeline = \"images\"\n");
+    let mut truth = truth::TruthRun::new(&s, Options::default()).unwrap();
+    let state = loop {
+        let (_, state, _, _) = truth.next_sample().unwrap().unwrap();
+        if state.header.t_sim_ns == 200_000_000_000 {
+            break state;
+        }
+    };
+    let mut render = RenderStep::new(&s).unwrap();
+    let h = render.due(&state, false).unwrap();
+    assert_eq!(h.delivered_mask, 0b11);
+    let mut pixels = vec![0u8; h.payload_len()];
+    render.render(&state, &h, &mut pixels).unwrap();
+    let mut jpeg = Vec::new();
+    let p = preview(&h, &pixels, &mut jpeg).unwrap();
+    assert_eq!(p.header.seq, h.header.seq);
+    assert_eq!(p.jpeg_range(1).end, jpeg.len());
+    assert_eq!(smsnav_msgs::validate::validate_preview(&p, &jpeg), Ok(()));
+    for c in 0..2 {
+        assert_eq!(p.quality[c], PREVIEW_QUALITY as u32);
+        let img =
+            image::load_from_memory_with_format(&jpeg[p.jpeg_range(c)], image::ImageFormat::Jpeg)
+                .unwrap()
+                .to_luma8();
+        let b = PREVIEW_BINNING;
+        assert_eq!(p.binning[c], b);
+        assert_eq!(
+            [img.width(), img.height()],
+            [h.width[c] / b, h.height[c] / b]
+        );
+        let original = &pixels[h.image_range(c)];
+        let w = h.width[c] as usize;
+        let mut mad = 0.0;
+        for (k, v) in img.as_raw().iter().enumerate() {
+            let (x, y) = (k % img.width() as usize * 2, k / img.width() as usize * 2);
+            let mean = [0, 1, w, w + 1]
+                .iter()
+                .map(|d| original[y * w + x + d] as f64)
+                .sum::<f64>()
+                / 4.0;
+            mad += (*v as f64 - mean).abs();
+        }
+        mad /= img.as_raw().len() as f64;
+        assert!(mad < 1.0, "camera {c}: mean |JPEG − 2 × 2 mean| = {mad} DN");
+        eprintln!(
+            "camera {c}: {} kB, mean |error| {mad:.2} DN",
+            p.jpeg_len[c] / 1024
+        );
+    }
+    let mut empty = h;
+    (empty.camera_mask, empty.delivered_mask) = (0, 0);
+    let q = preview(&empty, &[], &mut jpeg).unwrap();
+    assert_eq!((q.jpeg_len, jpeg.len()), ([0, 0], 0));
 }

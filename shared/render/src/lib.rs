@@ -319,7 +319,7 @@ impl Renderer {
     }
 
     /// The image faults of camera `c` acting at `t_ns`.
-    fn faults_at(&self, c: usize, t_ns: u64) -> impl Iterator<Item = ImageFault> + '_ {
+    pub fn faults_at(&self, c: usize, t_ns: u64) -> impl Iterator<Item = ImageFault> + '_ {
         self.faults[c]
             .iter()
             .filter(move |w| w.active(t_ns))
@@ -327,6 +327,11 @@ impl Renderer {
                 CameraFault::Image(k) => Some(k),
                 _ => None,
             })
+    }
+
+    /// The image chain's settings (`[sensors.images]`).
+    pub fn image_config(&self) -> &Images {
+        &self.img
     }
 
     /// The fiducial layout drawn.
@@ -681,7 +686,7 @@ fn light_fault(signal: &mut ImageBuffer<Luma<f32>, Vec<f32>>, fault: ImageFault)
                 p.0[0] += 2000.0 * (-r2 / (2.0 * r * r)).exp();
             }
         }
-        ImageFault::BlackFrame | ImageFault::Blur { .. } => {}
+        ImageFault::BlackFrame | ImageFault::Blur { .. } | ImageFault::CorruptHeader => {}
     }
 }
 
