@@ -83,6 +83,28 @@ def series(paths: list[str], prefix: str) -> dict[str, list[tuple[int, list[floa
     return out
 
 
+def images(paths: list[str]) -> dict[str, int]:
+    """Camera view -> JPEG images logged (the image chain's previews), each checked to be a
+    JPEG file."""
+    out: dict[str, int] = defaultdict(int)
+    for p in paths:
+        for ch in rr.experimental.RrdReader(p).stream():
+            if not (ch.entity_path.startswith("/world/cameras/") and ch.entity_path.endswith("/image")):
+                continue
+            b = ch.to_record_batch()
+            col = next((n for n in b.schema.names if n.endswith(":blob")), None)
+            if col is None:
+                continue
+            for v in b.column(b.schema.get_field_index(col)).to_pylist():
+                if v is None:
+                    continue
+                blob = bytes(v[0] if isinstance(v, list) and v and isinstance(v[0], (list, bytes)) else v)
+                if blob[:2] != b"\xff\xd8":
+                    raise SystemExit(f"{ch.entity_path}: an image that is not a JPEG file")
+                out[ch.entity_path.split("/")[3]] += 1
+    return dict(out)
+
+
 def blueprint_names(path: str) -> set[str]:
     """Display names of the views (and containers) of the file's blueprints."""
     reader = rr.experimental.RrdReader(path)
@@ -127,6 +149,7 @@ def main() -> int:
         "distinct_times": len(set(times)),
         "entities": len(found),
         "nis_rows": sum(len(v) for v in nis.values()),
+        "images": images(args.rrd),
     }
     widths = {e: len(v[0][1]) for e, v in found.items() if v}
     for e, w in widths.items():

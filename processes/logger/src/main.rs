@@ -1,6 +1,6 @@
 //! `smsnav-logger`: every run as a Rerun recording and a summary. Thin shell: inputs through
-//! `runtime::follow_inputs` (truth, commands, joints, features, estimates and innovations pace
-//! it; health is auxiliary), everything else in `recording::session::Session` (the evaluation
+//! `runtime::follow_inputs` (truth, commands, joints, features, estimates and innovations —
+//! and with the image chain the previews — pace it; health is auxiliary), everything else in `recording::session::Session` (the evaluation
 //! of `runner::evaluate`, the layout of `recording::Recorder`, the durability of
 //! `recording::journal`).
 //!
@@ -13,13 +13,14 @@
 //! get back from the publishers' history.
 
 use clap::Parser;
+use smsnav_config::SensorPipeline;
 use smsnav_msgs::topics::{
     CommandsTopic, EstimateTopic, FeaturesTopic, HealthTopic, InnovationsTopic, JointsTopic,
-    TruthTopic,
+    PreviewsTopic, TruthTopic,
 };
 use smsnav_msgs::{
     Commands, Estimate, Feature, FeatureFrameHeader, Health, Innovation, InnovationHeader,
-    JointReadings, Source, TruthState,
+    JointReadings, PreviewHeader, Source, TruthState,
 };
 use smsnav_recording::session::{Session, SessionError};
 use smsnav_runtime::inputs::{Auxiliary, InputStream, Stream};
@@ -59,6 +60,7 @@ enum In {
     Frame(FeatureFrameHeader, Vec<Feature>),
     Estimate(Box<Estimate>),
     Innovations(InnovationHeader, Vec<Innovation>),
+    Preview(PreviewHeader, Vec<u8>),
     Health(Health),
 }
 
@@ -114,8 +116,16 @@ fn run(args: &Args) -> Result<(), ProcessError> {
     let innovations = Stream::<InnovationsTopic, In>::create(&ctx.node, "innovations", |h, i| {
         In::Innovations(*h, i.to_vec())
     })?;
+    // the image chain's previews pace the logger too (they end with the run's last frame)
+    let previews = (scenario.file.sensors.pipeline == SensorPipeline::Images)
+        .then(|| {
+            Stream::<PreviewsTopic, In>::create(&ctx.node, "previews", |h, b| {
+                In::Preview(*h, b.to_vec())
+            })
+        })
+        .transpose()?;
     let health = Auxiliary::<HealthTopic, In>::create(&ctx.node, |_, h| In::Health(*h))?;
-    let pacing: [&dyn InputStream<In>; 6] = [
+    let mut pacing: Vec<&dyn InputStream<In>> = vec![
         &truth,
         &commands,
         &joints,
@@ -123,21 +133,18 @@ fn run(args: &Args) -> Result<(), ProcessError> {
         &estimates,
         &innovations,
     ];
+    if let Some(p) = &previews {
+        pacing.push(p);
+    }
+    let mut inputs = pacing.clone();
+    inputs.push(&health);
     let wall0 = Instant::now();
     let session = RefCell::new(session);
     let followed = follow_inputs(
         &mut reporter,
         scenario.truth_period_ns,
         None,
-        &[
-            &truth,
-            &commands,
-            &joints,
-            &frames,
-            &estimates,
-            &innovations,
-            &health,
-        ],
+        &inputs,
         |input| {
             let mut s = session.borrow_mut();
             match input {
@@ -150,6 +157,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
                 In::Frame(h, f) => s.on_frame(&h, &f),
                 In::Estimate(e) => s.on_estimate(&e),
                 In::Innovations(h, items) => s.on_innovations(&h, &items),
+                In::Preview(h, jpeg) => s.on_preview(&h, &jpeg),
                 In::Health(h) => s.on_health(&h),
             }
             .map_err(err)

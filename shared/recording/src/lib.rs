@@ -34,14 +34,14 @@ use rerun::blueprint::{
     TimeSeriesView, Vertical,
 };
 use rerun::{
-    Arrows3D, Boxes3D, LineStrips3D, Pinhole, Points2D, Points3D, Quaternion, RecordingStream,
-    RecordingStreamBuilder, Scalars, SeriesLines, SeriesPoints, TextLog, TimeColumn, Transform3D,
-    TransformAxes3D, ViewCoordinates,
+    Arrows3D, Boxes3D, EncodedImage, LineStrips3D, MediaType, Pinhole, Points2D, Points3D,
+    Quaternion, RecordingStream, RecordingStreamBuilder, Scalars, SeriesLines, SeriesPoints,
+    TextLog, TimeColumn, Transform3D, TransformAxes3D, ViewCoordinates,
 };
 use smsnav_evaluation::Row;
 use smsnav_msgs::{
     Commands, Feature, FeatureFrameHeader, Innovation, InnovationHeader, JointReadings, N_CAMERAS,
-    TruthState,
+    PreviewHeader, TruthState,
 };
 use std::collections::{BTreeMap, VecDeque};
 use std::path::Path;
@@ -163,7 +163,8 @@ pub fn blueprint() -> Blueprint {
         ])
         .into(),
     ])
-    .with_row_shares([0.6, 0.4]);
+    // the camera views hold the images: they get the larger share
+    .with_row_shares([0.45, 0.55]);
     let errors = Vertical::new([
         series_view(v[3], "/errors/base/position"),
         series_view(v[4], "/errors/base/attitude"),
@@ -291,6 +292,8 @@ pub struct Recorder {
     last_redraw_ns: Option<u64>,
     /// Measured features of recent frames, for the predicted and gated overlays.
     frames: VecDeque<(u64, Vec<Feature>)>,
+    /// The previews' binning per camera, once logged (the image's scale onto the camera).
+    preview_binning: [u32; N_CAMERAS],
     /// Rows logged (estimates evaluated against the truth).
     pub rows: u64,
 }
@@ -311,6 +314,8 @@ impl Recorder {
             "/world/target/markers",
             &Points3D::new(info.markers.iter().map(|(_, p)| f3(p)))
                 .with_labels(info.markers.iter().map(|(id, _)| format!("m{id}")))
+                // eight labels on a box seen from 20 m pile into one blot: on hover only
+                .with_show_labels(false)
                 .with_radii([0.04])
                 .with_colors([[255, 215, 0]]),
         )
@@ -346,6 +351,7 @@ impl Recorder {
             trajectories: BTreeMap::new(),
             last_redraw_ns: None,
             frames: VecDeque::new(),
+            preview_binning: [0; N_CAMERAS],
             rows: 0,
         })
     }
@@ -531,6 +537,9 @@ impl Recorder {
                     format!("/world/cameras/{name}/measured"),
                     &Points2D::new(mine.iter().map(|f| [f.u_px as f32, f.v_px as f32]))
                         .with_labels(mine.iter().map(|f| format!("m{}", f.marker_id)))
+                        // corners tens of pixels apart in a view a few hundred wide: the
+                        // labels on hover, only the gated features' shown
+                        .with_show_labels(false)
                         .with_radii([6.0])
                         .with_colors([COLOR_TRUTH]),
                 )
@@ -543,6 +552,36 @@ impl Recorder {
             t,
             &count,
         );
+        Ok(())
+    }
+
+    /// A preview frame (the image chain): each camera's image, as the binned JPEG file the
+    /// extractor made of what it read, scaled back onto the camera's pixels under that camera
+    /// view's detections.
+    pub fn preview(&mut self, h: &PreviewHeader, jpeg: &[u8]) -> Result<(), RecordingError> {
+        self.at(h.header.t_sim_ns);
+        for (c, name) in CAMERAS.iter().enumerate() {
+            let r = h.jpeg_range(c);
+            if r.is_empty() {
+                continue;
+            }
+            if self.preview_binning[c] != h.binning[c] {
+                self.preview_binning[c] = h.binning[c];
+                self.rec
+                    .log_static(
+                        format!("/world/cameras/{name}/image"),
+                        &Transform3D::from_scale(h.binning[c] as f32),
+                    )
+                    .map_err(rr)?;
+            }
+            self.rec
+                .log(
+                    format!("/world/cameras/{name}/image"),
+                    &EncodedImage::from_file_contents(jpeg[r].to_vec())
+                        .with_media_type(MediaType::JPEG),
+                )
+                .map_err(rr)?;
+        }
         Ok(())
     }
 

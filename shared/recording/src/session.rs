@@ -10,8 +10,8 @@ use smsnav_evaluation::{Row, RunOutput, Summary};
 use smsnav_msgs::{
     Commands, EST_FLAG_COVARIANCE_REPAIRED, EST_FLAG_DEGRADED, EST_FLAG_INCONSISTENT,
     EST_FLAG_REACQUIRED, EST_FLAG_RESUMED, EST_FLAG_UPDATE_REFUSED, Estimate, Feature,
-    FeatureFrameHeader, Health, HealthState, Innovation, InnovationHeader, JointReadings, Source,
-    TruthState,
+    FeatureFrameHeader, Health, HealthState, Innovation, InnovationHeader, JointReadings,
+    PreviewHeader, Source, TruthState,
 };
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -335,6 +335,15 @@ impl Session {
             self.recorder.frame(h, f)?;
             let per = |c: u32| f.iter().filter(|x| x.camera == c).count() as u32;
             self.append(&Entry::Visible(h.header.t_sim_ns, [per(0), per(1)]))?;
+        }
+        Ok(())
+    }
+
+    /// A preview frame (the image chain's images): logged once, as its feature frame (the
+    /// same sequence number) is.
+    pub fn on_preview(&mut self, h: &PreviewHeader, jpeg: &[u8]) -> Result<(), SessionError> {
+        if self.commit.watermarks[FEATURES].is_none_or(|w| h.header.seq > w) {
+            self.recorder.preview(h, jpeg)?;
         }
         Ok(())
     }
