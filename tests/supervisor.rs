@@ -531,9 +531,10 @@ fn the_image_chain_runs_supervised_and_equals_the_in_process_run() {
 /// Setup: the image chain's 40 s run, paced at 4× real time. Fault: the renderer SIGKILLed at
 /// 10 s, the extractor at 22 s. Expected recovery: the supervisor restarts each; the renderer
 /// resumes from truth's history (the frames it renders again are skipped downstream as
-/// already seen), the extractor from the image topic's last frame (the renderer waited for it
-/// meanwhile, so at most the frame in its buffer is lost); the run completes with an estimate
-/// at every truth second and nothing left in shared memory.
+/// already seen), the extractor from the image topic's history (its two frames are all the
+/// renderer may have sent unhandled; it waited for the extractor meanwhile). Invariant:
+/// nothing is lost: the recording holds every estimate of the uninterrupted in-process run
+/// with identical values, and nothing is left in shared memory.
 #[test]
 fn the_image_chain_survives_its_processes_killed_mid_run() {
     let run = TestRun::new("sup-imgkill");
@@ -550,19 +551,7 @@ fn the_image_chain_survives_its_processes_killed_mid_run() {
             "no crash of {p}: {err}"
         );
     }
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
-    let inproc = in_process(&scn, &run.artefacts.join("in-process"));
-    assert_eq!(summary["estimates"], inproc["estimates"], "{summary}");
-    for body in ["base", "ee"] {
-        let (got, want) = (
-            summary[body]["rms_position_mm"].as_f64().unwrap(),
-            inproc[body]["rms_position_mm"].as_f64().unwrap(),
-        );
-        assert!(
-            got < 3.0 * want + 1.0,
-            "{body}: {got} mm against {want} mm uninterrupted"
-        );
-    }
+    let (segments, killed) = segments_and_killed(&dir);
+    assert_recording_matches_in_process(&run, &scn, &dir, &segments, &killed, "in-process summary");
     run.assert_clean();
 }

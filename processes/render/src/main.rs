@@ -6,8 +6,8 @@
 //!
 //! Flow: the topic holds two megabyte frames a subscriber, so a frame goes out only once the
 //! extractor has handled all but the last one sent (`runtime::InFlight`, on its health
-//! reports); an extractor silent for half the health deadline is no longer waited for (its
-//! frames are lost until it is back: the topic's history is one frame).
+//! reports); the topic's history holds those two, so a restarted extractor loses none. An
+//! extractor silent for half the health deadline is no longer waited for.
 
 use anyhow::anyhow;
 use clap::Parser;

@@ -154,15 +154,16 @@ impl Topic for FeaturesTopic {
 }
 
 /// Image frames, 1 Hz, one sample a frame time with every camera's image (the image chain).
-/// Each sample is megabytes: one in flight a subscriber and one for a late one, not the
-/// low-rate streams' 256 (a restarted consumer misses the frames of its downtime).
+/// Each sample is megabytes: two in flight a subscriber (the renderer sends no more,
+/// `runtime::InFlight`), not the low-rate streams' 256; the history holds those two, so a
+/// restarted extractor gets every frame its predecessor had not handled.
 pub struct ImagesTopic;
 impl Topic for ImagesTopic {
     type Header = ImageFrameHeader;
     type Payload = [u8];
     const SPEC: ServiceSpec = ServiceSpec {
         name: "smsnav/render/images",
-        history: 1,
+        history: 2,
         subscriber_buffer: 2,
         max_publishers: 2,
         max_subscribers: 2,
