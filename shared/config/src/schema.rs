@@ -560,6 +560,9 @@ pub struct Images {
     /// Anti-aliasing: a pixel on an edge is the mean of `supersampling²` rays, one in each row
     /// and column of a `supersampling² × supersampling²` grid.
     pub supersampling: u32,
+    /// Motion blur: each image integrates the scene over the exposure while the camera turns
+    /// at its body's angular rate (a linear smear along the image motion at the target).
+    pub motion_blur: bool,
 }
 
 impl Default for Images {
@@ -578,6 +581,7 @@ impl Default for Images {
             black_level_dn: 4.0,
             psf_sigma_px: 0.7,
             supersampling: 4,
+            motion_blur: false,
         }
     }
 }

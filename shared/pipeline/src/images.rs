@@ -120,7 +120,7 @@ impl RenderStep {
             let scene = self.rig.scene(c, &truth);
             let index = self.rig.frame_index(c, t_ns);
             self.renderer
-                .render(c, index, t_ns, &scene, &mut out[range])
+                .render(c, index, t_ns, &scene, &poses.omega_cam[c], &mut out[range])
                 .expect("the header gives the camera's size");
             self.timing.add(c, t0.elapsed().as_secs_f64());
         }

@@ -58,17 +58,30 @@ pub(crate) struct Poses {
     q_link: [f64; MAX_JOINTS],
     n_joints: usize,
     in_shadow: bool,
+    /// Each camera's angular rate in its own axes (the base camera turns with the base, the
+    /// EE camera with the EE), rad/s.
+    pub(crate) omega_cam: [Vector3<f64>; 2],
 }
 
 impl Poses {
     /// The poses of sample `t` (its quaternions checked).
     pub(crate) fn of(t: &TruthState) -> Result<Poses, StepError> {
+        let cameras = [
+            pose("camera 0", &t.r_cam_lvlh_m[0], &t.q_lvlh_from_cam_xyzw[0])?,
+            pose("camera 1", &t.r_cam_lvlh_m[1], &t.q_lvlh_from_cam_xyzw[1])?,
+        ];
+        let base = pose("base", &t.base.r_lvlh_m, &t.base.q_lvlh_from_body_xyzw)?;
+        let ee = pose("ee", &t.ee.r_lvlh_m, &t.ee.q_lvlh_from_body_xyzw)?;
+        let in_cam = |c: usize, body: &Isometry3<f64>, w: &[f64; 3]| {
+            cameras[c].rotation.inverse() * (body.rotation * Vector3::from(*w))
+        };
         Ok(Poses {
-            cameras: [
-                pose("camera 0", &t.r_cam_lvlh_m[0], &t.q_lvlh_from_cam_xyzw[0])?,
-                pose("camera 1", &t.r_cam_lvlh_m[1], &t.q_lvlh_from_cam_xyzw[1])?,
+            omega_cam: [
+                in_cam(0, &base, &t.base.omega_body_rad_s),
+                in_cam(1, &ee, &t.ee.omega_body_rad_s),
             ],
-            base: pose("base", &t.base.r_lvlh_m, &t.base.q_lvlh_from_body_xyzw)?,
+            cameras,
+            base,
             target: pose("target", &[0.0; 3], &t.q_lvlh_from_target_xyzw)?.rotation,
             sun: Vector3::from(t.sun_dir_lvlh),
             q_link: t.q_link_rad,

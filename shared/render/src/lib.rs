@@ -345,13 +345,15 @@ impl Renderer {
     }
 
     /// Renders camera `camera`'s frame `frame_index` at `t_ns` of `scene` into `out` (row-major,
-    /// width × height bytes, 8-bit).
+    /// width × height bytes, 8-bit). `omega_cam_rad_s`: the camera's angular rate in its own
+    /// axes, which smears the image over the exposure when `motion_blur` is on.
     pub fn render(
         &self,
         camera: usize,
         frame_index: u64,
         t_ns: u64,
         scene: &Scene,
+        omega_cam_rad_s: &Vector3<f64>,
         out: &mut [u8],
     ) -> Result<(FrameHeader, RenderStats), RenderError> {
         let intr = &self.intrinsics[camera];
@@ -394,12 +396,20 @@ impl Renderer {
             })
             .unwrap_or(self.img.psf_sigma_px);
         let frame = self.frame(scene);
-        let Some(roi) = self.roi(intr, scene, &frame, psf) else {
+        let smear = if self.img.motion_blur {
+            self.smear_px(intr, scene, omega_cam_rad_s)
+        } else {
+            Vector2::zeros()
+        };
+        let Some(roi) = self.roi(intr, scene, &frame, psf + smear.norm()) else {
             return Ok((header, RenderStats::default()));
         };
         let (mut signal, edge_pixels) = self.trace(intr, &frame, roi);
         for f in &faults {
             light_fault(&mut signal, *f);
+        }
+        if smear.norm() >= MIN_SMEAR_PX {
+            signal = motion_blur(&signal, smear);
         }
         let signal = if psf > 0.0 {
             imageproc::filter::gaussian_blur_f32(&signal, psf as f32)
@@ -418,6 +428,19 @@ impl Renderer {
             }
         }
         Ok((header, RenderStats { roi, edge_pixels }))
+    }
+
+    /// How far the target's centre moves in the image over the exposure while the camera turns
+    /// at `omega` (camera axes; a static point moves as ṗ = −ω × p in them), px.
+    fn smear_px(&self, intr: &Intrinsics, scene: &Scene, omega: &Vector3<f64>) -> Vector2<f64> {
+        let p = scene
+            .camera
+            .inverse_transform_point(&nalgebra::Point3::origin())
+            .coords;
+        if p.z <= 1e-3 {
+            return Vector2::zeros();
+        }
+        intr.jacobian(&p) * (-omega.cross(&p)) * self.img.exposure_s
     }
 
     /// The scene in the camera frame: front faces with their light and tags, the links.
@@ -663,6 +686,44 @@ fn rooks(n: usize) -> Vec<(f64, f64)> {
             )
         })
         .collect()
+}
+
+/// Smears shorter than this are not applied, px.
+const MIN_SMEAR_PX: f64 = 0.05;
+
+/// The mean of `signal` over a straight smear of `smear` px centred on each pixel (one sample
+/// a pixel of its length or more, bilinear; outside the rectangle: its border value).
+fn motion_blur(
+    signal: &ImageBuffer<Luma<f32>, Vec<f32>>,
+    smear: Vector2<f64>,
+) -> ImageBuffer<Luma<f32>, Vec<f32>> {
+    let (w, h) = (signal.width() as i64, signal.height() as i64);
+    let n = (smear.norm().ceil() as usize + 1).max(2);
+    let at = |x: i64, y: i64| {
+        signal
+            .get_pixel(x.clamp(0, w - 1) as u32, y.clamp(0, h - 1) as u32)
+            .0[0]
+    };
+    let offsets: Vec<(f64, f64)> = (0..n)
+        .map(|k| {
+            let f = k as f64 / (n - 1) as f64 - 0.5;
+            (f * smear.x, f * smear.y)
+        })
+        .collect();
+    ImageBuffer::from_fn(signal.width(), signal.height(), |x, y| {
+        let mut sum = 0.0f32;
+        for (dx, dy) in &offsets {
+            let (sx, sy) = (x as f64 + dx, y as f64 + dy);
+            let (x0, y0) = (sx.floor(), sy.floor());
+            let (fx, fy) = ((sx - x0) as f32, (sy - y0) as f32);
+            let (x0, y0) = (x0 as i64, y0 as i64);
+            sum += at(x0, y0) * (1.0 - fx) * (1.0 - fy)
+                + at(x0 + 1, y0) * fx * (1.0 - fy)
+                + at(x0, y0 + 1) * (1.0 - fx) * fy
+                + at(x0 + 1, y0 + 1) * fx * fy;
+        }
+        Luma([sum / n as f32])
+    })
 }
 
 /// Adds what a lighting fault puts in front of the target's rectangle (before the PSF): the Sun

@@ -55,6 +55,16 @@ impl Setup {
     }
 
     fn render(&self, r: &Renderer, frame: u64) -> (Vec<u8>, RenderStats) {
+        self.render_turning(r, frame, &Vector3::zeros())
+    }
+
+    /// The frame with the camera turning at `omega` (camera axes).
+    fn render_turning(
+        &self,
+        r: &Renderer,
+        frame: u64,
+        omega: &Vector3<f64>,
+    ) -> (Vec<u8>, RenderStats) {
         let scene = Scene {
             camera: &self.camera,
             target: &self.target,
@@ -66,7 +76,7 @@ impl Setup {
         let [w, h] = r.intrinsics(0).size_px;
         let mut out = vec![0u8; (w * h) as usize];
         let (_, stats) = r
-            .render(0, frame, frame * 1_000_000_000, &scene, &mut out)
+            .render(0, frame, frame * 1_000_000_000, &scene, omega, &mut out)
             .unwrap();
         (out, stats)
     }
@@ -280,11 +290,50 @@ fn a_buffer_of_the_wrong_size_is_refused() {
     };
     let mut small = vec![0u8; 100];
     assert_eq!(
-        r.render(0, 0, 0, &scene, &mut small).unwrap_err(),
+        r.render(0, 0, 0, &scene, &Vector3::zeros(), &mut small)
+            .unwrap_err(),
         RenderError::BufferSize {
             got: 100,
             width: 1920,
             height: 1200
         }
     );
+}
+
+/// Setup: the exact renderer (no noise, no PSF), the camera 10 m from the target turning at
+/// 0.5 rad/s about its y axis (the image moves along u: f·ω·T ≈ 1.4 px over 2 ms). Expected:
+/// without `motion_blur` the turning camera's frame is the still one, byte for byte; with it,
+/// the edges across u soften (the gradient energy Σ(∂u)² falls by more than a fifth) while
+/// those across v keep within a tenth, and the image's total signal is kept within 1 % (a
+/// smear moves light, it does not make or lose it).
+#[test]
+fn motion_blur_smears_along_the_image_motion_only_when_asked() {
+    let still = exact(scenario(), false);
+    let s = Setup::new(&still, camera_on_x(0.0), Vector3::x());
+    let omega = Vector3::new(0.0, 0.5, 0.0);
+    assert_eq!(s.render(&still, 1).0, s.render_turning(&still, 1, &omega).0);
+    let mut sc = scenario();
+    sc.file.sensors.images.motion_blur = true;
+    let blurred = {
+        let i = &mut sc.file.sensors.images;
+        i.read_noise_e = 0.0;
+        i.electrons_per_dn = 1e12;
+        i.black_level_dn = 0.0;
+        i.psf_sigma_px = 0.0;
+        Renderer::new(&sc)
+    };
+    let (a, _) = s.render(&blurred, 1);
+    let (b, _) = s.render_turning(&blurred, 1, &omega);
+    let w = still.intrinsics(0).size_px[0] as usize;
+    let grad = |img: &[u8], step: usize| -> f64 {
+        (step..img.len())
+            .map(|k| (img[k] as f64 - img[k - step] as f64).powi(2))
+            .sum()
+    };
+    let (du_a, du_b) = (grad(&a, 1), grad(&b, 1));
+    let (dv_a, dv_b) = (grad(&a, w), grad(&b, w));
+    assert!(du_b < 0.8 * du_a, "Σ(∂u)² {du_a} → {du_b}");
+    assert!((dv_b / dv_a - 1.0).abs() < 0.1, "Σ(∂v)² {dv_a} → {dv_b}");
+    let total = |img: &[u8]| img.iter().map(|v| *v as f64).sum::<f64>();
+    assert!((total(&b) / total(&a) - 1.0).abs() < 0.01);
 }

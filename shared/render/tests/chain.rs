@@ -93,7 +93,8 @@ fn run(r: &Renderer, cam: usize, views: &[View], frames: u64, t: &mut Tally) {
             .collect();
         for f in 0..frames {
             let idx = k as u64 * 1000 + f;
-            r.render(cam, idx, idx, &scene, &mut img).unwrap();
+            r.render(cam, idx, idx, &scene, &Vector3::zeros(), &mut img)
+                .unwrap();
             let out = ex.extract(&img).unwrap();
             t.unknown += out.unknown_tags;
             t.visible += exact.iter().filter(|e| e.2).count();
