@@ -95,8 +95,11 @@ fn reach(graph: &BTreeMap<String, Vec<String>>, from: &str) -> BTreeSet<String> 
 }
 
 /// Setup: the workspace's manifests. Expected: the flight software's processes —
-/// `smsnav-estimator` (reaching `smsnav-nav`, its filter) and `smsnav-controller` (reaching
-/// `smsnav-gnc`) — link none of the simulation crates, nor does `smsnav-gnc` itself; the truth
+/// `smsnav-estimator` (reaching `smsnav-nav`, its filter), `smsnav-controller` (reaching
+/// `smsnav-gnc`) and the image chain's extractor `smsnav-features` (reaching `smsnav-vision`)
+/// — link none of the simulation crates, nor does `smsnav-gnc` itself; the estimator and the
+/// extractor may link the camera model (`smsnav-sensors`: the extractor applies the scenario's
+/// feature faults and border margins with it), never the plant nor the renderer; the truth
 /// process does reach the plant (the check sees transitive dependencies).
 #[test]
 fn the_flight_software_links_no_simulation_crate() {
@@ -105,6 +108,7 @@ fn the_flight_software_links_no_simulation_crate() {
         ("smsnav-estimator", "smsnav-nav"),
         ("smsnav-controller", "smsnav-gnc"),
         ("smsnav-gnc", "smsnav-multibody"),
+        ("smsnav-features", "smsnav-vision"),
     ] {
         let r = reach(&g, who);
         assert!(r.contains(own), "{who}: {r:?}");
@@ -117,7 +121,9 @@ fn the_flight_software_links_no_simulation_crate() {
             "smsnav-render",
         ] {
             assert!(
-                !r.contains(sim) || (who == "smsnav-estimator" && sim == "smsnav-sensors"),
+                !r.contains(sim)
+                    || (["smsnav-estimator", "smsnav-features"].contains(&who)
+                        && sim == "smsnav-sensors"),
                 "{who} links {sim}: {r:?}"
             );
         }

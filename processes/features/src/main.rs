@@ -2,8 +2,8 @@
 //! image frame of `smsnav-render` where it lies in shared memory (no copy), extracts the
 //! markers with their covariances, applies the scenario's feature faults and publishes the
 //! feature frame on `FeaturesTopic` — the contract of `smsnav-camera`, so the estimator and
-//! the logger need no change. Thin shell: the step is `smsnav_pipeline::images::FeatureStep`
-//! (the extractor `smsnav_vision::Extractor`).
+//! the logger need no change. Thin shell: the step is `smsnav_extraction::FeatureStep` (the
+//! extractor `smsnav_vision::Extractor`); it links neither the plant nor the renderer.
 //!
 //! With each feature frame goes the frame's preview for the recording (`PreviewsTopic`: each
 //! image as a JPEG file, which the logger puts under the camera views' detections).
@@ -12,10 +12,9 @@
 //! no feature frame goes out for it (the estimator sees a gap in the sequence).
 
 use clap::Parser;
+use smsnav_extraction::{FeatureStep, FrameError, preview};
 use smsnav_msgs::topics::{FeaturesTopic, ImagesTopic, PreviewsTopic};
 use smsnav_msgs::{ImageFrameHeader, Source};
-use smsnav_pipeline::StepError;
-use smsnav_pipeline::images::{FeatureStep, preview};
 use smsnav_runtime::inputs::{InputStream, Stream};
 use smsnav_runtime::{
     CommonArgs, Context, HealthReporter, ProcessError, Producer, exit_code, follow_inputs,
@@ -69,7 +68,7 @@ fn run(args: &Args) -> Result<(), ProcessError> {
             let mut s = step.borrow_mut();
             let header = match s.on_frame(h, pixels) {
                 Ok(header) => header,
-                Err(StepError::ImageFrame(e)) => {
+                Err(FrameError::Refused(e)) => {
                     return Extracted::Refused(h.header.seq, e.to_string());
                 }
                 Err(e) => return Extracted::Failed(e.to_string()),

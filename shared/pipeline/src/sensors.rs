@@ -1,13 +1,13 @@
 //! The camera and encoder processes' work on one truth sample.
 
-use crate::images::{FeatureStep, RenderStep};
+use crate::images::{FeatureStep, FrameError, RenderStep};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use smsnav_config::SensorPipeline;
 use smsnav_evaluation::images::ImageAudit;
 use smsnav_geometry::quat_from_xyzw;
 use smsnav_msgs::{
     FLAG_END_OF_RUN, Feature, FeatureFrameHeader, Header, ImageFrameHeader, JointReadings,
-    MAX_JOINTS, Source, TruthState, ValidationError,
+    MAX_JOINTS, Source, TruthState,
 };
 use smsnav_sensors::{CameraRig, EncoderError, Encoders, RigError, Truth};
 
@@ -25,10 +25,6 @@ pub enum StepError {
     /// The camera rig refused the sample.
     #[error(transparent)]
     Rig(#[from] RigError),
-    /// An image frame refused whole: its header is invalid (corrupted), or its images are not
-    /// the scenario's cameras' size.
-    #[error("image frame: {0}")]
-    ImageFrame(#[from] ValidationError),
     /// The marker extractor failed on an image.
     #[error(transparent)]
     Vision(#[from] smsnav_vision::VisionError),
@@ -188,11 +184,11 @@ impl CameraStep {
             let published = chain.render.published(&header);
             let h = match chain.features.on_frame(&published, &chain.pixels) {
                 Ok(frame) => frame,
-                Err(StepError::ImageFrame(_)) => {
+                Err(FrameError::Refused(_)) => {
                     chain.audit.refused_frames += 1;
                     return Ok(None);
                 }
-                Err(e) => return Err(e),
+                Err(FrameError::Vision(e)) => return Err(e.into()),
             };
             let after = spent(chain);
             let a = &mut chain.audit;
