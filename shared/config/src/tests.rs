@@ -36,7 +36,7 @@ fn set(t: &mut toml::Table, path: &str, v: toml::Value) {
 fn default_scenario_is_valid_with_derived_quantities() {
     let s = Scenario::load(&default_path()).unwrap();
     assert_eq!(s.truth_period_ns, 10_000_000);
-    assert_eq!(s.integration_step_ns, 2_000_000);
+    assert_eq!(s.integration_step_ns, 2_500_000);
     assert_eq!(s.camera_period_ns, [1_000_000_000; 2]);
     assert_eq!(s.encoder_period_ns, 10_000_000);
     assert_eq!(s.duration_ns, 600_000_000_000);

@@ -308,7 +308,7 @@ fn free_motion_energy_drift(
 }
 
 /// Setup: gravity and control off, undamped drives, joints moving and rotors turning 1 % faster
-/// than their links (the springs oscillate), at 1 ms and at the default 2 ms step.
+/// than their links (the springs oscillate), at 1 ms and at the default 2.5 ms step.
 /// Expected: the chaser's linear and angular momentum (rotor spins included) are conserved, and
 /// so is its mechanical energy once the work `W` exchanged between rotating stators and rotors
 /// (left out of the reduced rotor model's kinetic energy) is counted.
@@ -316,12 +316,12 @@ fn free_motion_energy_drift(
 fn momentum_and_energy_bookkeeping_with_gravity_and_control_off() {
     // (step, momentum bound, energy bound): a few times the figures measured here
     for (step_ns, momentum_bound, energy_bound) in
-        [(1_000_000, 3e-13, 2e-7), (2_000_000, 1e-12, 2e-6)]
+        [(1_000_000, 3e-13, 2e-7), (2_500_000, 1e-12, 2e-6)]
     {
         let (dp, dh, de, w) = free_motion_energy_drift(step_ns, 0.01, 10);
         eprintln!(
             "10 s free motion, {} ms step: relative drift of linear momentum {dp:.1e}, angular momentum {dh:.1e}, energy E + W {de:.1e} (|W|/E up to {w:.1e})",
-            step_ns / 1_000_000
+            step_ns as f64 * 1e-6
         );
         assert!(
             dp < momentum_bound && dh < momentum_bound,
@@ -408,4 +408,66 @@ fn the_onboard_ephemeris_is_the_truth_s_target_orbit_to_the_bit() {
         );
         assert_eq!(e.v(), Vector3::new(x[k + 3], x[k + 4], x[k + 5]));
     }
+}
+
+/// Largest differences of a flown run at `step_ns` from the same run at a quarter of it, over
+/// `seconds`: base position (m), EE position (m), link angles (rad), and the RMS of the EE's
+/// angular rate after the first second (rad/s).
+fn integration_error(step_ns: u64, seconds: u64) -> [f64; 4] {
+    let run = |h: u64| {
+        let mut s = scenario();
+        s.integration_step_ns = h;
+        let mut f = Flown::new(&s, Options::default());
+        (0..seconds * 100).map(|_| f.advance()).collect::<Vec<_>>()
+    };
+    let (coarse, fine) = (run(step_ns), run(step_ns / 4));
+    let mut e = [0.0f64; 4];
+    let mut n = 0.0;
+    for (k, (a, b)) in coarse.iter().zip(&fine).enumerate() {
+        e[0] = e[0].max((a.base.r_lvlh - b.base.r_lvlh).norm());
+        e[1] = e[1].max((a.ee.r_lvlh - b.ee.r_lvlh).norm());
+        for (qa, qb) in a.q_link.iter().zip(&b.q_link) {
+            e[2] = e[2].max((qa - qb).abs());
+        }
+        // the rate after the drives' start-up transient (their loops meet the first command's
+        // deflection at t = 0 and ring for ≈ 0.1 s, before the filter's first update)
+        if k >= 100 {
+            e[3] += (a.ee.omega_body - b.ee.omega_body).norm_squared();
+            n += 1.0;
+        }
+    }
+    e[3] = (e[3] / n).sqrt();
+    e
+}
+
+/// The truth's integration budget: what the plant's RK4 step may cost, far below what the
+/// sensors resolve and the filter estimates (default run, last 200 s: base 13 mm, EE 5.9 mm, EE
+/// rate 2.7e-5 rad/s RMS; an encoder count is 9.6e-7 rad at the link, a pixel ≈ 1e-2 m at 15 m).
+const BUDGET: [f64; 4] = [1e-9, 2e-8, 3e-7, 3e-7];
+
+/// Setup: the default run's first 150 s (the start-up transient and the reference's fast stretch
+/// at 139 s, where the wrist mode is excited most) flown at the scenario's step and at a quarter
+/// of it; then the first 60 s at the next coarser step that divides the truth period (5 ms).
+/// Expected: at the scenario's step every difference is inside the budget (measured at 2.5 ms:
+/// 1.4e-11 m, 5.9e-9 m, 1.6e-7 rad — all three in the start-up transient, whose EE rate error
+/// peaks at 5.6e-5 rad/s at 20 ms, 2.3e-5 at the 2 ms step — and 1.7e-7 rad/s); at 5 ms the EE's
+/// rate is not (7.3e-7 rad/s over 60 s; by 600 s the run diverges).
+#[test]
+fn the_plant_s_step_keeps_its_integration_error_inside_the_truth_s_budget() {
+    let s = scenario();
+    let e = integration_error(s.integration_step_ns, 150);
+    eprintln!(
+        "{} ms step vs a quarter of it, 150 s: base {:.1e} m, EE {:.1e} m, joints {:.1e} rad, EE rate RMS {:.1e} rad/s",
+        s.integration_step_ns as f64 * 1e-6,
+        e[0],
+        e[1],
+        e[2],
+        e[3]
+    );
+    for (k, (v, b)) in e.iter().zip(BUDGET).enumerate() {
+        assert!(v < &b, "error {k}: {v:e} over the budget {b:e}");
+    }
+    let coarse = integration_error(5_000_000, 60);
+    eprintln!("5 ms step: EE rate RMS {:.1e} rad/s", coarse[3]);
+    assert!(coarse[3] > BUDGET[3], "{coarse:?}");
 }

@@ -420,7 +420,7 @@ fn the_ee_model_mismatch_term_by_term() {
             1,
         )
         .replacen(
-            "integration_step_s = 0.002",
+            "integration_step_s = 0.0025",
             "integration_step_s = 0.0005",
             1,
         )
