@@ -557,8 +557,9 @@ pub struct Images {
     pub black_level_dn: f64,
     /// Optics: 1σ of the Gaussian point-spread function, px.
     pub psf_sigma_px: f64,
-    /// Anti-aliasing: a pixel on an edge is the mean of `supersampling²` rays, one in each row
-    /// and column of a `supersampling² × supersampling²` grid.
+    /// Anti-aliasing where the coverage is not exact (the arm's silhouettes, a distorting lens):
+    /// a pixel on an edge is the mean of `supersampling²` rays, one in each row and column of a
+    /// `supersampling² × supersampling²` grid. Elsewhere a pixel takes its exact area coverage.
     pub supersampling: u32,
     /// Motion blur: each image integrates the scene over the exposure while the camera turns
     /// at its body's angular rate (a linear smear along the image motion at the target).

@@ -9,9 +9,10 @@
 //! the model projects to `uv` is drawn at `uv` (test `a_vertex_is_drawn_where_the_camera_model_projects_it`).
 //!
 //! Cost: only the target's image rectangle (its eight vertices' projections, widened by the PSF)
-//! is ray-traced; a pixel whose corners and centre see the same flat patch takes the centre's
-//! value, the others are supersampled with `n²` rays (the scene is piecewise constant on the
-//! box, so this is exact up to the supersampling on every edge). The rest of the frame is black sky with
+//! is traced. Through a pinhole a pixel clear of the arm takes its exact area coverage of the
+//! faces and their tags (the `coverage` module); behind a distorting lens, or where a link may pass, a
+//! pixel whose corners and centre see the same flat patch takes the centre's value and the
+//! others are supersampled with `n²` rays. The rest of the frame is black sky with
 //! read noise from a quantile table (a random byte a pixel). The arm is drawn only inside that
 //! rectangle, where it can hide the target; elsewhere in the base camera's view it is left out.
 
@@ -24,6 +25,8 @@ use smsnav_config::{ImageFault, Images};
 use smsnav_sensors::noise::{CameraFault, Windowed, camera_faults};
 use smsnav_sensors::{Capsule, Intrinsics, Scene};
 use smsnav_vision::fiducials::{CELLS, Layout};
+
+mod coverage;
 
 /// What the renderer says about a frame (the image's header in shared memory).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -129,6 +132,34 @@ impl Link {
     /// Whether the ray through normalized coordinates `(x, y)` can meet it.
     fn may_hit(&self, x: f64, y: f64) -> bool {
         x >= self.bounds[0] && y >= self.bounds[1] && x <= self.bounds[2] && y <= self.bounds[3]
+    }
+
+    /// Whether a ray through the rectangle `lo`–`hi` of normalized coordinates can meet it:
+    /// inside its bounds, and not wholly outside one side of the rays' pyramid (a plane through
+    /// the lens and two neighbouring corner rays).
+    fn may_cross(&self, lo: (f64, f64), hi: (f64, f64)) -> bool {
+        if hi.0 < self.bounds[0]
+            || hi.1 < self.bounds[1]
+            || lo.0 > self.bounds[2]
+            || lo.1 > self.bounds[3]
+        {
+            return false;
+        }
+        if self.a.z < -self.r && self.b.z < -self.r {
+            return false; // behind the lens
+        }
+        let corners = [
+            Vector3::new(lo.0, lo.1, 1.0),
+            Vector3::new(hi.0, lo.1, 1.0),
+            Vector3::new(hi.0, hi.1, 1.0),
+            Vector3::new(lo.0, hi.1, 1.0),
+        ];
+        let centre = Vector3::new((lo.0 + hi.0) / 2.0, (lo.1 + hi.1) / 2.0, 1.0);
+        (0..4).all(|k| {
+            let m = corners[k].cross(&corners[(k + 1) % 4]).normalize();
+            let m = if m.dot(&centre) > 0.0 { -m } else { m }; // outward
+            m.dot(&self.a) <= self.r || m.dot(&self.b) <= self.r
+        })
     }
 }
 
@@ -284,6 +315,9 @@ pub struct Renderer {
     sky: [u8; 256],
     /// Per camera: the scenario's camera faults (the image ones act here).
     faults: [Vec<Windowed>; 2],
+    /// Pixels on one face take their exact coverage (pinhole cameras); off, they are
+    /// supersampled like every other edge pixel (tests compare the two).
+    exact_coverage: bool,
 }
 
 /// Why a frame cannot be rendered.
@@ -315,6 +349,7 @@ impl Renderer {
             sky: sky_table(&img),
             img,
             faults,
+            exact_coverage: true,
         }
     }
 
@@ -412,7 +447,7 @@ impl Renderer {
             signal = motion_blur(&signal, smear);
         }
         let signal = if psf > 0.0 {
-            imageproc::filter::gaussian_blur_f32(&signal, psf as f32)
+            gaussian_blur(&signal, psf as f32)
         } else {
             signal
         };
@@ -424,7 +459,7 @@ impl Renderer {
                 let e = (s.0[0] as f64 * g).max(0.0);
                 let n: f64 = StandardNormal.sample(&mut rng);
                 let v = self.img.black_level_dn + (e + (e + read2).sqrt() * n) / g;
-                *px = v.round().clamp(0.0, 255.0) as u8;
+                *px = (v.clamp(0.0, 255.0) + 0.5) as u8; // rounded (v ≥ 0)
             }
         }
         Ok((header, RenderStats { roi, edge_pixels }))
@@ -602,6 +637,22 @@ impl Renderer {
         let rooks = rooks(self.img.supersampling.max(1) as usize);
         let mut img = ImageBuffer::new(nx as u32, ny as u32);
         let mut edges = 0;
+        // through a pinhole, the printed edges are straight: the faces' exact coverage maps
+        let k = coverage::Intr {
+            fx: intr.fx,
+            fy: intr.fy,
+            cx: intr.cx,
+            cy: intr.cy,
+        };
+        let maps: Option<Vec<coverage::FaceMap>> = (pinhole && self.exact_coverage)
+            .then(|| {
+                frame
+                    .faces
+                    .iter()
+                    .map(|f| coverage::FaceMap::new(f, &k))
+                    .collect()
+            })
+            .flatten();
         let mut fine = [(0u32, 0f32); (B + 1) * (B + 1)];
         for bj in 0..by {
             for bi in 0..bx {
@@ -612,12 +663,27 @@ impl Renderer {
 
                 let (pi, pj) = (bi * B, bj * B);
                 let (wx, wy) = (B.min(nx - pi), B.min(ny - pj));
+                let (u0, v0) = ((x0 as usize + pi) as f64, (y0 as usize + pj) as f64);
+                let lo = ((u0 - k.cx) / k.fx, (v0 - k.cy) / k.fy);
+                let hi = ((u0 + B as f64 - k.cx) / k.fx, (v0 + B as f64 - k.cy) / k.fy);
+                let exact = maps
+                    .as_ref()
+                    .filter(|_| !frame.links.iter().any(|l| l.may_cross(lo, hi)));
                 if uniform {
                     for j in 0..wy {
-                        for i in 0..wx {
-                            img.put_pixel((pi + i) as u32, (pj + j) as u32, Luma([first.1]));
-                        }
+                        let start = (pj + j) * nx + pi;
+                        (*img)[start..start + wx].fill(first.1);
                     }
+                    continue;
+                }
+                // through a pinhole, unless the arm may cross the block: every pixel's exact
+                // coverage of the faces and their tags
+                if let Some(maps) = exact
+                    && let Some(n) = frame.exact_block(maps, (u0, v0), (wx, wy), |i, j, x| {
+                        img.put_pixel((pi + i) as u32, (pj + j) as u32, Luma([x]))
+                    })
+                {
+                    edges += n;
                     continue;
                 }
                 for j in 0..=B {
@@ -686,6 +752,55 @@ fn rooks(n: usize) -> Vec<(f64, f64)> {
             )
         })
         .collect()
+}
+
+/// `imageproc::filter::gaussian_blur_f32` bit for bit (its kernel of radius ⌈2σ⌉, normalized
+/// in f32; each pass a correlation padded by the edge pixels, summed in kernel order), on the
+/// raw rows: its generic per-pixel accessors cost 3 ms on a 1000 × 300 region, this 0.4 ms
+/// (test `the_blur_is_imageproc_s_bit_for_bit`).
+fn gaussian_blur(
+    image: &ImageBuffer<Luma<f32>, Vec<f32>>,
+    sigma: f32,
+) -> ImageBuffer<Luma<f32>, Vec<f32>> {
+    let radius = (2.0 * sigma).ceil() as usize;
+    let pdf = |x: f32| {
+        (sigma * (2.0 * std::f32::consts::PI).sqrt()).recip()
+            * (-x.powi(2) / (2.0 * sigma.powi(2))).exp()
+    };
+    let mut kernel = vec![0.0f32; 2 * radius + 1];
+    for i in 0..=radius {
+        kernel[radius + i] = pdf(i as f32);
+        kernel[radius - i] = pdf(i as f32);
+    }
+    let sum: f32 = kernel.iter().sum();
+    kernel.iter_mut().for_each(|k| *k /= sum);
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    let src = image.as_raw();
+    // across: each row padded by its edge values, the taps added in kernel order (the
+    // accumulation order of imageproc's per-pixel loop, so the same sums), vectorized along x
+    let mut across = vec![0.0f32; w * h];
+    let mut padded = vec![0.0f32; w + 2 * radius];
+    for (row, dst) in src.chunks_exact(w).zip(across.chunks_exact_mut(w)) {
+        for (k, p) in padded.iter_mut().enumerate() {
+            *p = row[k.saturating_sub(radius).min(w - 1)];
+        }
+        for (i, k) in kernel.iter().enumerate() {
+            for (d, p) in dst.iter_mut().zip(&padded[i..i + w]) {
+                *d += p * k;
+            }
+        }
+    }
+    // down: the same along the columns, whole rows at a time
+    let mut out = vec![0.0f32; w * h];
+    for (y, dst) in out.chunks_exact_mut(w).enumerate() {
+        for (i, k) in kernel.iter().enumerate() {
+            let sy = (y + i).saturating_sub(radius).min(h - 1);
+            for (d, p) in dst.iter_mut().zip(&across[sy * w..(sy + 1) * w]) {
+                *d += p * k;
+            }
+        }
+    }
+    ImageBuffer::from_raw(w as u32, h as u32, out).expect("w × h values")
 }
 
 /// Smears shorter than this are not applied, px.

@@ -337,3 +337,124 @@ fn motion_blur_smears_along_the_image_motion_only_when_asked() {
     let total = |img: &[u8]| img.iter().map(|v| *v as f64).sum::<f64>();
     assert!((total(&b) / total(&a) - 1.0).abs() < 0.01);
 }
+
+/// Setup: a random 37 × 23 signal (and a 3 × 2 one, narrower than the kernel), blurred with σ of
+/// 0.7 px (the scenario's PSF), 1.3 px and 4 px. Expected: the renderer's blur equals
+/// `imageproc`'s Gaussian blur bit for bit.
+#[test]
+fn the_blur_is_imageproc_s_bit_for_bit() {
+    use rand::Rng;
+    let mut rng = stream(7, Stream::Image, 0);
+    for (w, h) in [(37, 23), (3, 2)] {
+        let img = ImageBuffer::from_fn(w, h, |_, _| Luma([rng.random_range(0.0f32..200.0)]));
+        for sigma in [0.7f32, 1.3, 4.0] {
+            let ours = gaussian_blur(&img, sigma);
+            let theirs = imageproc::filter::gaussian_blur_f32(&img, sigma);
+            assert!(
+                ours.as_raw()
+                    .iter()
+                    .zip(theirs.as_raw())
+                    .all(|(a, b)| a.to_bits() == b.to_bits()),
+                "{w} × {h}, σ {sigma}"
+            );
+        }
+    }
+}
+
+/// Setup: the box seen obliquely over a vertex (three faces, their tags, slanted edges, the
+/// silhouette against the sky), signal before the PSF and the noise: the renderer's pixels with
+/// exact coverage and with the rays of the supersampling (4 × 4 at edges, the scenario's), on
+/// every third row of the target's rectangle, against a reference of 32 × 32 rays a pixel; and
+/// where the two renderings differ by more than 0.5 DN, against a dense 200 × 200 grid.
+/// Expected: exact coverage agrees with the dense grid to 0.05 DN where the rays miss it by
+/// DNs (a tag cell's corner cutting a pixel between its samples, taken as flat), and with the
+/// 1024 rays to hundredths of a DN on average and 1e-4 in total light (measured 0.015 DN,
+/// −4.5e-5: what is left are the slivers a uniform block's 3 × 3 lattice does not see, as
+/// before); the rays are off by more (0.21 DN, −9.6e-5).
+#[test]
+fn exact_coverage_is_what_supersampling_converges_to() {
+    let renderer = |exact_coverage: bool| {
+        let mut r = exact(scenario(), false);
+        r.exact_coverage = exact_coverage;
+        r
+    };
+    let eye = Vector3::new(7.0, 4.0, 3.0);
+    let pose = look_at(&eye, &Vector3::zeros(), &Vector3::z());
+    let roll = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.3);
+    let camera = Isometry3::from_parts(pose.translation, pose.rotation * roll);
+    let r = renderer(true);
+    let setup = Setup::new(&r, camera, Vector3::new(1.0, 0.5, 0.3));
+    let scene = Scene {
+        camera: &setup.camera,
+        target: &setup.target,
+        target_box: &setup.boxed,
+        sun_dir: &setup.sun,
+        in_shadow: false,
+        occluders: &[],
+    };
+    let intr = *r.intrinsics(0);
+    let frame = r.frame(&scene);
+    let roi = r.roi(&intr, &scene, &frame, 0.0).unwrap();
+    let signal = |r: &Renderer| r.trace(&intr, &r.frame(&scene), roi).0;
+    let (exact, rays) = (signal(&r), signal(&renderer(false)));
+    // the mean of `n` × `n` samples of pixel (x, y): a rank-1 lattice, or a regular grid
+    let mean = |(x, y): (u32, u32), offsets: &[(f64, f64)]| {
+        let (u, v) = ((roi[0] + x) as f64 + 0.5, (roi[1] + y) as f64 + 0.5);
+        offsets
+            .iter()
+            .map(|(du, dv)| {
+                let xy = ((u + du - intr.cx) / intr.fx, (v + dv - intr.cy) / intr.fy);
+                frame.sample(xy.0, xy.1).1 as f64
+            })
+            .sum::<f64>()
+            / offsets.len() as f64
+    };
+    let lattice = rooks(32);
+    let grid: Vec<(f64, f64)> = (0..200 * 200)
+        .map(|k| {
+            (
+                ((k % 200) as f64 + 0.5) / 200.0 - 0.5,
+                ((k / 200) as f64 + 0.5) / 200.0 - 0.5,
+            )
+        })
+        .collect();
+    let value =
+        |img: &ImageBuffer<Luma<f32>, Vec<f32>>, p: (u32, u32)| img.get_pixel(p.0, p.1).0[0] as f64;
+    let (mut sum, mut light, mut n) = ([0.0f64; 2], [0.0f64; 3], 0);
+    let (mut dense_worst, mut checked) = ([0.0f64; 2], 0);
+    for y in (0..exact.height()).step_by(3) {
+        for x in 0..exact.width() {
+            let reference = mean((x, y), &lattice);
+            for (k, img) in [&exact, &rays].iter().enumerate() {
+                sum[k] += (value(img, (x, y)) - reference).abs();
+                light[k] += value(img, (x, y));
+            }
+            light[2] += reference;
+            n += 1;
+            if (value(&exact, (x, y)) - value(&rays, (x, y))).abs() > 0.5 && checked < 300 {
+                let dense = mean((x, y), &grid);
+                for (k, img) in [&exact, &rays].iter().enumerate() {
+                    dense_worst[k] = dense_worst[k].max((value(img, (x, y)) - dense).abs());
+                }
+                checked += 1;
+            }
+        }
+    }
+    let mean_error = sum.map(|s| s / n as f64);
+    let light = [light[0] / light[2] - 1.0, light[1] / light[2] - 1.0];
+    eprintln!(
+        "{n} pixels against 1024 rays each: exact coverage mean {:.4} DN, light {:.1e}; rays mean {:.4} DN, light {:.1e}; {checked} pixels where they differ, against 40000 rays: exact worst {:.3} DN, rays worst {:.2} DN",
+        mean_error[0], light[0], mean_error[1], light[1], dense_worst[0], dense_worst[1]
+    );
+    assert!(checked >= 100, "{checked}");
+    assert!(
+        dense_worst[0] < 0.05 && dense_worst[1] > 1.0,
+        "{dense_worst:?}"
+    );
+    assert!(
+        mean_error[0] < 0.02 && light[0].abs() < 1e-4,
+        "{mean_error:?} {light:?}"
+    );
+    assert!(light[0].abs() < light[1].abs(), "{light:?}");
+    assert!(mean_error[1] > 5.0 * mean_error[0], "{mean_error:?}");
+}
