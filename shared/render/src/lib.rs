@@ -52,7 +52,8 @@ pub struct FrameHeader {
 pub struct RenderStats {
     /// The ray-traced rectangle `[x0, y0, x1, y1)`, px (empty when the target is out of view).
     pub roi: [u32; 4],
-    /// Pixels supersampled (on an edge).
+    /// Pixels on an edge: mixed by their exact coverage (two cells of one colour count), or
+    /// supersampled.
     pub edge_pixels: u32,
 }
 
@@ -599,13 +600,15 @@ impl Renderer {
         (x1 > x0 && y1 > y0).then_some([x0, y0, x1, y1])
     }
 
-    /// Signal (DN) of every pixel of `roi`, and how many pixels were supersampled.
+    /// Signal (DN) of every pixel of `roi`, and how many pixels were on an edge.
     ///
     /// Coarse to fine: a block of 4 × 4 pixels whose 3 × 3 lattice of corner samples (every
     /// second pixel corner) sees one flat patch (one tag cell, or the plain face) is filled with
-    /// it; in the other blocks each pixel whose four corners and centre see one albedo takes it,
-    /// and the rest are supersampled. A patch narrower than two pixels can hide inside a uniform
-    /// block, one narrower than a pixel inside a flat pixel: at that size no tag cell is readable.
+    /// it. Through a pinhole, every other block the arm cannot cross takes each pixel's exact
+    /// coverage (`coverage`); in the rest each pixel whose four corners and centre see one albedo
+    /// takes it, and the others are supersampled. A patch narrower than two pixels can hide
+    /// inside a uniform block (and, on the ray path, one narrower than a pixel inside a flat
+    /// pixel): at that size no tag cell is readable.
     fn trace(
         &self,
         intr: &Intrinsics,
