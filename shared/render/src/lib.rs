@@ -10,9 +10,9 @@
 //!
 //! Cost: only the target's image rectangle (its eight vertices' projections, widened by the PSF)
 //! is traced. Through a pinhole a pixel clear of the arm takes its exact area coverage of the
-//! faces and their tags (the `coverage` module); behind a distorting lens, or where a link may pass, a
-//! pixel whose corners and centre see the same flat patch takes the centre's value and the
-//! others are supersampled with `n²` rays. The rest of the frame is black sky with
+//! faces and their tags (the `coverage` module); behind a distorting lens, or where a link may
+//! pass, a pixel whose corners and centre see the same flat patch takes the centre's value and
+//! the others are supersampled with `n²` rays. The rest of the frame is black sky with
 //! read noise from a quantile table (a random byte a pixel). The arm is drawn only inside that
 //! rectangle, where it can hide the target; elsewhere in the base camera's view it is left out.
 
@@ -316,8 +316,8 @@ pub struct Renderer {
     sky: [u8; 256],
     /// Per camera: the scenario's camera faults (the image ones act here).
     faults: [Vec<Windowed>; 2],
-    /// Pixels on one face take their exact coverage (pinhole cameras); off, they are
-    /// supersampled like every other edge pixel (tests compare the two).
+    /// Pixels clear of the arm take their exact coverage (pinhole cameras); off, every edge
+    /// pixel is supersampled (tests compare the two).
     exact_coverage: bool,
 }
 
