@@ -15,6 +15,7 @@
 //! one cell lies in it entirely, and a block whose corners see one face lies on it.
 
 use super::{CELLS, Face, FaceTag, Frame};
+use smsnav_sensors::Intrinsics;
 
 /// An affine function of pixel coordinates: `a u + b v + c`.
 #[derive(Debug, Clone, Copy)]
@@ -36,21 +37,12 @@ impl Affine {
 }
 
 /// `x·d` as an affine function of pixel coordinates, for `d` the ray of `(u, v)`.
-fn ray_dot(x: &nalgebra::Vector3<f64>, k: &Intr) -> Affine {
+fn ray_dot(x: &nalgebra::Vector3<f64>, k: &Intrinsics) -> Affine {
     Affine([
         x.x / k.fx,
         x.y / k.fy,
         x.z - x.x * k.cx / k.fx - x.y * k.cy / k.fy,
     ])
-}
-
-/// The pinhole intrinsics the maps need.
-#[derive(Debug, Clone, Copy)]
-pub(super) struct Intr {
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
 }
 
 /// A coordinate on a face's plane as a ratio of affine functions of pixel coordinates:
@@ -62,7 +54,7 @@ struct Coord {
 }
 
 impl Coord {
-    fn new(face: &Face, axis_a: f64, axis_b: f64, h: f64, k: &Intr) -> Coord {
+    fn new(face: &Face, axis_a: f64, axis_b: f64, h: f64, k: &Intrinsics) -> Coord {
         let g = face.ea * axis_a + face.eb * axis_b;
         let a = ray_dot(&g, k);
         Coord {
@@ -100,7 +92,7 @@ pub(super) struct FaceMap<'a> {
 
 impl<'a> FaceMap<'a> {
     /// The map of `face`; `None` for a face with more than four tags (one per corner).
-    pub(super) fn new(face: &'a Face, k: &Intr) -> Option<FaceMap<'a>> {
+    pub(super) fn new(face: &'a Face, k: &Intrinsics) -> Option<FaceMap<'a>> {
         if face.tags.len() > 4 {
             return None;
         }
@@ -125,6 +117,15 @@ impl<'a> FaceMap<'a> {
             tags,
         })
     }
+}
+
+/// Whether four points all lie beyond one side of the rectangle `[x0, x1] × [y0, y1]` (for a
+/// convex region's corners: the region misses the rectangle).
+fn off_rect(c: &[(f64, f64); 4], [x0, x1]: [f64; 2], [y0, y1]: [f64; 2]) -> bool {
+    c.iter().all(|p| p.0 < x0)
+        || c.iter().all(|p| p.0 > x1)
+        || c.iter().all(|p| p.1 < y0)
+        || c.iter().all(|p| p.1 > y1)
 }
 
 /// Lattice values at a block's pixel corners.
@@ -227,17 +228,10 @@ impl Frame<'_> {
                 }
                 l
             };
-            // off a rectangle: all four block corners beyond one of its sides (convexity)
-            let off = |l: &Lattice, [x0, x1]: [f64; 2], [y0, y1]: [f64; 2]| {
-                let c = [l[0][0], l[0][w], l[h][0], l[h][w]];
-                c.iter().all(|p| p.0 < x0)
-                    || c.iter().all(|p| p.0 > x1)
-                    || c.iter().all(|p| p.1 < y0)
-                    || c.iter().all(|p| p.1 > y1)
-            };
             let half = map.face.half;
             let ab = lattice(&map.a, &map.b);
-            if off(&ab, [-half[0], half[0]], [-half[1], half[1]]) {
+            let block_corners = [ab[0][0], ab[0][w], ab[h][0], ab[h][w]];
+            if off_rect(&block_corners, [-half[0], half[0]], [-half[1], half[1]]) {
                 continue;
             }
             let mut tags = [None; 4];
@@ -246,11 +240,7 @@ impl Frame<'_> {
                     let (u, v) = at(i, j);
                     (t.x.at(u, v, inv_n[j][i]), t.y.at(u, v, inv_n[j][i]))
                 });
-                let off_tag = corners.iter().all(|p| p.0 < 0.0)
-                    || corners.iter().all(|p| p.0 > s)
-                    || corners.iter().all(|p| p.1 < 0.0)
-                    || corners.iter().all(|p| p.1 > s);
-                if !off_tag {
+                if !off_rect(&corners, [0.0, s], [0.0, s]) {
                     tags[slot] = Some(lattice(&t.x, &t.y));
                 }
             }

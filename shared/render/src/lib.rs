@@ -641,18 +641,12 @@ impl Renderer {
         let mut img = ImageBuffer::new(nx as u32, ny as u32);
         let mut edges = 0;
         // through a pinhole, the printed edges are straight: the faces' exact coverage maps
-        let k = coverage::Intr {
-            fx: intr.fx,
-            fy: intr.fy,
-            cx: intr.cx,
-            cy: intr.cy,
-        };
         let maps: Option<Vec<coverage::FaceMap>> = (pinhole && self.exact_coverage)
             .then(|| {
                 frame
                     .faces
                     .iter()
-                    .map(|f| coverage::FaceMap::new(f, &k))
+                    .map(|f| coverage::FaceMap::new(f, intr))
                     .collect()
             })
             .flatten();
@@ -666,12 +660,6 @@ impl Renderer {
 
                 let (pi, pj) = (bi * B, bj * B);
                 let (wx, wy) = (B.min(nx - pi), B.min(ny - pj));
-                let (u0, v0) = ((x0 as usize + pi) as f64, (y0 as usize + pj) as f64);
-                let lo = ((u0 - k.cx) / k.fx, (v0 - k.cy) / k.fy);
-                let hi = ((u0 + B as f64 - k.cx) / k.fx, (v0 + B as f64 - k.cy) / k.fy);
-                let exact = maps
-                    .as_ref()
-                    .filter(|_| !frame.links.iter().any(|l| l.may_cross(lo, hi)));
                 if uniform {
                     for j in 0..wy {
                         let start = (pj + j) * nx + pi;
@@ -681,13 +669,21 @@ impl Renderer {
                 }
                 // through a pinhole, unless the arm may cross the block: every pixel's exact
                 // coverage of the faces and their tags
-                if let Some(maps) = exact
-                    && let Some(n) = frame.exact_block(maps, (u0, v0), (wx, wy), |i, j, x| {
-                        img.put_pixel((pi + i) as u32, (pj + j) as u32, Luma([x]))
-                    })
-                {
-                    edges += n;
-                    continue;
+                if let Some(maps) = &maps {
+                    let (u0, v0) = ((x0 as usize + pi) as f64, (y0 as usize + pj) as f64);
+                    let lo = ((u0 - intr.cx) / intr.fx, (v0 - intr.cy) / intr.fy);
+                    let hi = (
+                        (u0 + B as f64 - intr.cx) * ifx,
+                        (v0 + B as f64 - intr.cy) * ify,
+                    );
+                    if !frame.links.iter().any(|l| l.may_cross(lo, hi))
+                        && let Some(n) = frame.exact_block(maps, (u0, v0), (wx, wy), |i, j, x| {
+                            img.put_pixel((pi + i) as u32, (pj + j) as u32, Luma([x]))
+                        })
+                    {
+                        edges += n;
+                        continue;
+                    }
                 }
                 for j in 0..=B {
                     for i in 0..=B {
