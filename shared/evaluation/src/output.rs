@@ -253,10 +253,17 @@ pub fn write_bound_csv(
             write!(w, ",{body}_{kind}_pos_m,{body}_{kind}_att_rad")?;
         }
     }
-    writeln!(
+    write!(
         w,
         ",base_offset_pos_m,base_offset_att_rad,ee_offset_pos_m,ee_offset_att_rad"
     )?;
+    let realized = b.kinematic.as_ref().and_then(|k| k.realized.as_ref());
+    if realized.is_some() {
+        for body in ["base", "ee"] {
+            write!(w, ",{body}_draw_pos_err_m,{body}_draw_att_err_rad")?;
+        }
+    }
+    writeln!(w)?;
     for (k, o) in b.offsets.iter().enumerate() {
         write!(w, "{}", o.t_ns as f64 * 1e-9)?;
         for rows in &sets {
@@ -270,6 +277,17 @@ pub fn write_bound_csv(
         for body in [0, 1] {
             let (p, a) = pose_bound(&o.offset_info[body]).unwrap_or((f64::NAN, f64::NAN));
             write!(w, ",{p:e},{:e}", a / g)?;
+        }
+        if let Some(r) = realized {
+            for body in [0, 1] {
+                let (p, a) = r.learn.get(k).map_or((f64::NAN, f64::NAN), |(_, e)| {
+                    (
+                        e.fixed_rows::<3>(12 * body + 3).norm(),
+                        e.fixed_rows::<3>(12 * body).norm() / g,
+                    )
+                });
+                write!(w, ",{p:e},{a:e}")?;
+            }
         }
         writeln!(w)?;
     }

@@ -320,6 +320,10 @@ pub struct KinematicFigures {
     pub learn_base: [f64; 2],
     /// Same, EE.
     pub learn_ee: [f64; 2],
+    /// As (b) with the filter's own process noise (not a lower bound): base (mm, deg).
+    pub filter_noise_base: [f64; 2],
+    /// Same, EE.
+    pub filter_noise_ee: [f64; 2],
     /// Batch over recursion: known (base pos, base att, EE pos, EE att), then learn.
     pub batch_over_recursive: [f64; 8],
     /// Filter RMS error / (b): base position, base attitude, EE position, EE attitude.
@@ -327,6 +331,48 @@ pub struct KinematicFigures {
     /// (b) at the end: σ over prior, median over zero offsets, over origin offsets, smallest
     /// of all (the camera mounts' included).
     pub param_sigma_over_prior: [f64; 3],
+    /// The efficient estimator on this run's own draw (`nav::bound::Realized`), where the
+    /// measured pixels were known.
+    pub realized: Option<RealizedFigures>,
+}
+
+/// RMS over the window of the errors the efficient estimator of the calibrated structure makes
+/// of the run's own pixel noise and initial error (`nav::bound::Realized`).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct RealizedFigures {
+    /// The calibration known: base (mm, deg).
+    pub known_base: [f64; 2],
+    /// Same, EE.
+    pub known_ee: [f64; 2],
+    /// The calibration unknown (the estimator whose covariance is (b)): base (mm, deg).
+    pub learn_base: [f64; 2],
+    /// Same, EE.
+    pub learn_ee: [f64; 2],
+    /// Batch over recursion: known (base pos, base att, EE pos, EE att), then learn.
+    pub batch_over_recursive: [f64; 8],
+    /// Filter RMS error / the realized learn RMS (the filter's efficiency on its own draw):
+    /// base position, base attitude, EE position, EE attitude.
+    pub efficiency: [f64; 4],
+    /// The realized learn RMS / (b): how lucky the draw was for an efficient estimator.
+    pub draw_over_bound: [f64; 4],
+    /// The filter's own gains with its model exact (its process noise, the truth's robot):
+    /// base (mm, deg).
+    pub filter_noise_base: [f64; 2],
+    /// Same, EE.
+    pub filter_noise_ee: [f64; 2],
+    /// Filter RMS error / that: base position, base attitude, EE position, EE attitude.
+    pub filter_over_filter_noise: [f64; 4],
+    /// RMS of the filter's error minus that estimator's, frame by frame (what the filter's
+    /// model mismatch and its linearization at its estimate add): base (mm, deg).
+    pub mismatch_base: [f64; 2],
+    /// Same, EE.
+    pub mismatch_ee: [f64; 2],
+    /// The efficient estimator's own consistency on this draw: the smallest share, over the 24
+    /// error states, of its frames after 60 s with the error inside ±3σ of the bound (b) (a
+    /// consistent filter can be no more inside on this draw).
+    pub inside_3sigma_min: f64,
+    /// The same for its calibration parameters (the smallest share over them).
+    pub params_inside_3sigma_min: f64,
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -344,7 +390,7 @@ fn bound_figures(
     fb: &BodyFigures,
     fe: &BodyFigures,
 ) -> Option<BoundFigures> {
-    use smsnav_nav::bound::{pose_bound, window_rms};
+    use smsnav_nav::bound::{error_rms, pose_bound, window_rms};
     let b = run.bounds.as_ref()?;
     let from_ns = (window[0] * 1e9).round() as u64;
     let units = |rows| window_rms(rows, from_ns, grp).map(|[p, a]| [p * 1e3, a.to_degrees()]);
@@ -398,6 +444,7 @@ fn bound_figures(
         let [kb_base, kb_ee] = units(&k.known_batch);
         let [learn_base, learn_ee] = units(&k.learn);
         let [lb_base, lb_ee] = units(&k.learn_batch);
+        let [noise_base, noise_ee] = units(&k.filter_noise);
         let over = |a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]| {
             [a[0] / c[0], a[1] / c[1], b[0] / d[0], b[1] / d[1]]
         };
@@ -408,7 +455,81 @@ fn bound_figures(
         let prior = &k.prior_sigma;
         let ratio_of = |i: usize| last[i] / prior[i];
         let part = |r: std::ops::Range<usize>| median(r.map(ratio_of).collect());
+        let realized = k.realized.as_ref().map(|r| {
+            let rms = |e| error_rms(e, from_ns, grp).map(|[p, a]| [p * 1e3, a.to_degrees()]);
+            let [known_base, known_ee] = rms(&r.known);
+            let [kb_base, kb_ee] = rms(&r.known_batch);
+            let [rl_base, rl_ee] = rms(&r.learn);
+            let [lb_base, lb_ee] = rms(&r.learn_batch);
+            let [k0, k1, k2, k3] = over(kb_base, kb_ee, known_base, known_ee);
+            let [l0, l1, l2, l3] = over(lb_base, lb_ee, rl_base, rl_ee);
+            let [rn_base, rn_ee] = rms(&r.filter_noise);
+            // the filter's error (estimate ⊖ truth, as the bound's) less that estimator's, at
+            // the frames where both are known
+            let filter_errors: std::collections::HashMap<u64, smsnav_nav::state::ErrorVec> = run
+                .rows
+                .iter()
+                .map(|row| (row.t_ns, row.est.error_from(&row.truth, grp)))
+                .collect();
+            let diff: Vec<(u64, smsnav_nav::state::ErrorVec)> = r
+                .filter_noise
+                .iter()
+                .filter_map(|(t, e)| filter_errors.get(t).map(|f| (*t, f - e)))
+                .collect();
+            let [mismatch_base, mismatch_ee] = rms(&diff);
+            let after: Vec<_> = r
+                .learn
+                .iter()
+                .zip(&k.learn)
+                .filter(|((t, _), _)| *t >= 60_000_000_000)
+                .collect();
+            let inside_3sigma_min = (0..24)
+                .map(|i| {
+                    let n = after
+                        .iter()
+                        .filter(|((_, e), row)| e[i].abs() <= 3.0 * row.p[(i, i)].max(0.0).sqrt())
+                        .count();
+                    n as f64 / after.len().max(1) as f64
+                })
+                .fold(1.0, f64::min);
+            let after_params: Vec<_> = r
+                .learn
+                .iter()
+                .zip(&r.learn_params)
+                .zip(&k.learn)
+                .filter(|(((t, _), _), _)| *t >= 60_000_000_000)
+                .map(|((_, e), row)| (e, &row.param_sigma))
+                .collect();
+            let params_inside_3sigma_min = (0..k.prior_sigma.len())
+                .map(|i| {
+                    let n = after_params
+                        .iter()
+                        .filter(|(e, s)| e[i].abs() <= 3.0 * s[i])
+                        .count();
+                    n as f64 / after_params.len().max(1) as f64
+                })
+                .fold(1.0, f64::min);
+            RealizedFigures {
+                inside_3sigma_min,
+                params_inside_3sigma_min,
+                mismatch_base,
+                mismatch_ee,
+                filter_noise_base: rn_base,
+                filter_noise_ee: rn_ee,
+                filter_over_filter_noise: ratio(&rn_base, &rn_ee),
+                efficiency: ratio(&rl_base, &rl_ee),
+                draw_over_bound: over(rl_base, rl_ee, learn_base, learn_ee),
+                batch_over_recursive: [k0, k1, k2, k3, l0, l1, l2, l3],
+                known_base,
+                known_ee,
+                learn_base: rl_base,
+                learn_ee: rl_ee,
+            }
+        });
         KinematicFigures {
+            realized,
+            filter_noise_base: noise_base,
+            filter_noise_ee: noise_ee,
             efficiency: ratio(&learn_base, &learn_ee),
             batch_over_recursive: [k0, k1, k2, k3, l0, l1, l2, l3],
             param_sigma_over_prior: if last.len() == prior.len() && !last.is_empty() {
@@ -801,6 +922,58 @@ pub fn text_table(s: &Summary) -> String {
                 k.param_sigma_over_prior[1],
                 k.param_sigma_over_prior[2],
             );
+            if let Some(r) = &k.realized {
+                let _ = writeln!(
+                    t,
+                    "  the efficient estimator of that structure on this run's draw (its pixel noise and initial error; true robot, no process noise, linearized at the truth): calibration known: base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°; unknown: base {:.2} mm {:.4}°, EE {:.2} mm {:.4}° ({:.2} {:.2} {:.2} {:.2} of (b): the draw's luck); batch / recursion {:.3} {:.3} {:.3} {:.3}, {:.3} {:.3} {:.3} {:.3}",
+                    r.known_base[0],
+                    r.known_base[1],
+                    r.known_ee[0],
+                    r.known_ee[1],
+                    r.learn_base[0],
+                    r.learn_base[1],
+                    r.learn_ee[0],
+                    r.learn_ee[1],
+                    r.draw_over_bound[0],
+                    r.draw_over_bound[1],
+                    r.draw_over_bound[2],
+                    r.draw_over_bound[3],
+                    r.batch_over_recursive[0],
+                    r.batch_over_recursive[1],
+                    r.batch_over_recursive[2],
+                    r.batch_over_recursive[3],
+                    r.batch_over_recursive[4],
+                    r.batch_over_recursive[5],
+                    r.batch_over_recursive[6],
+                    r.batch_over_recursive[7],
+                );
+                let _ = writeln!(
+                    t,
+                    "  efficiency on this draw (filter RMS / that estimator's, calibration unknown): base {:.2} {:.2}, EE {:.2} {:.2}; with the filter's own process noise and its model exact (bound {:.2} mm {:.4}°, {:.2} mm {:.4}°, not a lower bound) that draw gives base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°: the filter / it {:.2} {:.2} {:.2} {:.2}; the filter's error less its, frame by frame (the model mismatch's part): base {:.2} mm {:.4}°, EE {:.2} mm {:.4}°; the efficient estimator inside ±3σ of (b) after 60 s: min {:.3} over the 24 components, {:.3} over the calibration (what a consistent filter can reach on this draw)",
+                    r.efficiency[0],
+                    r.efficiency[1],
+                    r.efficiency[2],
+                    r.efficiency[3],
+                    k.filter_noise_base[0],
+                    k.filter_noise_base[1],
+                    k.filter_noise_ee[0],
+                    k.filter_noise_ee[1],
+                    r.filter_noise_base[0],
+                    r.filter_noise_base[1],
+                    r.filter_noise_ee[0],
+                    r.filter_noise_ee[1],
+                    r.filter_over_filter_noise[0],
+                    r.filter_over_filter_noise[1],
+                    r.filter_over_filter_noise[2],
+                    r.filter_over_filter_noise[3],
+                    r.mismatch_base[0],
+                    r.mismatch_base[1],
+                    r.mismatch_ee[0],
+                    r.mismatch_ee[1],
+                    r.inside_3sigma_min,
+                    r.params_inside_3sigma_min,
+                );
+            }
         }
         let _ = writeln!(
             t,

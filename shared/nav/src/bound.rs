@@ -57,6 +57,9 @@ pub struct TruthFrame {
     /// Each feature's pixel variances (u, v), px², where its source gave them (the image
     /// chain's extractor); zero, or the list empty: the scenario's `pixel_sigma_px`.
     pub variances: Vec<[f64; 2]>,
+    /// Each feature's measured pixel (u, v), px, as the filter got it (for the efficient
+    /// estimator's errors on the run's own draw, [`Realized`]); empty: not known.
+    pub pixels: Vec<[f64; 2]>,
 }
 
 /// A bound at one frame.
@@ -304,18 +307,24 @@ pub fn joseph_update(p: &DMatrix<f64>, h: &DMatrix<f64>, r: &DVector<f64>) -> Op
     if h.nrows() == 0 {
         return Some(p.clone());
     }
+    let k = kalman_gain(p, h, r)?;
+    let ikh = DMatrix::identity(p.nrows(), p.nrows()) - &k * h;
+    let kr = &k * DMatrix::from_diagonal(r);
+    Some(symmetrized(
+        &(&ikh * p * ikh.transpose() + kr * k.transpose()),
+    ))
+}
+
+/// The Kalman gain `K = P Hᵀ (H P Hᵀ + R)⁻¹` (`r`: the diagonal of `R`); `None` when the
+/// innovation covariance is not positive definite.
+fn kalman_gain(p: &DMatrix<f64>, h: &DMatrix<f64>, r: &DVector<f64>) -> Option<DMatrix<f64>> {
     let ph = p * h.transpose();
     let mut s = h * &ph;
     for (i, ri) in r.iter().enumerate() {
         s[(i, i)] += ri;
     }
     let ch = symmetrized(&s).cholesky()?;
-    let k = ch.solve(&ph.transpose()).transpose();
-    let ikh = DMatrix::identity(p.nrows(), p.nrows()) - &k * h;
-    let kr = &k * DMatrix::from_diagonal(r);
-    Some(symmetrized(
-        &(&ikh * p * ikh.transpose() + kr * k.transpose()),
-    ))
+    Some(ch.solve(&ph.transpose()).transpose())
 }
 
 /// The bound of `setup` along `truth` (frames in time order, the first at the filter's start
@@ -452,6 +461,12 @@ pub fn batch_limit(
 /// `Φ J⁻¹ Φᵀ` (the batch bound's covariance at a frame from the initial state's information
 /// `J`), with `J` scaled to unit diagonal for the factorization.
 fn mapped_inverse(phi: &DMatrix<f64>, j: &DMatrix<f64>) -> Result<DMatrix<f64>, NavError> {
+    let jinv = scaled_inverse(j)?;
+    Ok(symmetrized(&(phi * jinv * phi.transpose())))
+}
+
+/// `J⁻¹` of an information matrix, with `J` scaled to unit diagonal for the factorization.
+fn scaled_inverse(j: &DMatrix<f64>) -> Result<DMatrix<f64>, NavError> {
     let n = j.nrows();
     let d = DVector::from_iterator(n, (0..n).map(|i| 1.0 / j[(i, i)].sqrt()));
     let js = DMatrix::from_fn(n, n, |a, b| d[a] * j[(a, b)] * d[b]);
@@ -459,8 +474,7 @@ fn mapped_inverse(phi: &DMatrix<f64>, j: &DMatrix<f64>) -> Result<DMatrix<f64>, 
         .cholesky()
         .ok_or_else(|| NavError::Model("batch information singular".into()))?
         .inverse();
-    let jinv = DMatrix::from_fn(n, n, |a, b| d[a] * inv[(a, b)] * d[b]);
-    Ok(symmetrized(&(phi * jinv * phi.transpose())))
+    Ok(DMatrix::from_fn(n, n, |a, b| d[a] * inv[(a, b)] * d[b]))
 }
 
 /// The three bounds of a run (module docs) and the constant-offset information.
@@ -587,17 +601,51 @@ pub struct KinematicBounds {
     pub learn: Vec<BoundRow>,
     /// Same, the batch way.
     pub learn_batch: Vec<BoundRow>,
+    /// As `learn` with the filter's own process noise (its chart's): the covariance the filter
+    /// would carry with its model exact; not a lower bound (its noise is the filter's choice).
+    pub filter_noise: Vec<BoundRow>,
     /// Prior 1σ of the parameters (the filter's: the arm's, then the camera mounts' if any).
     pub prior_sigma: Vec<f64>,
     /// Joints of the arm (its parameters come first, 4 per joint).
     pub n_joints: usize,
+    /// The efficient estimator's errors on the run's own draw (every frame's measured pixels
+    /// known), `None` otherwise.
+    pub realized: Option<Realized>,
+}
+
+/// The errors, on one run's own draw, of the efficient estimator whose covariance the
+/// [`KinematicBounds`] are: the minimum-variance estimator of the structure's linearization
+/// at the truth (the truth's robot, zero process noise), fed that run's pixel noise (each
+/// measured pixel minus the truth's projection of its marker) from the filter's own initial
+/// error. Its errors are distributed as the bound says; on one draw they are what an efficient
+/// filter would have made of that draw (a filter that linearized at its estimate, not the
+/// truth, cannot know more), so `filter RMS / realized RMS` is the filter's efficiency on the
+/// draw it was given, free of the draw's luck that `RMS / bound` carries. Each is computed the
+/// two ways of the bounds (the Kalman recursion of the error and the batch least-squares
+/// estimate of the initial state mapped forward), per frame, in the 24 error states.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Realized {
+    /// The calibration known: (frame time ns, error).
+    pub known: Vec<(u64, ErrorVec)>,
+    /// Same, the batch way.
+    pub known_batch: Vec<(u64, ErrorVec)>,
+    /// The calibration unknown (the filter's (b)).
+    pub learn: Vec<(u64, ErrorVec)>,
+    /// Its parameters' errors at each of those frames (estimate − truth, the filter's layout;
+    /// their σ are `KinematicBounds::learn`'s `param_sigma`).
+    pub learn_params: Vec<Vec<f64>>,
+    /// Same, the batch way.
+    pub learn_batch: Vec<(u64, ErrorVec)>,
+    /// The estimator of `KinematicBounds::filter_noise` (the filter's own gains with its model
+    /// exact): the filter's error on this draw less what its model mismatch adds.
+    pub filter_noise: Vec<(u64, ErrorVec)>,
 }
 
 /// [`KinematicBounds`] of the calibrated `filter` (its settings, nominal model and initial
-/// covariance; its estimate is unused) along `truth`, the truth's calibration `true_params`
-/// (`arm` layout). The published rows are the 24 error states' covariance `G P Gᵀ` (`G` the
-/// output Jacobian of `Filter::chart_output_jacobian`; the joint rates' own noise, which
-/// moves no pose, left out) and the parameters' 1σ.
+/// covariance; its initial estimate is the start of the realized errors) along `truth`, the
+/// truth's calibration `true_params` (`arm` layout). The published rows are the 24 error
+/// states' covariance `G P Gᵀ` (`G` the output Jacobian of `Filter::chart_output_jacobian`;
+/// the joint rates' own noise, which moves no pose, left out) and the parameters' 1σ.
 pub fn kinematic_bounds(
     filter: &Filter,
     true_params: &[f64],
@@ -626,24 +674,71 @@ pub fn kinematic_bounds(
     let mut p_known = p_learn.clone();
     p_known.view_mut((12, 0), (n_par, n)).fill(0.0);
     p_known.view_mut((0, 12), (12, n_par)).fill(0.0);
+    // the filter's initial error about the truth at the first frame (its estimate propagated
+    // there if the first frame is later); with the calibration known, no calibration error
+    let e_learn = match truth.first() {
+        Some(first) if truth.iter().all(|fr| fr.pixels.len() == fr.features.len()) => {
+            let mut x0 = [filter.filter_state().x];
+            prop.propagate_points(&mut x0, filter.filter_state().t_ns, first.t_ns, inputs)?;
+            Some(prop.chart_local(&x0[0], &centre(first)))
+        }
+        _ => None,
+    };
+    let e_known = e_learn.as_ref().map(|e| {
+        let mut e = e.clone();
+        e.rows_mut(12, n_par).fill(0.0);
+        e
+    });
+    let (e_known, e_learn) = (e_known.as_ref(), e_learn.as_ref());
+    let (known, r_known) =
+        chart_recursion(&mut prop, &centre, &p_known, false, e_known, truth, inputs)?;
+    let (known_batch, rb_known) =
+        chart_batch(&mut prop, &centre, &p_known, 12, e_known, truth, inputs)?;
+    let (learn, r_learn) =
+        chart_recursion(&mut prop, &centre, &p_learn, false, e_learn, truth, inputs)?;
+    let (learn_batch, rb_learn) =
+        chart_batch(&mut prop, &centre, &p_learn, n, e_learn, truth, inputs)?;
+    let (filter_noise, r_noise) =
+        chart_recursion(&mut prop, &centre, &p_learn, true, e_learn, truth, inputs)?;
+    let realized = match (r_known, rb_known, r_learn, rb_learn, r_noise) {
+        (
+            Some((known, _)),
+            Some((known_batch, _)),
+            Some((learn, learn_params)),
+            Some((learn_batch, _)),
+            Some((filter_noise, _)),
+        ) => Some(Realized {
+            known,
+            known_batch,
+            learn,
+            learn_params,
+            learn_batch,
+            filter_noise,
+        }),
+        _ => None,
+    };
     Ok(KinematicBounds {
-        known: chart_recursion(&mut prop, &centre, &p_known, truth, inputs)?,
-        known_batch: chart_batch(&mut prop, &centre, &p_known, 12, truth, inputs)?,
-        learn: chart_recursion(&mut prop, &centre, &p_learn, truth, inputs)?,
-        learn_batch: chart_batch(&mut prop, &centre, &p_learn, n, truth, inputs)?,
+        known,
+        known_batch,
+        learn,
+        learn_batch,
+        filter_noise,
         prior_sigma: filter.config().param_sigma.clone(),
         n_joints: filter.model().n_joints(),
+        realized,
     })
 }
 
-/// A chart covariance `p` at frame `fr` as a bound row (module docs of [`kinematic_bounds`]).
+/// A chart covariance `p` at frame `fr` as a bound row (module docs of [`kinematic_bounds`]),
+/// and a chart error `m` as the 24 error states.
 fn chart_row(
     prop: &Filter,
     x: &crate::state::FilterPoint,
     fr: &TruthFrame,
     p: &DMatrix<f64>,
+    m: Option<&DVector<f64>>,
     inputs: &Inputs,
-) -> Result<BoundRow, NavError> {
+) -> Result<(BoundRow, Option<(u64, ErrorVec)>), NavError> {
     let g = prop.chart_output_jacobian(x, fr.t_ns, inputs)?;
     let p24 = symmetrized(&(&g * p * g.transpose()));
     if p24.iter().any(|v| !v.is_finite()) {
@@ -652,54 +747,106 @@ fn chart_row(
             fr.t_ns
         )));
     }
-    Ok(BoundRow {
-        t_ns: fr.t_ns,
-        p: Mat24::from_fn(|a, b| p24[(a, b)]),
-        param_sigma: (12..p.nrows()).map(|i| p[(i, i)].max(0.0).sqrt()).collect(),
-    })
+    let e = m.map(|m| {
+        let e = &g * m;
+        (fr.t_ns, ErrorVec::from_fn(|a, _| e[a]))
+    });
+    Ok((
+        BoundRow {
+            t_ns: fr.t_ns,
+            p: Mat24::from_fn(|a, b| p24[(a, b)]),
+            param_sigma: (12..p.nrows()).map(|i| p[(i, i)].max(0.0).sqrt()).collect(),
+        },
+        e,
+    ))
 }
 
+/// The pixel noise of frame `fr` as the filter met it: measured minus the projection at the
+/// truth `x` (2m).
+fn pixel_noise(
+    prop: &Filter,
+    x: &crate::state::FilterPoint,
+    fr: &TruthFrame,
+    inputs: &Inputs,
+) -> Result<DVector<f64>, NavError> {
+    let predicted = prop.chart_pixels(x, fr.t_ns, &fr.features, inputs)?;
+    let measured = DVector::from_iterator(
+        predicted.len(),
+        fr.pixels.iter().flat_map(|uv| [uv[0], uv[1]]),
+    );
+    Ok(measured - predicted)
+}
+
+/// Rows of a bound, and where an initial error was given the realized errors and the
+/// parameters' realized errors (chart coordinates past the base's 12) at each frame.
+type RowsAndErrors = (Vec<BoundRow>, Option<(Vec<(u64, ErrorVec)>, Vec<Vec<f64>>)>);
+
 /// The zero-noise covariance recursion ([`posterior_bound`]) in `prop`'s chart coordinates,
-/// linearized at `centre` of every frame, from the prior `p0`.
+/// linearized at `centre` of every frame, from the prior `p0` (with the filter's process noise
+/// added after each propagation if `with_process_noise`); with an initial error `e0`
+/// also the Kalman recursion of the error, `m⁻ = F m`, `m⁺ = m⁻ + K (n − H m⁻)` with the
+/// frame's pixel noise `n` ([`Realized`]).
 fn chart_recursion(
     prop: &mut Filter,
     centre: &dyn Fn(&TruthFrame) -> crate::state::FilterPoint,
     p0: &DMatrix<f64>,
+    with_process_noise: bool,
+    e0: Option<&DVector<f64>>,
     truth: &[TruthFrame],
     inputs: &Inputs,
-) -> Result<Vec<BoundRow>, NavError> {
+) -> Result<RowsAndErrors, NavError> {
     let mut p = p0.clone();
+    let mut m = e0.cloned();
     let mut rows = Vec::with_capacity(truth.len());
+    let mut errors = Vec::with_capacity(truth.len());
+    let mut params = Vec::with_capacity(truth.len());
     for (k, fr) in truth.iter().enumerate() {
         if k > 0 {
             let prev = &truth[k - 1];
             let (f, _) = prop.chart_transition(&centre(prev), prev.t_ns, fr.t_ns, inputs)?;
             p = symmetrized(&(&f * &p * f.transpose()));
+            if with_process_noise {
+                let dt_s = (fr.t_ns - prev.t_ns) as f64 * 1e-9;
+                p += prop.process_noise(dt_s, &fr.state);
+            }
+            m = m.map(|m| &f * m);
         }
         let x = centre(fr);
         if !fr.features.is_empty() {
             let h = prop.chart_pixel_jacobian(&x, fr.t_ns, &fr.features, inputs)?;
-            p = joseph_update(&p, &h, &r_diag(prop, fr))
-                .ok_or_else(|| NavError::Model("innovation covariance not positive".into()))?;
+            let r = r_diag(prop, fr);
+            let not_positive = || NavError::Model("innovation covariance not positive".into());
+            if let Some(mk) = m.as_mut() {
+                let k = kalman_gain(&p, &h, &r).ok_or_else(not_positive)?;
+                let n = pixel_noise(prop, &x, fr, inputs)?;
+                *mk += k * (n - &h * &*mk);
+            }
+            p = joseph_update(&p, &h, &r).ok_or_else(not_positive)?;
         }
-        rows.push(chart_row(prop, &x, fr, &p, inputs)?);
+        let (row, e) = chart_row(prop, &x, fr, &p, m.as_ref(), inputs)?;
+        rows.push(row);
+        errors.extend(e);
+        params.extend(m.as_ref().map(|m| m.as_slice()[12..].to_vec()));
     }
-    Ok(rows)
+    Ok((rows, m.map(|_| (errors, params))))
 }
 
 /// The same limit the batch way ([`batch_limit`]): the information of the first `free` chart
 /// coordinates at the first frame (the others known: zero prior), from every frame so far,
-/// through the transition of one long propagation of perturbed points from the first centre.
+/// through the transition of one long propagation of perturbed points from the first centre;
+/// with an initial error `e0` also the batch least-squares estimate of the initial state,
+/// `θ = J⁻¹ (P₀⁻¹ e₀ + Σ (H Φ)ᵀ R⁻¹ n)`, mapped to each frame as `Φ θ` ([`Realized`]).
 fn chart_batch(
     prop: &mut Filter,
     centre: &dyn Fn(&TruthFrame) -> crate::state::FilterPoint,
     p0: &DMatrix<f64>,
     free: usize,
+    e0: Option<&DVector<f64>>,
     truth: &[TruthFrame],
     inputs: &Inputs,
-) -> Result<Vec<BoundRow>, NavError> {
+) -> Result<RowsAndErrors, NavError> {
     let Some(first) = truth.first() else {
-        return Ok(Vec::new());
+        return Ok((Vec::new(), e0.map(|_| (Vec::new(), Vec::new()))));
     };
     let mut points = prop.perturbed_points(&centre(first));
     let mut j = p0
@@ -708,7 +855,10 @@ fn chart_batch(
         .cholesky()
         .ok_or_else(|| NavError::Model("P0 not positive".into()))?
         .inverse();
+    let mut b = e0.map(|e| &j * e.rows(0, free));
     let mut rows = Vec::with_capacity(truth.len());
+    let mut errors = Vec::with_capacity(truth.len());
+    let mut params = Vec::with_capacity(truth.len());
     let mut t = first.t_ns;
     for fr in truth {
         prop.propagate_points(&mut points, t, fr.t_ns, inputs)?;
@@ -719,13 +869,21 @@ fn chart_batch(
             // `H` at the truth, as in the recursion (see `batch_limit`)
             let h = prop.chart_pixel_jacobian(&x, fr.t_ns, &fr.features, inputs)?;
             let hphi = h * &phi;
-            let r_inv = r_diag(prop, fr).map(|r| 1.0 / r);
-            j += hphi.transpose() * DMatrix::from_diagonal(&r_inv) * &hphi;
+            let r_inv = DMatrix::from_diagonal(&r_diag(prop, fr).map(|r| 1.0 / r));
+            if let Some(b) = b.as_mut() {
+                *b += hphi.transpose() * &r_inv * pixel_noise(prop, &x, fr, inputs)?;
+            }
+            j += hphi.transpose() * r_inv * &hphi;
         }
-        let pk = mapped_inverse(&phi, &j)?;
-        rows.push(chart_row(prop, &x, fr, &pk, inputs)?);
+        let jinv = scaled_inverse(&j)?;
+        let pk = symmetrized(&(&phi * &jinv * phi.transpose()));
+        let m = b.as_ref().map(|b| &phi * (&jinv * b));
+        let (row, e) = chart_row(prop, &x, fr, &pk, m.as_ref(), inputs)?;
+        rows.push(row);
+        errors.extend(e);
+        params.extend(m.as_ref().map(|m| m.as_slice()[12..].to_vec()));
     }
-    Ok(rows)
+    Ok((rows, b.map(|_| (errors, params))))
 }
 
 /// The constant-pose-offset information along `truth`: per frame, what that frame's features
@@ -799,6 +957,33 @@ pub fn window_rms(rows: &[BoundRow], from_ns: u64, grp: &smsnav_geometry::Grp) -
             a += y * y;
         }
         [(p / n).sqrt(), (a / n).sqrt() / grp.per_radian()]
+    })
+}
+
+/// RMS over the errors at or after `from_ns` of each body's `(|position error| m, |attitude
+/// error| rad)`: `[[base pos, base att], [EE pos, EE att]]`, as [`window_rms`] for bounds.
+pub fn error_rms(
+    errors: &[(u64, ErrorVec)],
+    from_ns: u64,
+    grp: &smsnav_geometry::Grp,
+) -> [[f64; 2]; 2] {
+    let sel: Vec<&ErrorVec> = errors
+        .iter()
+        .filter(|(t, _)| *t >= from_ns)
+        .map(|(_, e)| e)
+        .collect();
+    let n = sel.len().max(1) as f64;
+    [0usize, 1].map(|b| {
+        let o = 12 * b;
+        let sq = |at: usize| -> f64 {
+            sel.iter()
+                .map(|e| e.fixed_rows::<3>(at).norm_squared())
+                .sum()
+        };
+        [
+            (sq(o + es::BASE_POSITION) / n).sqrt(),
+            (sq(o + es::BASE_ATTITUDE) / n).sqrt() / grp.per_radian(),
+        ]
     })
 }
 

@@ -198,22 +198,27 @@ pub fn run_with_feedback(
 ) -> Result<RunOutput, RunError> {
     let mut camera = CameraStep::new(s).map_err(|e| RunError::Sensors(e.to_string()))?;
     let mut encoders = EncoderStep::new(s);
-    let mut filter = initial_filter(s, opts.run_index)?;
-    if let Some([rb, re]) = opts.initial_rotation {
+    // the run's filter at its start (also the start of the bound's realized errors)
+    let start_filter = || -> Result<smsnav_nav::Filter, RunError> {
+        let filter = initial_filter(s, opts.run_index)?;
+        let Some([rb, re]) = opts.initial_rotation else {
+            return Ok(filter);
+        };
         let planned = crate::initial::planned_initial_state(s)?;
         let mut x = *filter.state();
         x.base.q_lvlh_from_body =
             planned.base.q_lvlh_from_body * nalgebra::UnitQuaternion::from_scaled_axis(rb);
         x.ee.q_lvlh_from_body =
             planned.ee.q_lvlh_from_body * nalgebra::UnitQuaternion::from_scaled_axis(re);
-        filter = smsnav_nav::Filter::new(
+        Ok(smsnav_nav::Filter::new(
             filter.config().clone(),
             filter.model().clone(),
             0,
             x,
             &filter.covariance24(),
-        );
-    }
+        ))
+    };
+    let filter = start_filter()?;
     let p0 = filter.covariance24();
     let mut estimator = Estimator::new(filter);
     // the whole run's inputs and the truth at frame times, for the bound
@@ -301,6 +306,7 @@ pub fn run_with_feedback(
                         .collect(),
                     // the extractor's variances where it gives them (as the filter takes them)
                     variances: used.iter().map(|x| [x.cov_px2[0], x.cov_px2[2]]).collect(),
+                    pixels: used.iter().map(|x| [x.u_px, x.v_px]).collect(),
                 });
             }
             estimator.on_frame(&h, f);
@@ -360,7 +366,7 @@ pub fn run_with_feedback(
         if let Some(c) = &out.calibration {
             bounds.kinematic = Some(
                 smsnav_nav::bound::kinematic_bounds(
-                    &initial_filter(s, opts.run_index)?,
+                    &start_filter()?,
                     &c.truth,
                     &truth_frames,
                     &all_inputs,

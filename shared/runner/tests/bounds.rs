@@ -248,7 +248,13 @@ fn calibration_parameters_that_move_nothing_change_no_bound() {
 ///   (the encoders carry each camera's information to the other body), and with it unknown
 ///   (the calibrated filter's (b)) no lower than known and below the paper structure's (b);
 /// - the filter lies above its (b) (a bound it beat would be none), and (b) learns the
-///   calibration (σ below the prior at the end).
+///   calibration (σ below the prior at the end);
+/// - the efficient estimator on the run's own draw (`nav::bound::Realized`: the same pixel
+///   noise and initial error through the linearization at the truth) agrees between its
+///   recursive and batch computations to 2 %, its errors are of the bound's size (0.3–3×: one
+///   draw), and the same estimator with the filter's own process noise makes the filter's
+///   errors frame by frame: their difference (the model mismatch's part) is under 0.3 of the
+///   filter's RMS for every pose (a wrong sign or frame of the pixel noise would make it ≈ 1.4).
 #[test]
 fn the_calibrated_structure_s_limit_holds_two_ways_and_lies_below_the_filter() {
     let s = scenario();
@@ -287,6 +293,34 @@ fn the_calibrated_structure_s_limit_holds_two_ways_and_lies_below_the_filter() {
     }
     let [zero, origin, _] = k.param_sigma_over_prior;
     assert!(zero < 0.5 && origin < 0.9, "{:?}", k.param_sigma_over_prior);
+    let r = k
+        .realized
+        .expect("the measured pixels are known in-process");
+    for x in r.batch_over_recursive {
+        assert!((x - 1.0).abs() < 0.02, "{:?}", r.batch_over_recursive);
+    }
+    for x in r.draw_over_bound {
+        assert!((0.3..3.0).contains(&x), "{:?}", r.draw_over_bound);
+    }
+    let filter = summarize(&out, &grp);
+    let parts = [
+        (
+            r.mismatch_base,
+            filter.base.rms_position_mm,
+            filter.base.rms_attitude_deg,
+        ),
+        (
+            r.mismatch_ee,
+            filter.ee.rms_position_mm,
+            filter.ee.rms_attitude_deg,
+        ),
+    ];
+    for (m, pos, att) in parts {
+        assert!(
+            m[0] < 0.3 * pos && m[1] < 0.3 * att,
+            "{m:?} against {pos} mm {att}°"
+        );
+    }
 }
 
 /// Setup: the realistic scenario (camera mounts off nominal) with the estimating filter and its

@@ -646,52 +646,70 @@ fn the_measured_motion_base_dynamics_invert_the_forward_dynamics() {
     assert!(rel(&inv.a_base, &fwd.a_base) < 1e-9, "{inv:?} vs {fwd:?}");
 }
 
-/// Setup: the tuning scenario (`configs/tuning.toml`: another seed and calibration draw,
-/// spin, approach and EE timing), its truth with the arm's calibration errors, the base
-/// propagated without measurements as the calibrated filter propagates it (reacting as the
-/// truth's calibrated robot to the drives' reference) from the true state over 10 s and 30 s.
-/// Expected: the white-acceleration PSDs `q = 3 σ(H)² / H³` that cover that mismatch at both
-/// horizons (the horizons the cameras resolve: over 1 s the mismatch, ≈ 1e-7 m, is far below a
-/// frame's information) are what the default and realistic scenarios'
-/// `[filter.calibrated_process_noise]` says, to within 1–2× (covering, not inflated), and the
-/// section names this scenario. Measured: 10 s 1.4e-6 m, 2.6e-6 rad; 30 s 1.1e-5 m, 1.5e-5 rad
-/// (PSDs 1.4e-14 m²/s³, 2.4e-14 rad²/s³).
+/// Setup: the tuning scenario (`configs/tuning.toml`) with the estimating calibrated filter at
+/// the judged scenarios' `[filter.calibrated_process_noise]`, and at ten times it. Expected, at the scenario's:
+/// the filter's last-200 s RMS is at most 1.02× that of the efficient estimator of the same
+/// draw (`nav::bound::Realized`: its structure's linearization at the truth with zero process
+/// noise, fed the run's own pixel noise and initial error) for every pose quantity: the noise
+/// costs at most 2 %; the same estimator with the filter's noise and an exact model makes the
+/// filter's errors to 5 % (the model mismatch moves nothing the cameras see); at ten times the
+/// noise the cost exceeds 2 % (the largest value of the decade grid that meets it); the judged
+/// scenarios take exactly these values and name this scenario. Measured: 1.01, 1.00, 1.01,
+/// 1.00 (10×: 1.08, 1.06, 1.05, 1.05); the filter / the exact-model estimator 0.99–1.00.
 #[test]
-fn the_calibrated_process_noise_covers_the_tuning_scenario_s_mismatch() {
+fn the_calibrated_process_noise_costs_the_tuning_scenario_at_most_2_percent() {
     let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs");
-    let s = smsnav_config::Scenario::load(&dir.join("tuning.toml")).unwrap();
-    let p = smsnav_runner::run::true_params(&s, s.file.run.seed);
-    let (zero, origin) = smsnav_nav::arm::split_params(&p, s.n_joints);
-    let model = NavModel::new(&s, 500_000_000).unwrap();
-    let robot = model.robot.with_joint_offsets(&zero, &origin);
-    let opts = smsnav_plant::Options {
-        calibration: true,
-        ..Default::default()
-    };
-    let mut need = [0.0f64; 2];
-    for h in [10usize, 30] {
-        let e = propagations(
+    let mut tuning = smsnav_config::Scenario::load(&dir.join("tuning.toml")).unwrap();
+    let chosen = smsnav_config::Scenario::load(&dir.join("default.toml"))
+        .unwrap()
+        .file
+        .filter
+        .calibrated_process_noise
+        .expect("default.toml: no [filter.calibrated_process_noise]");
+    assert_eq!(chosen.tuned_on, "tuning.toml", "default.toml");
+    tuning.file.filter.calibrated_process_noise = Some(chosen.clone());
+    let grp =
+        smsnav_geometry::Grp::new(tuning.file.filter.grp_a, tuning.file.filter.grp_f).unwrap();
+    let realized = |scale: f64| {
+        let mut s = tuning.clone();
+        let c = s.file.filter.calibrated_process_noise.as_mut().unwrap();
+        c.base_linear_accel_psd_m2_s3 *= scale;
+        c.base_angular_accel_psd_rad2_s3 *= scale;
+        let out = smsnav_runner::run::run(
             &s,
-            600,
-            h,
-            opts,
-            Some(BaseMotion::Referenced(robot.clone())),
-        );
-        let rms = |f: &dyn Fn(&(NavState, NavState)) -> f64| {
-            (e.iter().map(|x| f(x).powi(2)).sum::<f64>() / e.len() as f64).sqrt()
-        };
-        let r = rms(&|(p, t)| (p.base.r_lvlh - t.base.r_lvlh).norm() / 3f64.sqrt());
-        let a =
-            rms(&|(p, t)| p.base.q_lvlh_from_body.angle_to(&t.base.q_lvlh_from_body) / 3f64.sqrt());
-        let h3 = (h * h * h) as f64;
-        let q = [3.0 * r * r / h3, 3.0 * a * a / h3];
+            &smsnav_runner::run::RunOptions {
+                bound: true,
+                calibration: Some(smsnav_config::CalibrationMode::Estimate),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let b = smsnav_evaluation::summary::summarize(&out, &grp)
+            .bound
+            .unwrap();
+        let r = b.kinematic.unwrap().realized.unwrap();
         eprintln!(
-            "tuning scenario, {h} s: base {r:.2e} m, {a:.2e} rad per axis → PSD {:.1e} m²/s³, {:.1e} rad²/s³",
-            q[0], q[1]
+            "PSDs ×{scale}: filter / efficient on the draw {:?}, / the exact-model estimator with its noise {:?}",
+            r.efficiency, r.filter_over_filter_noise
         );
-        need = [need[0].max(q[0]), need[1].max(q[1])];
+        r
+    };
+    let at = realized(1.0);
+    for k in 0..4 {
+        assert!(at.efficiency[k] <= 1.02, "{:?}", at.efficiency);
+        assert!(
+            (at.filter_over_filter_noise[k] - 1.0).abs() <= 0.05,
+            "{:?}",
+            at.filter_over_filter_noise
+        );
     }
-    for name in ["default.toml", "realistic.toml"] {
+    let above = realized(10.0);
+    assert!(
+        above.efficiency.iter().any(|e| *e > 1.02),
+        "ten times the noise costs no more: {:?}",
+        above.efficiency
+    );
+    for name in ["realistic.toml", "closed_loop.toml", "images.toml"] {
         let judged = smsnav_config::Scenario::load(&dir.join(name)).unwrap();
         let c = judged
             .file
@@ -700,15 +718,16 @@ fn the_calibrated_process_noise_covers_the_tuning_scenario_s_mismatch() {
             .clone()
             .unwrap_or_else(|| panic!("{name}: no [filter.calibrated_process_noise]"));
         assert_eq!(c.tuned_on, "tuning.toml", "{name}");
-        let set = [
-            c.base_linear_accel_psd_m2_s3,
-            c.base_angular_accel_psd_rad2_s3,
-        ];
-        for k in 0..2 {
-            assert!(
-                set[k] >= need[k] && set[k] <= 2.0 * need[k],
-                "{name}: {set:?} against the tuning scenario's {need:?}"
-            );
-        }
+        assert_eq!(
+            [
+                c.base_linear_accel_psd_m2_s3,
+                c.base_angular_accel_psd_rad2_s3
+            ],
+            [
+                chosen.base_linear_accel_psd_m2_s3,
+                chosen.base_angular_accel_psd_rad2_s3
+            ],
+            "{name}"
+        );
     }
 }

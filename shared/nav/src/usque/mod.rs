@@ -610,7 +610,7 @@ impl Filter {
 
     /// Discrete process noise over `dt_s` (white accelerations) in the chart's coordinates at
     /// `at` (the propagated state it is added at).
-    fn process_noise(&self, dt_s: f64, at: &NavState) -> DMatrix<f64> {
+    pub fn process_noise(&self, dt_s: f64, at: &NavState) -> DMatrix<f64> {
         let q24 = process_noise24(&self.cfg.psd, dt_s, &self.cfg.grp);
         self.chart.cov_from_error(at, &q24)
     }
@@ -1295,6 +1295,28 @@ impl Filter {
             }
         }
         Ok(h)
+    }
+
+    /// The predicted pixels (2m: u, v per feature) of `ids` at `x` and `t_ns` (a calibrated
+    /// filter's EE from the arm at the joints of `inputs`).
+    pub fn chart_pixels(
+        &self,
+        x: &FilterPoint,
+        t_ns: u64,
+        ids: &[FeatureId],
+        inputs: &Inputs,
+    ) -> Result<DVector<f64>, NavError> {
+        let j = self.joints_for_ee(inputs, 0, t_ns)?;
+        let mut y = vec![0.0; 2 * ids.len()];
+        self.predict_point(x, &j, t_ns as f64 * 1e-9, ids, &mut y);
+        Ok(DVector::from_vec(y))
+    }
+
+    /// The chart coordinates (dim) of `x` about `reference`.
+    pub fn chart_local(&self, x: &FilterPoint, reference: &FilterPoint) -> DVector<f64> {
+        let mut e = vec![0.0; self.cfg.dim()];
+        self.local(x, reference, &mut e);
+        DVector::from_vec(e)
     }
 
     /// The Jacobian (24 × dim) of the navigation state a point stands for (its 24 error
