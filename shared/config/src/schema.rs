@@ -707,6 +707,14 @@ pub struct CalibratedProcessNoise {
     pub base_linear_accel_psd_m2_s3: f64,
     /// Base angular acceleration PSD, rad²/s³ (per body axis).
     pub base_angular_accel_psd_rad2_s3: f64,
+    /// What the joint rates fitted to the encoder readings miss of the links' rates, 1σ per
+    /// joint in a quiet stretch, rad/s (over the readings' quantization; empty: none).
+    #[serde(default)]
+    pub joint_rate_floor_rad_s: Vec<f64>,
+    /// And where the reference turns: 1σ per rad/s² the drives' reference acceleration moved
+    /// over the fit's window, s (0: none).
+    #[serde(default)]
+    pub joint_rate_per_accel_change_s: f64,
 }
 
 /// Which camera a fault acts on.

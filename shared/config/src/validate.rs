@@ -1263,6 +1263,31 @@ pub(crate) fn check_filter(c: &mut Checker, f: &Filter, n_joints: usize) {
         );
     }
     if let Some(q) = &f.calibrated_process_noise {
+        if !q.joint_rate_floor_rad_s.is_empty() && q.joint_rate_floor_rad_s.len() != n_joints {
+            c.issue(
+                "filter.calibrated_process_noise.joint_rate_floor_rad_s",
+                format!("{} values", q.joint_rate_floor_rad_s.len()),
+                format!("one per actuated joint ({n_joints}), or none"),
+            );
+        }
+        for (k, v) in q.joint_rate_floor_rad_s.iter().enumerate() {
+            c.range(
+                &format!("filter.calibrated_process_noise.joint_rate_floor_rad_s[{k}]"),
+                *v,
+                0.0,
+                1e-3,
+                true,
+                true,
+            );
+        }
+        c.range(
+            "filter.calibrated_process_noise.joint_rate_per_accel_change_s",
+            q.joint_rate_per_accel_change_s,
+            0.0,
+            1.0,
+            true,
+            true,
+        );
         for (field, v) in [
             ("base_linear_accel_psd_m2_s3", q.base_linear_accel_psd_m2_s3),
             (

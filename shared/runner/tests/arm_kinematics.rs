@@ -22,7 +22,16 @@ fn scenario() -> smsnav_config::Scenario {
 /// `from_ns` on, `at` gets the truth and the filter's joints there (angles as read, rates from
 /// `Inputs::joint_rates_tracking` over the last 1 s, and that fit's variance factor).
 fn every_half_second(from_ns: u64, mut at: impl FnMut(&TruthOut, &[f64; 16], &[f64; 16], f64)) {
-    let s = scenario();
+    every_half_second_of(&scenario(), from_ns, |o, q, qd, f, _| at(o, q, qd, f))
+}
+
+/// [`every_half_second`] of scenario `s`, with the inputs (the commands) as well.
+fn every_half_second_of(
+    s: &smsnav_config::Scenario,
+    from_ns: u64,
+    mut at: impl FnMut(&TruthOut, &[f64; 16], &[f64; 16], f64, &Inputs),
+) {
+    let s = s.clone();
     let mut truth = TruthRun::new(&s, smsnav_plant::Options::default()).unwrap();
     let mut enc = EncoderStep::new(&s);
     let mut inputs = Inputs::new(s.n_joints);
@@ -43,7 +52,7 @@ fn every_half_second(from_ns: u64, mut at: impl FnMut(&TruthOut, &[f64; 16], &[f
         let f = inputs
             .joint_rates_tracking(t - JOINT_RATE_WINDOW_NS, t, &mut qd)
             .unwrap();
-        at(&o, &q, &qd, f);
+        at(&o, &q, &qd, f, &inputs);
         inputs.prune_before(t.saturating_sub(JOINT_RATE_WINDOW_NS));
     }
 }
@@ -197,7 +206,8 @@ fn the_mount_parameters_move_the_filter_s_cameras_onto_the_truth_s() {
 /// RMS 0.9–5.3e-7 rad/s (1–5.6× that σ, the wrist's joints the largest), worst 8.5e-6 rad/s at
 /// 139.5–140.5 s, where the reference's accelerations swing by 2e-2 rad/s² within 2 s: a part
 /// of the links' rate the motor-side readings do not hold (no shorter or higher fit finds it)
-/// and the published covariance does not yet carry (docs/results.md). Expected: RMS ≤ 7e-7 and
+/// which the published covariance now carries (`the_joint_rate_noise_is_fitted_on_the_tuning_scenario`;
+/// here the quantization-only σ). Expected: RMS ≤ 7e-7 and
 /// worst ≤ 1.2e-5 per joint, and the worst of the wrist above 20× the σ (the finding stands).
 #[test]
 fn the_fitted_joint_rates_miss_the_links_where_the_reference_turns() {
@@ -233,4 +243,103 @@ fn the_fitted_joint_rates_miss_the_links_where_the_reference_turns() {
         worst[4..].iter().all(|w| *w > 20.0 * sigma),
         "{worst:?} vs {sigma:e}"
     );
+}
+
+/// Setup: the tuning scenario's truth (`configs/tuning.toml`), then the default run's; every
+/// 0.5 s after 60 s, the joint rates the calibrated filter fits to the encoder readings
+/// against the links' true rates, and how far the drives' reference acceleration moved over
+/// the fit's 1 s window. Expected: least squares of the squared misses on the tuning scenario,
+/// `miss² = quantization² + floor_j² + (c Δq̈)²`, gives the judged scenarios'
+/// `joint_rate_floor_rad_s` (to 3e-8 rad/s) and `joint_rate_per_accel_change_s` (to 10 %);
+/// on the default run that σ makes the misses' normalized RMS 0.6–1.4 per joint, where the
+/// quantization alone leaves the wrist's at 3–5 (which the test requires: the model is needed).
+/// Measured on the default run: 0.76–1.26 (quantization alone 1.0–5.3).
+#[test]
+fn the_joint_rate_noise_is_fitted_on_the_tuning_scenario() {
+    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs");
+    let load = |n: &str| smsnav_config::Scenario::load(&dir.join(n)).unwrap();
+    let judged = load("default.toml");
+    let c = judged.file.filter.calibrated_process_noise.clone().unwrap();
+    let nj = judged.n_joints;
+    // per sample: (miss, quantization variance, |Δq̈|) per joint
+    let samples = |s: &smsnav_config::Scenario| {
+        let var = NavModel::new(s, 500_000_000)
+            .unwrap()
+            .encoder_angle_var_rad2;
+        let mut v: Vec<Vec<(f64, f64, f64)>> = Vec::new();
+        every_half_second_of(s, 60_000_000_000, |o, _, qd, f, inputs| {
+            let t = o.t_ns;
+            let now = inputs.command_at(t).unwrap();
+            let back = inputs.command_at(t - JOINT_RATE_WINDOW_NS).unwrap();
+            v.push(
+                (0..nj)
+                    .map(|i| {
+                        let moved = (now.qdd_ref[i] - back.qdd_ref[i]).abs();
+                        (qd[i] - o.qd_link[i], var[i] * f, moved)
+                    })
+                    .collect(),
+            );
+        });
+        v
+    };
+    // least squares: miss² − quantization² = floor_j² + c² Δq̈²  (unknowns: nj floors², c²)
+    let tuning = samples(&load("tuning.toml"));
+    let m = nalgebra::DMatrix::from_fn(tuning.len() * nj, nj + 1, |r, k| {
+        let (row, j) = (r / nj, r % nj);
+        if k == nj {
+            tuning[row][j].2.powi(2)
+        } else if k == j {
+            1.0
+        } else {
+            0.0
+        }
+    });
+    let y = nalgebra::DVector::from_fn(tuning.len() * nj, |r, _| {
+        let (e, q, _) = tuning[r / nj][r % nj];
+        e * e - q
+    });
+    let x = (m.transpose() * &m)
+        .lu()
+        .solve(&(m.transpose() * y))
+        .unwrap();
+    let floors: Vec<f64> = (0..nj).map(|j| x[j].max(0.0).sqrt()).collect();
+    let per_accel = x[nj].max(0.0).sqrt();
+    eprintln!("tuning fit: floors {floors:?} rad/s, {per_accel:.3e} s per rad/s²");
+    for j in 0..nj {
+        assert!(
+            (floors[j] - c.joint_rate_floor_rad_s[j]).abs() <= 3e-8,
+            "floor of joint {j}: {:?} against the fit {floors:?}",
+            c.joint_rate_floor_rad_s
+        );
+    }
+    assert!(
+        (per_accel / c.joint_rate_per_accel_change_s - 1.0).abs() <= 0.1,
+        "{} against the fit {per_accel}",
+        c.joint_rate_per_accel_change_s
+    );
+    let default = samples(&judged);
+    let z_rms = |model: bool| -> Vec<f64> {
+        (0..nj)
+            .map(|j| {
+                let sum: f64 = default
+                    .iter()
+                    .map(|r| {
+                        let (e, q, moved) = r[j];
+                        let extra = if model {
+                            c.joint_rate_floor_rad_s[j].powi(2)
+                                + (c.joint_rate_per_accel_change_s * moved).powi(2)
+                        } else {
+                            0.0
+                        };
+                        e * e / (q + extra)
+                    })
+                    .sum();
+                (sum / default.len() as f64).sqrt()
+            })
+            .collect()
+    };
+    let (with, without) = (z_rms(true), z_rms(false));
+    eprintln!("default run, misses / σ (RMS): {with:?}; quantization alone {without:?}");
+    assert!(with.iter().all(|z| (0.6..=1.4).contains(z)), "{with:?}");
+    assert!(without[4..].iter().all(|z| *z > 3.0), "{without:?}");
 }

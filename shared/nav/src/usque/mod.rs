@@ -121,6 +121,11 @@ pub struct FilterConfig {
     pub param_sigma: Vec<f64>,
     /// The camera mounts' errors are calibration parameters (after the arm's).
     pub mount_states: bool,
+    /// A calibrated filter's joint rates: what their fit misses of the links', variance per
+    /// joint in a quiet stretch, rad²/s² (`[filter.calibrated_process_noise]`; empty: none).
+    pub joint_rate_floor_var: Vec<f64>,
+    /// And 1σ per rad/s² the reference acceleration moved over the fit's window, s.
+    pub joint_rate_per_accel_change_s: f64,
 }
 
 /// Calibration parameters of one camera mount: its error's rotation vector (rad), then its
@@ -169,6 +174,13 @@ impl FilterConfig {
             share_dynamics: true,
             calibration: f.calibration,
             mount_states: f.camera_mount_states && f.calibration != CalibrationMode::None,
+            joint_rate_floor_var: f.calibrated_process_noise.as_ref().map_or(Vec::new(), |c| {
+                c.joint_rate_floor_rad_s.iter().map(|x| x * x).collect()
+            }),
+            joint_rate_per_accel_change_s: f
+                .calibrated_process_noise
+                .as_ref()
+                .map_or(0.0, |c| c.joint_rate_per_accel_change_s),
             param_sigma: if f.calibration == CalibrationMode::None {
                 Vec::new()
             } else {
@@ -509,7 +521,21 @@ impl Filter {
         let var = &self.model.encoder_angle_var_rad2;
         let from = from_ns.max(t_ns.saturating_sub(JOINT_RATE_WINDOW_NS));
         match inputs.joint_rates_tracking(from, t_ns, &mut j.qd) {
-            Some(f) => (0..var.len()).for_each(|i| j.qd_var[i] = var[i] * f),
+            Some(f) => {
+                // the readings' quantization through the fit, and what the fit misses of the
+                // links' rates: a floor, and a part that follows how far the reference's
+                // acceleration moved over the window (the drives' motion the motor-side
+                // readings do not hold; both sized on the tuning scenario)
+                let c = self.cfg.joint_rate_per_accel_change_s;
+                let moved = |i: usize| match (inputs.command_at(from), inputs.command_at(t_ns)) {
+                    (Ok(a), Ok(b)) => (b.qdd_ref[i] - a.qdd_ref[i]).abs(),
+                    _ => 0.0,
+                };
+                for (i, v) in var.iter().enumerate() {
+                    let floor = self.cfg.joint_rate_floor_var.get(i).copied().unwrap_or(0.0);
+                    j.qd_var[i] = v * f + floor + (c * moved(i)).powi(2);
+                }
+            }
             // a 10 ms difference of two readings
             None => (0..var.len()).for_each(|i| j.qd_var[i] = 2.0 * var[i] / 1e-4),
         }
