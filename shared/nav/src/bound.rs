@@ -618,9 +618,10 @@ pub struct KinematicBounds {
 /// at the truth (the truth's robot, zero process noise), fed that run's pixel noise (each
 /// measured pixel minus the truth's projection of its marker) from the filter's own initial
 /// error. Its errors are distributed as the bound says; on one draw they are what an efficient
-/// filter would have made of that draw (a filter that linearized at its estimate, not the
-/// truth, cannot know more), so `filter RMS / realized RMS` is the filter's efficiency on the
-/// draw it was given, free of the draw's luck that `RMS / bound` carries. Each is computed the
+/// filter makes of that draw (with the advantage, which no filter has, of linearizing at the
+/// truth), so `filter RMS / realized RMS` is the filter's efficiency on the draw it was given,
+/// free of the draw's luck that `RMS / bound` carries (on one draw a filter may come out
+/// below it; over draws it cannot). Each is computed the
 /// two ways of the bounds (the Kalman recursion of the error and the batch least-squares
 /// estimate of the initial state mapped forward), per frame, in the 24 error states.
 #[derive(Debug, Clone, PartialEq, Default)]

@@ -527,13 +527,14 @@ impl Filter {
                 // acceleration moved over the window (the drives' motion the motor-side
                 // readings do not hold; both sized on the tuning scenario)
                 let c = self.cfg.joint_rate_per_accel_change_s;
-                let moved = |i: usize| match (inputs.command_at(from), inputs.command_at(t_ns)) {
-                    (Ok(a), Ok(b)) => (b.qdd_ref[i] - a.qdd_ref[i]).abs(),
-                    _ => 0.0,
-                };
+                let ends = inputs
+                    .command_at(from)
+                    .ok()
+                    .zip(inputs.command_at(t_ns).ok());
                 for (i, v) in var.iter().enumerate() {
                     let floor = self.cfg.joint_rate_floor_var.get(i).copied().unwrap_or(0.0);
-                    j.qd_var[i] = v * f + floor + (c * moved(i)).powi(2);
+                    let moved = ends.map_or(0.0, |(a, b)| (b.qdd_ref[i] - a.qdd_ref[i]).abs());
+                    j.qd_var[i] = v * f + floor + (c * moved).powi(2);
                 }
             }
             // a 10 ms difference of two readings
