@@ -208,6 +208,30 @@ pub struct CalibrationFigures {
     pub end_rms_error_over_truth: [f64; 3],
 }
 
+/// Consistency counts start here (the convergence transient before it), ns.
+const CONSISTENCY_FROM_NS: u64 = 60_000_000_000;
+
+/// Per component `k < n`, the share of `frames` whose error is inside ±3σ (`at(frame, k)` =
+/// (error, 1σ)); 0 without frames.
+fn shares_inside_3sigma<T>(
+    frames: &[T],
+    n: usize,
+    at: impl Fn(&T, usize) -> (f64, f64),
+) -> Vec<f64> {
+    (0..n)
+        .map(|k| {
+            let ok = frames
+                .iter()
+                .filter(|f| {
+                    let (e, sd) = at(f, k);
+                    e.abs() <= 3.0 * sd
+                })
+                .count();
+            ok as f64 / frames.len().max(1) as f64
+        })
+        .collect()
+}
+
 /// The calibration figures of a run's track.
 pub fn calibration_figures(c: &crate::output::CalibrationTrack) -> Option<CalibrationFigures> {
     let (_, end, end_sd) = c.rows.last()?;
@@ -215,16 +239,12 @@ pub fn calibration_figures(c: &crate::output::CalibrationTrack) -> Option<Calibr
     // the arm's 4 per joint, then the camera mounts', if any
     let nj = c.n_joints;
     let na = 4 * nj;
-    let after: Vec<_> = c.rows.iter().filter(|r| r.0 >= 60_000_000_000).collect();
-    let inside: Vec<f64> = (0..n)
-        .map(|k| {
-            let ok = after
-                .iter()
-                .filter(|(_, x, sd)| (x[k] - c.truth[k]).abs() <= 3.0 * sd[k])
-                .count();
-            ok as f64 / after.len().max(1) as f64
-        })
+    let after: Vec<_> = c
+        .rows
+        .iter()
+        .filter(|r| r.0 >= CONSISTENCY_FROM_NS)
         .collect();
+    let inside = shares_inside_3sigma(&after, n, |(_, x, sd), k| (x[k] - c.truth[k], sd[k]));
     let over_prior: Vec<f64> = (0..n).map(|k| end_sd[k] / c.prior_sigma[k]).collect();
     let median = |v: &[f64]| {
         let mut v = v.to_vec();
@@ -477,38 +497,24 @@ fn bound_figures(
                 .filter_map(|(t, e)| filter_errors.get(t).map(|f| (*t, f - e)))
                 .collect();
             let [mismatch_base, mismatch_ee] = rms(&diff);
+            // frames after the transient: (24 errors, parameter errors, the bound's row)
             let after: Vec<_> = r
-                .learn
-                .iter()
-                .zip(&k.learn)
-                .filter(|((t, _), _)| *t >= 60_000_000_000)
-                .collect();
-            let inside_3sigma_min = (0..24)
-                .map(|i| {
-                    let n = after
-                        .iter()
-                        .filter(|((_, e), row)| e[i].abs() <= 3.0 * row.p[(i, i)].max(0.0).sqrt())
-                        .count();
-                    n as f64 / after.len().max(1) as f64
-                })
-                .fold(1.0, f64::min);
-            let after_params: Vec<_> = r
                 .learn
                 .iter()
                 .zip(&r.learn_params)
                 .zip(&k.learn)
-                .filter(|(((t, _), _), _)| *t >= 60_000_000_000)
-                .map(|((_, e), row)| (e, &row.param_sigma))
+                .filter(|(((t, _), _), _)| *t >= CONSISTENCY_FROM_NS)
+                .map(|(((_, e), c), row)| (e, c, row))
                 .collect();
-            let params_inside_3sigma_min = (0..k.prior_sigma.len())
-                .map(|i| {
-                    let n = after_params
-                        .iter()
-                        .filter(|(e, s)| e[i].abs() <= 3.0 * s[i])
-                        .count();
-                    n as f64 / after_params.len().max(1) as f64
-                })
-                .fold(1.0, f64::min);
+            let min = |v: Vec<f64>| v.into_iter().fold(1.0, f64::min);
+            let inside_3sigma_min = min(shares_inside_3sigma(&after, 24, |(e, _, row), i| {
+                (e[i], row.p[(i, i)].max(0.0).sqrt())
+            }));
+            let params_inside_3sigma_min = min(shares_inside_3sigma(
+                &after,
+                k.prior_sigma.len(),
+                |(_, c, row), i| (c[i], row.param_sigma[i]),
+            ));
             RealizedFigures {
                 inside_3sigma_min,
                 params_inside_3sigma_min,
@@ -644,7 +650,7 @@ pub fn summarize(run: &RunOutput, grp: &smsnav_geometry::Grp) -> Summary {
     let after: Vec<&Row> = run
         .rows
         .iter()
-        .filter(|r| r.t_ns >= 60_000_000_000)
+        .filter(|r| r.t_ns >= CONSISTENCY_FROM_NS)
         .collect();
     let mut inside = vec![0.0; 24];
     for r in &after {

@@ -307,12 +307,19 @@ pub fn joseph_update(p: &DMatrix<f64>, h: &DMatrix<f64>, r: &DVector<f64>) -> Op
     if h.nrows() == 0 {
         return Some(p.clone());
     }
-    let k = kalman_gain(p, h, r)?;
-    let ikh = DMatrix::identity(p.nrows(), p.nrows()) - &k * h;
-    let kr = &k * DMatrix::from_diagonal(r);
-    Some(symmetrized(
-        &(&ikh * p * ikh.transpose() + kr * k.transpose()),
-    ))
+    Some(joseph_with_gain(p, h, r, &kalman_gain(p, h, r)?))
+}
+
+/// [`joseph_update`] with its gain `k` given.
+fn joseph_with_gain(
+    p: &DMatrix<f64>,
+    h: &DMatrix<f64>,
+    r: &DVector<f64>,
+    k: &DMatrix<f64>,
+) -> DMatrix<f64> {
+    let ikh = DMatrix::identity(p.nrows(), p.nrows()) - k * h;
+    let kr = k * DMatrix::from_diagonal(r);
+    symmetrized(&(&ikh * p * ikh.transpose() + kr * k.transpose()))
 }
 
 /// The Kalman gain `K = P Hᵀ (H P Hᵀ + R)⁻¹` (`r`: the diagonal of `R`); `None` when the
@@ -816,13 +823,13 @@ fn chart_recursion(
         if !fr.features.is_empty() {
             let h = prop.chart_pixel_jacobian(&x, fr.t_ns, &fr.features, inputs)?;
             let r = r_diag(prop, fr);
-            let not_positive = || NavError::Model("innovation covariance not positive".into());
+            let k = kalman_gain(&p, &h, &r)
+                .ok_or_else(|| NavError::Model("innovation covariance not positive".into()))?;
             if let Some(mk) = m.as_mut() {
-                let k = kalman_gain(&p, &h, &r).ok_or_else(not_positive)?;
                 let n = pixel_noise(prop, &x, fr, inputs)?;
-                *mk += k * (n - &h * &*mk);
+                *mk += &k * (n - &h * &*mk);
             }
-            p = joseph_update(&p, &h, &r).ok_or_else(not_positive)?;
+            p = joseph_with_gain(&p, &h, &r, &k);
         }
         let (row, e) = chart_row(prop, &x, fr, &p, m.as_ref(), inputs)?;
         rows.push(row);
