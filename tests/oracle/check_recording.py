@@ -9,7 +9,10 @@ the Rust writer) and checks it against the estimates the estimator published.
 - the error and 3σ series hold exactly one row per published estimate over all segments
   together (no estimate lost, none duplicated) and their values are the published ones:
   3σ = `sigma3_k` of estimates.csv, position errors = truth − estimate, in mm;
-- every segment carries the default blueprint with the views the logger promises.
+- every segment carries the default blueprint with the views the logger promises, its 3D view
+  opening on an eye that sees the target (the LVLH origin) within 40° of its look direction
+  (the default layout's view spans ≈ ±54° across) from closer than 20 m (not the viewer's default: the whole
+  scene framed, the target a speck in a corner).
 Exit 1 with the reasons on failure.
 """
 
@@ -24,6 +27,7 @@ ensure_venv(__file__)
 import argparse  # noqa: E402
 import csv  # noqa: E402
 import json  # noqa: E402
+import math  # noqa: E402
 import os  # noqa: E402
 import shutil  # noqa: E402
 import subprocess  # noqa: E402
@@ -119,6 +123,25 @@ def blueprint_names(path: str) -> set[str]:
     return names
 
 
+def eye_of_3d_view(path: str) -> tuple[list[float], list[float]] | None:
+    """(position, look_target) of the blueprint's 3D view "3D scene (LVLH)", if it sets them."""
+    reader = rr.experimental.RrdReader(path)
+    views: dict[str, str] = {}
+    eyes: dict[str, tuple[list[float], list[float]]] = {}
+    for store in reader.blueprints():
+        for ch in reader.stream(store=store):
+            b = ch.to_record_batch()
+            col = lambda n: b.column(b.schema.get_field_index(n)).to_pylist()  # noqa: E731
+            path_ = str(ch.entity_path)
+            if "ViewBlueprint:display_name" in b.schema.names and "ViewBlueprint:class_identifier" in b.schema.names:
+                if col("ViewBlueprint:class_identifier")[0] == ["3D"]:
+                    views[col("ViewBlueprint:display_name")[0][0]] = path_
+            if "EyeControls3D:position" in b.schema.names and "EyeControls3D:look_target" in b.schema.names:
+                eyes[path_.rsplit("/", 1)[0]] = (col("EyeControls3D:position")[0][0], col("EyeControls3D:look_target")[0][0])
+    view = views.get("3D scene (LVLH)")
+    return eyes.get(view) if view else None
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--rrd", nargs="+", required=True)
@@ -135,6 +158,20 @@ def main() -> int:
         missing = [v for v in VIEWS if v not in blueprint_names(p)]
         if missing:
             problems.append(f"{p}: blueprint lacks the views {missing}")
+        eye = eye_of_3d_view(p)
+        if eye is None:
+            problems.append(f"{p}: the 3D view sets no eye (EyeControls3D position and look_target)")
+        else:
+            pos, look = eye
+            to_look = [a - b for a, b in zip(look, pos)]
+            to_target = [-x for x in pos]
+            dot = sum(a * b for a, b in zip(to_look, to_target))
+            na, nb = (sum(x * x for x in v) ** 0.5 for v in (to_look, to_target))
+            angle = math.degrees(math.acos(max(-1.0, min(1.0, dot / (na * nb)))))
+            if angle > 40.0 or nb > 20.0:
+                problems.append(
+                    f"{p}: the 3D view's eye sees the target {angle:.1f}° off its look direction from {nb:.1f} m (allowed ≤ 40°, < 20 m)"
+                )
 
     found = series(args.rrd, "/errors/")
     nis = series(args.rrd, "/nis")

@@ -29,10 +29,12 @@ pub mod campaign;
 pub mod journal;
 pub mod session;
 
+use rerun::StoreKind;
 use rerun::blueprint::{
     Blueprint, ContainerLike, Horizontal, Spatial2DView, Spatial3DView, Tabs, TextLogView,
     TimeSeriesView, Vertical,
 };
+use rerun::external::re_log_types::BlueprintActivationCommand;
 use rerun::{
     Arrows3D, Boxes3D, EncodedImage, LineStrips3D, MediaType, Pinhole, Points2D, Points3D,
     Quaternion, RecordingStream, RecordingStreamBuilder, Scalars, SeriesLines, SeriesPoints,
@@ -112,6 +114,50 @@ pub struct SceneInfo {
     pub grp: smsnav_geometry::Grp,
     /// rad per GRP unit at small angles: `2 (a + 1) / f`.
     pub rad_per_grp: f64,
+    /// Where the 3D view opens.
+    pub eye: Eye,
+}
+
+/// Where the 3D view's eye opens and the point it looks at, LVLH (the view's `/world`), m.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Eye {
+    /// The eye.
+    pub position_m: [f64; 3],
+    /// The point it looks at (and orbits about).
+    pub look_target_m: [f64; 3],
+}
+
+impl Eye {
+    /// Both bodies in view over the whole approach, the target not a speck: looking at the
+    /// middle of the line from the target (the LVLH origin) to the chaser's farthest point,
+    /// from beside that line and above it (zenith is −z), 0.65 of that range away. The
+    /// viewer's own default frames the bounding box of everything logged, the target at one
+    /// end of it.
+    pub fn framing(chaser_start_m: [f64; 3], chaser_end_m: [f64; 3]) -> Eye {
+        type Vector3 = nalgebra::Vector3<f64>;
+        let (a, b) = (Vector3::from(chaser_start_m), Vector3::from(chaser_end_m));
+        let p = if a.norm() >= b.norm() { a } else { b };
+        let range = p.norm().max(1.0);
+        let u = if p.norm() > 1e-9 {
+            p / p.norm()
+        } else {
+            Vector3::x()
+        };
+        // "above": zenith square to the line (or along-track when the chaser comes from above)
+        let square = |a: Vector3| a - u * a.dot(&u);
+        let mut above = square(-Vector3::z());
+        if above.norm() < 0.3 {
+            above = square(Vector3::x());
+        }
+        let above = above.normalize();
+        let side = u.cross(&above);
+        let look = p * 0.5;
+        let eye = look + (side * 0.62 + above * 0.2) * range;
+        Eye {
+            position_m: eye.into(),
+            look_target_m: look.into(),
+        }
+    }
 }
 
 impl SceneInfo {
@@ -138,6 +184,7 @@ impl SceneInfo {
             cameras: [cam(&f.sensors.cameras.base), cam(&f.sensors.cameras.ee)],
             grp,
             rad_per_grp: 2.0 * (f.filter.grp_a + 1.0) / f.filter.grp_f,
+            eye: Eye::framing(f.trajectory.base.start_lvlh_m, f.trajectory.base.end_lvlh_m),
         })
     }
 }
@@ -222,15 +269,96 @@ pub fn blueprint() -> Blueprint {
 }
 
 /// Opens a recording file with the run's recording id (segments of one run share it, so the
-/// viewer merges them) and the default blueprint.
-pub fn open(path: &Path, recording_id: &str) -> Result<RecordingStream, RecordingError> {
-    RecordingStreamBuilder::new("smsnav")
+/// viewer merges them) and the default blueprint, its 3D view opening on `eye`.
+pub fn open(path: &Path, recording_id: &str, eye: &Eye) -> Result<RecordingStream, RecordingError> {
+    let rec = RecordingStreamBuilder::new("smsnav")
         .recording_id(recording_id)
         .send_properties(true)
         .enabled(true)
-        .with_blueprint(blueprint())
         .save(path)
-        .map_err(rr)
+        .map_err(rr)?;
+    let (msgs, activation) = blueprint_messages(&blueprint(), VIEW_NAMES[0], eye)?;
+    rec.send_blueprint(msgs, activation);
+    Ok(rec)
+}
+
+/// `bp` as the messages of its blueprint store, with the eye of its 3D view `view_name` set,
+/// and the command that activates it (as the default too). Rerun 0.36's Rust blueprint API has
+/// no setter for a 3D view's eye (`EyeControls3D`, Python's `eye_controls`): the view's
+/// blueprint entity is found in the messages the API writes, and the property logged beside it
+/// (`view/<id>/EyeControls3D`) in the same store.
+fn blueprint_messages(
+    bp: &Blueprint,
+    view_name: &str,
+    eye: &Eye,
+) -> Result<(Vec<rerun::log::LogMsg>, BlueprintActivationCommand), RecordingError> {
+    use rerun::blueprint::components::ViewClass;
+    use rerun::components::Name;
+    use rerun::external::re_sdk_types::blueprint::archetypes::{EyeControls3D, ViewBlueprint};
+    use rerun::log::{Chunk, LogMsg};
+    let (mem, storage) = RecordingStreamBuilder::new("smsnav").memory().map_err(rr)?;
+    bp.send(
+        &mem,
+        rerun::blueprint::BlueprintActivation {
+            make_active: true,
+            make_default: true,
+        },
+    )
+    .map_err(rr)?;
+    mem.flush_blocking().map_err(rr)?;
+    let mut msgs = Vec::new();
+    let mut activation = None;
+    for m in storage.take() {
+        match m {
+            LogMsg::BlueprintActivationCommand(c) => activation = Some(c),
+            m if m.store_id().kind() == StoreKind::Blueprint => msgs.push(m),
+            _ => {} // the memory stream's own recording
+        }
+    }
+    let activation = activation
+        .ok_or_else(|| RecordingError::Rerun("the blueprint has no activation".into()))?;
+    let class = ViewBlueprint::descriptor_class_identifier().component;
+    let name = ViewBlueprint::descriptor_display_name().component;
+    let mut view = None;
+    for m in &msgs {
+        let LogMsg::ArrowMsg(_, arrow) = m else {
+            continue;
+        };
+        let chunk = Chunk::from_arrow_msg(arrow).map_err(rr)?;
+        let is_3d = chunk
+            .iter_component::<ViewClass>(class)
+            .any(|c| c.as_slice().iter().any(|c| c.as_str() == "3D"));
+        let named = chunk
+            .iter_component::<Name>(name)
+            .any(|n| n.as_slice().iter().any(|n| n.as_str() == view_name));
+        if is_3d && named {
+            view = Some(chunk.entity_path().clone());
+        }
+    }
+    let view = view.ok_or_else(|| {
+        RecordingError::Rerun(format!("the blueprint has no 3D view \"{view_name}\""))
+    })?;
+    let (prop, prop_storage) = RecordingStreamBuilder::new("smsnav")
+        .recording_id(activation.blueprint_id.recording_id().clone())
+        .blueprint()
+        .memory()
+        .map_err(rr)?;
+    prop.set_time_sequence("blueprint", 0);
+    prop.log(
+        view.join(&"EyeControls3D".into()),
+        &EyeControls3D::new()
+            .with_position(f3(&eye.position_m))
+            .with_look_target(f3(&eye.look_target_m)),
+    )
+    .map_err(rr)?;
+    prop.flush_blocking().map_err(rr)?;
+    msgs.extend(
+        prop_storage
+            .take()
+            .into_iter()
+            .filter(|m| matches!(m, LogMsg::ArrowMsg(..))),
+    );
+    Ok((msgs, activation))
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -818,5 +946,83 @@ impl Recorder {
         self.flush()?;
         drop(self.rec);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector3;
+
+    /// Angle between where the eye looks and `p`, deg.
+    fn off_axis_deg(eye: &Eye, p: Vector3<f64>) -> f64 {
+        let e = Vector3::from(eye.position_m);
+        let look = Vector3::from(eye.look_target_m) - e;
+        look.angle(&(p - e)).to_degrees()
+    }
+
+    #[test]
+    fn the_eye_sees_the_target_and_the_chaser_from_beside_them() {
+        // the default approach, one from straight above (the closed loop's), one along-track
+        for (start, end) in [
+            ([-19.0, 3.0, 5.0], [-11.5, 1.8, 3.0]),
+            ([-1.0, 0.5, -16.0], [0.0, 0.0, -4.8]),
+            ([-30.0, 0.0, 0.0], [-5.0, 0.0, 0.0]),
+        ] {
+            let eye = Eye::framing(start, end);
+            let range = Vector3::from(start).norm().max(Vector3::from(end).norm());
+            for p in [Vector3::zeros(), start.into(), end.into()] {
+                // the default layout's 3D view spans ≈ ±54° across (measured on a screenshot)
+                let a = off_axis_deg(&eye, p);
+                assert!(
+                    a < 50.0,
+                    "{p:?} {a:.1}° off the view's axis for {start:?} → {end:?}"
+                );
+            }
+            // nearer the target than the chaser is: the target is no speck
+            let to_target = Vector3::from(eye.position_m).norm();
+            assert!(to_target < range, "{to_target:.1} m from the target");
+            assert!(eye.position_m.iter().all(|x| x.is_finite()));
+        }
+    }
+
+    #[test]
+    fn the_blueprint_carries_the_3d_view_s_eye_in_its_own_store() {
+        use rerun::external::re_sdk_types::blueprint::archetypes::{EyeControls3D, ViewBlueprint};
+        use rerun::log::{Chunk, LogMsg};
+        let eye = Eye::framing([-19.0, 3.0, 5.0], [-11.5, 1.8, 3.0]);
+        let (msgs, activation) = blueprint_messages(&blueprint(), VIEW_NAMES[0], &eye).unwrap();
+        assert!(activation.make_active && activation.make_default);
+        let mut views_3d = Vec::new();
+        let mut eyes = Vec::new();
+        for m in &msgs {
+            assert_eq!(
+                m.store_id(),
+                &activation.blueprint_id,
+                "one blueprint store"
+            );
+            let LogMsg::ArrowMsg(_, arrow) = m else {
+                continue;
+            };
+            let chunk = Chunk::from_arrow_msg(arrow).unwrap();
+            let class = ViewBlueprint::descriptor_class_identifier().component;
+            if chunk
+                .iter_component::<rerun::blueprint::components::ViewClass>(class)
+                .any(|c| c.as_slice().iter().any(|c| c.as_str() == "3D"))
+            {
+                views_3d.push(chunk.entity_path().clone());
+            }
+            let target = EyeControls3D::descriptor_look_target().component;
+            for t in chunk.iter_component::<rerun::components::Position3D>(target) {
+                eyes.push((chunk.entity_path().clone(), t.as_slice()[0]));
+            }
+        }
+        assert_eq!(views_3d.len(), 1);
+        assert_eq!(eyes.len(), 1);
+        let (path, look) = &eyes[0];
+        assert_eq!(path, &views_3d[0].join(&"EyeControls3D".into()));
+        assert_eq!(look.0.0, f3(&eye.look_target_m));
+        // a view the blueprint does not have is an error, not a silent default
+        assert!(blueprint_messages(&blueprint(), "no such view", &eye).is_err());
     }
 }

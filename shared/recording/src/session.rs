@@ -187,7 +187,7 @@ impl Session {
         let seg = segment_path(dir, commit.segment);
         let info = SceneInfo::from_scenario(scenario)?;
         let grp = info.grp;
-        let recorder = Recorder::new(crate::open(&seg, run_id)?, info)?;
+        let recorder = Recorder::new(crate::open(&seg, run_id, &info.eye)?, info)?;
         let faults = scenario
             .file
             .faults
