@@ -20,7 +20,15 @@ pub struct AuditedFeature {
     pub range_m: f64,
     /// Incidence of the best-facing lit face of the marker, deg.
     pub incidence_deg: f64,
+    /// The narrow side of one printed cell of that face's tag in the image, px (the smaller
+    /// singular value of the projected cell's two edges from the vertex).
+    pub cell_px: f64,
 }
+
+/// Cells narrower than this in the image cannot be read by any decoder of one frame: a code of
+/// independent binary cells sampled at less than one pixel a cell (half a cycle of its finest
+/// pattern) aliases — the sampling theorem's limit, below the detector's practical ≈ 2–3 px.
+pub const READABLE_CELL_PX: f64 = 1.0;
 
 /// The extraction against the camera model, over a run.
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -83,6 +91,14 @@ impl ImageAudit {
         Some(([mean.x, mean.y], [var.x.sqrt(), var.y.sqrt()]))
     }
 
+    /// Per camera: the visible markers whose best lit face shows cells of at least `min_cell_px`,
+    /// and how many of those were extracted.
+    pub fn with_cells_of(&self, camera: usize, min_cell_px: f64) -> (usize, usize) {
+        let wide = |f: &&AuditedFeature| f.camera == camera && f.cell_px >= min_cell_px;
+        let found = self.features.iter().filter(wide).count();
+        (found + self.missed.iter().filter(wide).count(), found)
+    }
+
     /// Per camera: the mean 2-dof NEES of the extracted features under their own covariance.
     pub fn mean_nees(&self, camera: usize) -> Option<f64> {
         let v: Vec<f64> = self
@@ -117,6 +133,12 @@ impl ImageAudit {
                 self.unrefined_tags[c],
                 self.saturated_tags[c],
                 self.blurred_tags[c],
+            );
+            let (readable, found) = self.with_cells_of(c, READABLE_CELL_PX);
+            out += &format!(
+                "  {readable} of them ({:.1} %: the ceiling of any one-frame code reader) show cells ≥ {READABLE_CELL_PX} px on their best lit face; {found} of those extracted ({:.1} %)\n",
+                100.0 * readable as f64 / self.visible[c].max(1) as f64,
+                100.0 * found as f64 / readable.max(1) as f64,
             );
             if let Some((b, s)) = self.error_stats(c, f64::INFINITY) {
                 out += &format!(
@@ -156,12 +178,12 @@ impl ImageAudit {
         let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
         writeln!(
             w,
-            "t_s,camera,marker_id,err_u_px,err_v_px,cov_uu_px2,cov_uv_px2,cov_vv_px2,range_m,incidence_deg"
+            "t_s,camera,marker_id,err_u_px,err_v_px,cov_uu_px2,cov_uv_px2,cov_vv_px2,range_m,incidence_deg,cell_px"
         )?;
         for f in self.features.iter().chain(&self.missed) {
             writeln!(
                 w,
-                "{},{},{},{},{},{},{},{},{},{}",
+                "{},{},{},{},{},{},{},{},{},{},{}",
                 f.t_ns as f64 * 1e-9,
                 f.camera,
                 f.marker_id,
@@ -179,7 +201,8 @@ impl ImageAudit {
                 f.cov_px2[1],
                 f.cov_px2[2],
                 f.range_m,
-                f.incidence_deg
+                f.incidence_deg,
+                f.cell_px
             )?;
         }
         w.flush()

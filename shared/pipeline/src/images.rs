@@ -6,7 +6,7 @@
 //! model's exact projections, where the truth is at hand (in-process).
 
 use crate::sensors::{Poses, StepError};
-use nalgebra::{Point3, Vector2};
+use nalgebra::{Matrix2, Point3, Vector2, Vector3};
 use smsnav_config::ImageFault;
 use smsnav_evaluation::images::{AuditedFeature, ImageAudit};
 pub use smsnav_extraction::{
@@ -138,7 +138,9 @@ impl RenderStep {
         let (intr, _) = self.rig.intrinsics(c);
         let layout = self.renderer.layout();
         a.visible[c] += ideal.iter().filter(|(_, seen)| seen.is_ok()).count() as u64;
-        // range and the best-facing lit face's incidence of a marker
+        // range, the best-facing lit face's incidence, and the narrow side of one printed
+        // cell of that face's tag in the image, px
+        let cell_m = layout.tag_size_m / smsnav_vision::fiducials::CELLS as f64;
         let geometry = |marker: u32| {
             let tags: Vec<_> = layout
                 .tags
@@ -151,19 +153,22 @@ impl RenderStep {
                 .iter()
                 .map(|t| {
                     let n = scene.target * t.normal_body;
-                    (n.dot(&to_cam.normalize()), n.dot(scene.sun_dir))
+                    (t, n.dot(&to_cam.normalize()), n.dot(scene.sun_dir))
                 })
-                .filter(|(view, sun)| *view > 0.0 && *sun > 0.0)
-                .map(|(view, _)| view)
-                .fold(0.0, f64::max);
-            (p_lvlh, to_cam.norm(), best.acos().to_degrees())
+                .filter(|(_, view, sun)| *view > 0.0 && *sun > 0.0)
+                .max_by(|a, b| a.1.total_cmp(&b.1));
+            let (incidence_deg, cell_px) = match best {
+                Some((t, view, _)) => (view.acos().to_degrees(), cell_px(intr, &scene, t, cell_m)),
+                None => (90.0, 0.0),
+            };
+            (p_lvlh, to_cam.norm(), incidence_deg, cell_px)
         };
         for f in &ex.features {
             if !layout.tags.iter().any(|t| t.marker_id == f.marker_id) {
                 a.wrong_identity[c] += 1;
                 continue;
             }
-            let (p_lvlh, range_m, incidence_deg) = geometry(f.marker_id);
+            let (p_lvlh, range_m, incidence_deg, cell_px) = geometry(f.marker_id);
             let p_cam = scene.camera.inverse_transform_point(&Point3::from(p_lvlh));
             let Some(exact) = intr
                 .project(&p_cam.coords)
@@ -183,6 +188,7 @@ impl RenderStep {
                         cov_px2: [f.cov_px2[(0, 0)], f.cov_px2[(0, 1)], f.cov_px2[(1, 1)]],
                         range_m,
                         incidence_deg,
+                        cell_px,
                     });
                 }
                 _ => a.extra[c] += 1,
@@ -190,7 +196,7 @@ impl RenderStep {
         }
         for (id, seen) in &ideal {
             if seen.is_ok() && !ex.features.iter().any(|f| f.marker_id == *id) {
-                let (_, range_m, incidence_deg) = geometry(*id);
+                let (_, range_m, incidence_deg, cell_px) = geometry(*id);
                 a.missed.push(AuditedFeature {
                     t_ns,
                     camera: c,
@@ -199,8 +205,32 @@ impl RenderStep {
                     cov_px2: [0.0; 3],
                     range_m,
                     incidence_deg,
+                    cell_px,
                 });
             }
         }
     }
+}
+
+/// The narrow side of one printed cell of `tag` (edge `cell_m`) at its vertex in the image of
+/// camera `intr` in `scene`, px: the smaller singular value of the cell's two edges from the
+/// vertex, projected (0 if a corner is behind the camera).
+pub(crate) fn cell_px(
+    intr: &smsnav_sensors::Intrinsics,
+    scene: &smsnav_sensors::Scene,
+    tag: &smsnav_vision::Tag,
+    cell_m: f64,
+) -> f64 {
+    let image = |body: &Vector3<f64>| {
+        let p = Point3::from(scene.target * body);
+        intr.project(&scene.camera.inverse_transform_point(&p).coords)
+    };
+    let v = tag.vertex_body;
+    image(&v)
+        .zip(image(&(v + tag.x_body * cell_m)).zip(image(&(v + tag.y_body * cell_m))))
+        .map_or(0.0, |(v, (x, y))| {
+            Matrix2::from_columns(&[x - v, y - v])
+                .singular_values()
+                .min()
+        })
 }

@@ -191,6 +191,51 @@ fn the_image_chain_gives_covariance_carrying_features_at_the_projections() {
     let audit = a.image_audit().unwrap();
     assert_eq!(audit.frames, [1, 1]);
     assert_eq!(audit.wrong_identity, [0, 0]);
+    // the audit's cell size (finite differences of the projection) against the camera's
+    // analytic Jacobian of every tag facing each camera, and against the closed form
+    // cell · f · cos(incidence) / range, which the off-axis perspective can only enlarge (by
+    // at most 1/cos² of the ray's angle from the axis)
+    let layout = smsnav_vision::Layout::new(&s.file.target, &s.file.sensors.images);
+    let cell_m = layout.tag_size_m / smsnav_vision::fiducials::CELLS as f64;
+    let poses = crate::sensors::Poses::of(&state).unwrap();
+    let truth = poses.truth();
+    let mut rig = smsnav_sensors::CameraRig::new(&s).unwrap();
+    rig.prepare(state.header.t_sim_ns, &truth).unwrap();
+    let mut checked = 0;
+    for c in 0..2 {
+        let scene = rig.scene(c, &truth);
+        let (intr, _) = rig.intrinsics(c);
+        for t in &layout.tags {
+            let p = scene.target * t.vertex_body;
+            let p_cam = scene
+                .camera
+                .inverse_transform_point(&nalgebra::Point3::from(p))
+                .coords;
+            let to_cam = scene.camera.translation.vector - p;
+            let view = (scene.target * t.normal_body).dot(&to_cam.normalize());
+            if p_cam.z <= 0.0 || view <= 0.05 || intr.project(&p_cam).is_none() {
+                continue;
+            }
+            let r = scene.camera.rotation.inverse() * scene.target;
+            let edges = nalgebra::Matrix3x2::from_columns(&[r * t.x_body, r * t.y_body]) * cell_m;
+            let analytic = (intr.jacobian(&p_cam) * edges).singular_values().min();
+            let numeric = crate::images::cell_px(intr, &scene, t, cell_m);
+            assert!(
+                (numeric / analytic - 1.0).abs() < 0.02,
+                "camera {c} tag {}: {numeric} px by differences, {analytic} px analytic",
+                t.tag_id
+            );
+            let closed = cell_m * intr.fx * view / to_cam.norm();
+            let off_axis = p_cam.z / p_cam.norm();
+            assert!(
+                numeric > 0.98 * closed && numeric < 1.02 * closed / (off_axis * off_axis),
+                "camera {c} tag {}: {numeric} px, closed form {closed} px",
+                t.tag_id
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 10, "{checked} tags facing the cameras");
     // a camera outage: no image, no bit in the mask
     let out = scenario(|t| {
         t.replacen(
