@@ -647,15 +647,20 @@ fn the_measured_motion_base_dynamics_invert_the_forward_dynamics() {
 }
 
 /// Setup: the tuning scenario (`configs/tuning.toml`) with the estimating calibrated filter at
-/// the judged scenarios' `[filter.calibrated_process_noise]`, and at ten times it. Expected, at the scenario's:
-/// the filter's last-200 s RMS is at most 1.02× that of the efficient estimator of the same
-/// draw (`nav::bound::Realized`: its structure's linearization at the truth with zero process
-/// noise, fed the run's own pixel noise and initial error) for every pose quantity: the noise
-/// costs at most 2 %; the same estimator with the filter's noise and an exact model makes the
-/// filter's errors to 5 % (the model mismatch moves nothing the cameras see); at ten times the
-/// noise the cost exceeds 2 % (the largest value of the decade grid that meets it); the judged
-/// scenarios take exactly these values and name this scenario. Measured: 1.01, 1.00, 1.01,
-/// 1.00 (10×: 1.08, 1.06, 1.05, 1.05); the filter / the exact-model estimator 0.99–1.00.
+/// the judged scenarios' `[filter.calibrated_process_noise]`, and at ten times it. Expected, at
+/// the scenario's, for every pose quantity: the filter's last-200 s RMS is at most 1.02× that
+/// of the efficient estimator of the same draw (`nav::bound::Realized`: its structure's
+/// linearization at the truth with zero process noise, fed the run's own pixel noise and
+/// initial error): the noise costs at most 2 %; the covariance it makes the filter carry (its
+/// structure's bound with the filter's noise) is at most 0.5 % over that estimator's (b) (a 1 %
+/// larger variance moves the average NEES 1 % low, half the 900-run band's ±2 %); the same
+/// estimator with the filter's noise and an exact model makes the filter's errors to 5 % (the
+/// model mismatch moves nothing the cameras see); at ten times the noise one of the two
+/// fails (the largest value of the decade grid that meets both); the judged scenarios take
+/// exactly these values and name this scenario. Measured: cost 1.00, 0.99, 1.00, 0.99,
+/// covariance 1.0015–1.0019 (10×: cost 1.01, 1.00, 1.01, 1.00, covariance 1.013–1.018: the
+/// previous value, whose late-run inflation kept the 200-run campaign's NEES 5 % low); the
+/// filter / the exact-model estimator 0.99–1.00.
 #[test]
 fn the_calibrated_process_noise_costs_the_tuning_scenario_at_most_2_percent() {
     let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs");
@@ -687,26 +692,35 @@ fn the_calibrated_process_noise_costs_the_tuning_scenario_at_most_2_percent() {
         let b = smsnav_evaluation::summary::summarize(&out, &grp)
             .bound
             .unwrap();
-        let r = b.kinematic.unwrap().realized.unwrap();
+        let k = b.kinematic.unwrap();
+        // the covariance the noise adds: the structure's bound with the filter's noise over (b)
+        let inflation = [
+            k.filter_noise_base[0] / k.learn_base[0],
+            k.filter_noise_base[1] / k.learn_base[1],
+            k.filter_noise_ee[0] / k.learn_ee[0],
+            k.filter_noise_ee[1] / k.learn_ee[1],
+        ];
+        let r = k.realized.unwrap();
         eprintln!(
-            "PSDs ×{scale}: filter / efficient on the draw {:?}, / the exact-model estimator with its noise {:?}",
+            "PSDs ×{scale}: filter / efficient on the draw {:?}, / the exact-model estimator with its noise {:?}, covariance over (b) {inflation:?}",
             r.efficiency, r.filter_over_filter_noise
         );
-        r
+        (r, inflation)
     };
-    let at = realized(1.0);
+    let (at, inflation) = realized(1.0);
     for k in 0..4 {
         assert!(at.efficiency[k] <= 1.02, "{:?}", at.efficiency);
+        assert!(inflation[k] <= 1.005, "{inflation:?}");
         assert!(
             (at.filter_over_filter_noise[k] - 1.0).abs() <= 0.05,
             "{:?}",
             at.filter_over_filter_noise
         );
     }
-    let above = realized(10.0);
+    let (above, above_inflation) = realized(10.0);
     assert!(
-        above.efficiency.iter().any(|e| *e > 1.02),
-        "ten times the noise costs no more: {:?}",
+        above.efficiency.iter().any(|e| *e > 1.02) || above_inflation.iter().any(|i| *i > 1.005),
+        "ten times the noise costs no more and inflates the covariance no more: {:?}, {above_inflation:?}",
         above.efficiency
     );
     for name in ["realistic.toml", "closed_loop.toml", "images.toml"] {
