@@ -161,18 +161,15 @@ impl RenderStep {
                 Some((t, view, _)) => (view.acos().to_degrees(), cell_px(intr, &scene, t, cell_m)),
                 None => (90.0, 0.0),
             };
-            (p_lvlh, to_cam.norm(), incidence_deg, cell_px)
+            (tags[0].vertex_body, to_cam.norm(), incidence_deg, cell_px)
         };
         for f in &ex.features {
             if !layout.tags.iter().any(|t| t.marker_id == f.marker_id) {
                 a.wrong_identity[c] += 1;
                 continue;
             }
-            let (p_lvlh, range_m, incidence_deg, cell_px) = geometry(f.marker_id);
-            let p_cam = scene.camera.inverse_transform_point(&Point3::from(p_lvlh));
-            let Some(exact) = intr
-                .project(&p_cam.coords)
-                .filter(|e| (f.uv - e).norm() <= 3.0)
+            let (vertex, range_m, incidence_deg, cell_px) = geometry(f.marker_id);
+            let Some(exact) = image_of(intr, &scene, &vertex).filter(|e| (f.uv - e).norm() <= 3.0)
             else {
                 a.wrong_identity[c] += 1;
                 continue;
@@ -221,10 +218,7 @@ pub(crate) fn cell_px(
     tag: &smsnav_vision::Tag,
     cell_m: f64,
 ) -> f64 {
-    let image = |body: &Vector3<f64>| {
-        let p = Point3::from(scene.target * body);
-        intr.project(&scene.camera.inverse_transform_point(&p).coords)
-    };
+    let image = |body: &Vector3<f64>| image_of(intr, scene, body);
     let v = tag.vertex_body;
     image(&v)
         .zip(image(&(v + tag.x_body * cell_m)).zip(image(&(v + tag.y_body * cell_m))))
@@ -233,4 +227,14 @@ pub(crate) fn cell_px(
                 .singular_values()
                 .min()
         })
+}
+
+/// The exact image of target-body point `body` in camera `intr` of `scene`, px.
+fn image_of(
+    intr: &smsnav_sensors::Intrinsics,
+    scene: &smsnav_sensors::Scene,
+    body: &Vector3<f64>,
+) -> Option<Vector2<f64>> {
+    let p = Point3::from(scene.target * body);
+    intr.project(&scene.camera.inverse_transform_point(&p).coords)
 }
