@@ -62,6 +62,8 @@ pub struct ImageAudit {
     pub extract_s: [f64; 2],
     /// Per camera: the longest render + extraction of one frame, s.
     pub max_frame_s: [f64; 2],
+    /// Per camera: every frame's render + extraction, s, in frame order.
+    pub frame_s: [Vec<f64>; 2],
     /// Per camera: frames rendered.
     pub frames: [u64; 2],
     /// Frames refused whole for an invalid (corrupted) header: no features published.
@@ -159,10 +161,19 @@ impl ImageAudit {
         }
         for c in 0..2 {
             if self.frames[c] > 0 {
+                let mut sorted = self.frame_s[c].clone();
+                sorted.sort_by(f64::total_cmp);
+                let quantile = |q: f64| {
+                    sorted
+                        .get(((sorted.len() as f64 * q).ceil() as usize).saturating_sub(1))
+                        .map_or(f64::NAN, |s| 1e3 * s)
+                };
                 out += &format!(
-                    "camera {c} cost: render {:.1} ms, extraction {:.1} ms a frame, longest frame {:.1} ms ({} frames, one core)\n",
+                    "camera {c} cost: render {:.1} ms, extraction {:.1} ms a frame; render + extraction median {:.1} ms, 95 % of frames within {:.1} ms, longest {:.1} ms ({} frames, one core)\n",
                     1e3 * self.render_s[c] / self.frames[c] as f64,
                     1e3 * self.extract_s[c] / self.frames[c] as f64,
+                    quantile(0.5),
+                    quantile(0.95),
                     1e3 * self.max_frame_s[c],
                     self.frames[c]
                 );

@@ -196,6 +196,9 @@ impl CameraStep {
             (a.frames, a.render_s, a.extract_s) = (r.frames, r.total_s, x.total_s);
             for c in 0..2 {
                 a.max_frame_s[c] = a.max_frame_s[c].max(after[c] - before[c]);
+                if chain.header.camera_mask & (1 << c) != 0 {
+                    a.frame_s[c].push(after[c] - before[c]);
+                }
                 if let Some(ex) = chain.features.extraction(c) {
                     chain.render.audit(c, h.header.t_sim_ns, ex, a);
                 }

@@ -177,7 +177,97 @@ fn crossing_sides(
     (out, len)
 }
 
+/// What a rectangle of pixels shows, decided from its four corners alone.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum BlockView {
+    /// No front face reaches it.
+    Sky,
+    /// One flat patch covers it all (a tag cell's colour or the plain face): its signal, DN.
+    Flat(f32),
+    /// Anything else, or not provably one of the above.
+    Mixed,
+}
+
 impl Frame<'_> {
+    /// What the pixel rectangle `[u0, u1] × [v0, v1]` (pixel-corner coordinates) shows of the
+    /// faces, ignoring the arm. A front face's coordinates are a projective map of `(u, v)` with
+    /// `N` of one sign over the rectangle, so the rectangle's preimage on the face's plane is
+    /// the convex quadrilateral of its corners' images (and on a tag, affine in them): that
+    /// quadrilateral inside the face, and its bounding box inside one colour of cells (or off
+    /// every tag), makes the rectangle one flat patch; beyond one side of every front face it is
+    /// sky. Everything else is `Mixed` (conservative: a rectangle touching an edge's bounding box
+    /// is never called flat).
+    pub(super) fn block_view(
+        &self,
+        maps: &[FaceMap],
+        (u0, v0): (f64, f64),
+        (u1, v1): (f64, f64),
+    ) -> BlockView {
+        let s = self.layout.tag_size_m;
+        let cell = s / CELLS as f64;
+        let corners = [(u0, v0), (u1, v0), (u0, v1), (u1, v1)];
+        let mut flat = None;
+        for map in maps {
+            let n = corners.map(|(u, v)| map.n.at(u, v));
+            if n.iter().all(|n| *n >= 0.0) {
+                continue; // the rectangle looks away from the plane
+            }
+            if n.iter().any(|n| *n >= 0.0) {
+                return BlockView::Mixed; // the plane's horizon crosses it
+            }
+            let image = |x: &Coord, y: &Coord| -> [(f64, f64); 4] {
+                std::array::from_fn(|k| {
+                    let (u, v) = corners[k];
+                    let inv_n = 1.0 / n[k];
+                    (x.at(u, v, inv_n), y.at(u, v, inv_n))
+                })
+            };
+            let half = map.face.half;
+            let ab = image(&map.a, &map.b);
+            if off_rect(&ab, [-half[0], half[0]], [-half[1], half[1]]) {
+                continue;
+            }
+            let on_face = ab
+                .iter()
+                .all(|p| p.0.abs() < half[0] && p.1.abs() < half[1]);
+            if !on_face || flat.is_some() {
+                return BlockView::Mixed;
+            }
+            let mut albedo = self.img.face_albedo;
+            for t in &map.tags {
+                let c = image(&t.x, &t.y);
+                if off_rect(&c, [0.0, s], [0.0, s]) {
+                    continue;
+                }
+                let lo = c
+                    .iter()
+                    .fold([f64::INFINITY; 2], |m, p| [m[0].min(p.0), m[1].min(p.1)]);
+                let hi = c.iter().fold([f64::NEG_INFINITY; 2], |m, p| {
+                    [m[0].max(p.0), m[1].max(p.1)]
+                });
+                if lo[0] < 0.0 || lo[1] < 0.0 || hi[0] >= s || hi[1] >= s {
+                    return BlockView::Mixed; // across the tag's outline
+                }
+                let index = |x: f64| ((x / cell) as usize).min(CELLS - 1);
+                let white = &self.layout.tags[t.tag.index].white;
+                let first = white[index(lo[1])][index(lo[0])];
+                let one_colour = (index(lo[1])..=index(hi[1]))
+                    .all(|r| (index(lo[0])..=index(hi[0])).all(|c| white[r][c] == first));
+                if !one_colour {
+                    return BlockView::Mixed;
+                }
+                albedo = if first {
+                    self.img.tag_white_albedo
+                } else {
+                    self.img.tag_black_albedo
+                };
+            }
+            // as the rays and the exact coverage see a flat patch (albedo × light × Sun)
+            flat = Some((albedo * map.face.light * self.img.sun_signal_dn) as f32);
+        }
+        flat.map_or(BlockView::Sky, BlockView::Flat)
+    }
+
     /// Signal (DN before noise) of the `w × h` pixels of a block whose top-left corner is pixel
     /// corner `(u0, v0)`, clear of the arm, each the exact mean over its area of the front
     /// faces and their tags (the sky is 0); `put(i, j, value)` receives pixel `(u0 + i, v0 + j)`.
@@ -288,7 +378,8 @@ impl Frame<'_> {
                         if hi[0] < 0.0 || hi[1] < 0.0 || lo[0] >= s || lo[1] >= s {
                             continue; // off this tag
                         }
-                        let index = |x: f64| ((x / cell).floor().max(0.0) as usize).min(CELLS - 1);
+                        // (a saturating cast: below 0 is cell 0, as `floor().max(0.0)` gives)
+                        let index = |x: f64| ((x / cell) as usize).min(CELLS - 1);
                         let (c0, c1) = (index(lo[0]), index(hi[0]));
                         let (r0, r1) = (index(lo[1]), index(hi[1]));
                         let white = &self.layout.tags[t.tag.index].white;

@@ -9,17 +9,18 @@
 //! the model projects to `uv` is drawn at `uv` (test `a_vertex_is_drawn_where_the_camera_model_projects_it`).
 //!
 //! Cost: only the target's image rectangle (its eight vertices' projections, widened by the PSF)
-//! is traced. Through a pinhole a pixel clear of the arm takes its exact area coverage of the
-//! faces and their tags (the `coverage` module); behind a distorting lens, or where a link may
-//! pass, a pixel whose corners and centre see the same flat patch takes the centre's value and
-//! the others are supersampled with `n²` rays. The rest of the frame is black sky with
-//! read noise from a quantile table (a random byte a pixel). The arm is drawn only inside that
-//! rectangle, where it can hide the target; elsewhere in the base camera's view it is left out.
+//! is traced. Through a pinhole a block clear of the arm that its corners prove flat is filled
+//! and a pixel of the other blocks takes its exact area coverage of the faces and their tags
+//! (the `coverage` module); behind a distorting lens, or where a link may pass, a pixel whose
+//! corners and centre see the same flat patch takes the centre's value and the others are
+//! supersampled with `n²` rays. The rest of the frame is black sky with read noise from a
+//! quantile table (a random byte a pixel). The arm is drawn only inside that rectangle, where
+//! it can hide the target; elsewhere in the base camera's view it is left out. Criterion
+//! benchmark: `cargo bench -p smsnav-render` (the EE camera's late-run view).
 
 use image::{ImageBuffer, Luma};
 use nalgebra::{Matrix3, Vector2, Vector3};
 use rand::RngCore;
-use rand_distr::{Distribution, StandardNormal};
 use smsnav_config::random::{Stream, stream};
 use smsnav_config::{ImageFault, Images};
 use smsnav_sensors::noise::{CameraFault, Windowed, camera_faults};
@@ -27,6 +28,7 @@ use smsnav_sensors::{Capsule, Intrinsics, Scene};
 use smsnav_vision::fiducials::{CELLS, Layout};
 
 mod coverage;
+use coverage::BlockView;
 
 /// What the renderer says about a frame (the image's header in shared memory).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -319,6 +321,11 @@ pub struct Renderer {
     /// Pixels clear of the arm take their exact coverage (pinhole cameras); off, every edge
     /// pixel is supersampled (tests compare the two).
     exact_coverage: bool,
+    /// Through a pinhole, blocks proven flat from their corners are filled; off, every 4 × 4
+    /// block takes its exact coverage (tests compare the two).
+    block_cull: bool,
+    /// The f32 planes of the last frame, reused by the next.
+    pool: std::sync::Mutex<Vec<Vec<f32>>>,
 }
 
 /// Why a frame cannot be rendered.
@@ -351,7 +358,16 @@ impl Renderer {
             img,
             faults,
             exact_coverage: true,
+            block_cull: true,
+            pool: std::sync::Mutex::new(Vec::new()),
         }
+        .with_noise_table()
+    }
+
+    /// Builds the process's table of normal draws now, not in the first frame.
+    fn with_noise_table(self) -> Renderer {
+        normal_table();
+        self
     }
 
     /// The image faults of camera `c` acting at `t_ns`.
@@ -440,29 +456,52 @@ impl Renderer {
         let Some(roi) = self.roi(intr, scene, &frame, psf + smear.norm()) else {
             return Ok((header, RenderStats::default()));
         };
-        let (mut signal, edge_pixels) = self.trace(intr, &frame, roi);
+        // the frame's f32 planes come from buffers kept between frames: a fresh 1.7 MB
+        // allocation costs its page faults every frame (≈ 1 ms each on this machine)
+        let mut pool = self.pool.lock().unwrap_or_else(|e| e.into_inner());
+        let (mut signal, edge_pixels) =
+            self.trace(intr, &frame, roi, pool.pop().unwrap_or_default());
         for f in &faults {
             light_fault(&mut signal, *f);
         }
         if smear.norm() >= MIN_SMEAR_PX {
-            signal = motion_blur(&signal, smear);
+            let smeared = motion_blur(&signal, smear);
+            pool.push(std::mem::replace(&mut signal, smeared).into_raw());
         }
-        let signal = if psf > 0.0 {
-            gaussian_blur(&signal, psf as f32)
-        } else {
-            signal
-        };
+        if psf > 0.0 {
+            let (across, out) = (
+                pool.pop().unwrap_or_default(),
+                pool.pop().unwrap_or_default(),
+            );
+            let blurred = gaussian_blur_into(&signal, psf as f32, across, out);
+            pool.push(blurred.1);
+            pool.push(std::mem::replace(&mut signal, blurred.0).into_raw());
+        }
+        // photon and read noise: the mean and σ in DN of a pixel's signal, once per run of
+        // equal signals (a flat patch's pixels are equal after the blur too)
         let g = self.img.electrons_per_dn;
         let read2 = self.img.read_noise_e * self.img.read_noise_e;
-        for (y, row) in signal.rows().enumerate() {
+        let (mut last, mut mean, mut sd) = (f32::NAN, 0.0, 0.0);
+        let normal = normal_table();
+        let (mut bits, mut left) = (0u64, 0);
+        for (y, row) in signal.chunks_exact(signal.width() as usize).enumerate() {
             let start = (roi[1] as usize + y) * w as usize + roi[0] as usize;
             for (px, s) in out[start..].iter_mut().zip(row) {
-                let e = (s.0[0] as f64 * g).max(0.0);
-                let n: f64 = StandardNormal.sample(&mut rng);
-                let v = self.img.black_level_dn + (e + (e + read2).sqrt() * n) / g;
+                if s.to_bits() != last.to_bits() {
+                    last = *s;
+                    let e = (*s as f64 * g).max(0.0);
+                    (mean, sd) = (self.img.black_level_dn + e / g, (e + read2).sqrt() / g);
+                }
+                if left == 0 {
+                    (bits, left) = (rng.next_u64(), 4);
+                }
+                let n = normal[(bits & 0xffff) as usize] as f64;
+                (bits, left) = (bits >> 16, left - 1);
+                let v = mean + sd * n;
                 *px = (v.clamp(0.0, 255.0) + 0.5) as u8; // rounded (v ≥ 0)
             }
         }
+        pool.push(signal.into_raw());
         Ok((header, RenderStats { roi, edge_pixels }))
     }
 
@@ -602,20 +641,24 @@ impl Renderer {
 
     /// Signal (DN) of every pixel of `roi`, and how many pixels were on an edge.
     ///
-    /// Coarse to fine: a block of 4 × 4 pixels whose 3 × 3 lattice of corner samples (every
-    /// second pixel corner) sees one flat patch (one tag cell, or the plain face) is filled with
-    /// it. Through a pinhole, every other block the arm cannot cross takes each pixel's exact
-    /// coverage (`coverage`); in the rest each pixel whose four corners and centre see one albedo
-    /// takes it, and the others are supersampled. A patch narrower than two pixels can hide
-    /// inside a uniform block (and, on the ray path, one narrower than a pixel inside a flat
-    /// pixel): at that size no tag cell is readable.
+    /// Coarse to fine. Through a pinhole, a block of the ROI (from 32 × 32 pixels down) whose
+    /// four corners prove it one flat patch or sky, clear of the arm, is filled
+    /// ([`Frame::block_view`]); any other is split in four, and a 4 × 4 block that is still
+    /// mixed takes each pixel's exact coverage (`coverage`) where the arm cannot cross it.
+    /// Behind a distorting lens, or where the arm may pass, a 4 × 4 block whose 3 × 3 lattice
+    /// of corner samples (every second pixel corner) sees one flat patch is filled with it (a
+    /// patch narrower than two pixels can hide inside it: at that size no tag cell is
+    /// readable); in the others each pixel whose four corners and centre see one albedo takes
+    /// it, and the rest are supersampled.
     fn trace(
         &self,
         intr: &Intrinsics,
         frame: &Frame,
         roi: [u32; 4],
+        mut buffer: Vec<f32>,
     ) -> (ImageBuffer<Luma<f32>, Vec<f32>>, u32) {
         const B: usize = 4;
+        const TOP: usize = 8 * B;
         let [x0, y0, x1, y1] = roi;
         let (nx, ny) = ((x1 - x0) as usize, (y1 - y0) as usize);
         let pinhole = intr.distortion == [0.0; 5];
@@ -631,15 +674,10 @@ impl Renderer {
         // pixel (i, j) covers [i, i + 1) × [j, j + 1) (the feature contract's pixel coordinates:
         // 0 is the left edge of the first column); lattice point (i, j) is the corner (x0 + i, y0 + j)
         let corner = |i: usize, j: usize| at(x0 as f64 + i as f64, y0 as f64 + j as f64);
-        let (bx, by) = (nx.div_ceil(B), ny.div_ceil(B));
-        let (cw, ch) = (2 * bx + 1, 2 * by + 1);
-        let coarse: Vec<(u32, f32)> = (0..ch)
-            .flat_map(|j| (0..cw).map(move |i| (i, j)))
-            .map(|(i, j)| corner(2 * i, 2 * j))
-            .collect();
         let rooks = rooks(self.img.supersampling.max(1) as usize);
-        let mut img = ImageBuffer::new(nx as u32, ny as u32);
-        let mut edges = 0;
+        buffer.clear();
+        buffer.resize(nx * ny, 0.0);
+        let mut img = ImageBuffer::from_raw(nx as u32, ny as u32, buffer).expect("nx × ny values");
         // through a pinhole, the printed edges are straight: the faces' exact coverage maps
         let maps: Option<Vec<coverage::FaceMap>> = (pinhole && self.exact_coverage)
             .then(|| {
@@ -650,72 +688,124 @@ impl Renderer {
                     .collect()
             })
             .flatten();
-        let mut fine = [(0u32, 0f32); (B + 1) * (B + 1)];
-        for bj in 0..by {
-            for bi in 0..bx {
-                let c = |i: usize, j: usize| coarse[(2 * bj + j) * cw + 2 * bi + i];
-                let first = c(0, 0);
-                let uniform = first.0 < LINK
-                    && (0..3).all(|j| (0..3).all(|i| class(c(i, j).0) == class(first.0)));
-
-                let (pi, pj) = (bi * B, bj * B);
-                let (wx, wy) = (B.min(nx - pi), B.min(ny - pj));
-                if uniform {
-                    for j in 0..wy {
-                        let start = (pj + j) * nx + pi;
-                        (*img)[start..start + wx].fill(first.1);
-                    }
-                    continue;
+        // the normalized image rectangle of pixels [pi, pi + w) × [pj, pj + h) of the ROI,
+        // and whether the arm may cross it
+        let clear_of_arm = |pi: usize, pj: usize, w: usize, h: usize| {
+            let (u0, v0) = ((x0 as usize + pi) as f64, (y0 as usize + pj) as f64);
+            let lo = ((u0 - intr.cx) / intr.fx, (v0 - intr.cy) / intr.fy);
+            let hi = (
+                (u0 + w as f64 - intr.cx) * ifx,
+                (v0 + h as f64 - intr.cy) * ify,
+            );
+            !frame.links.iter().any(|l| l.may_cross(lo, hi))
+        };
+        let fill = |img: &mut ImageBuffer<Luma<f32>, Vec<f32>>, pi, pj, wx, wy, value| {
+            for j in 0..wy {
+                let start = (pj + j) * nx + pi;
+                (**img)[start..start + wx].fill(value);
+            }
+        };
+        // a 4 × 4 block: each pixel's exact coverage where that holds (a pinhole, the arm clear
+        // of the block, no horizon in it); else the block is filled if its 3 × 3 lattice of
+        // corner samples (every second pixel corner) sees one flat patch (a patch narrower than
+        // two pixels can hide inside it: at that size no tag cell is readable), and otherwise a
+        // pixel whose four corners and centre see one albedo takes it, the others supersampled
+        let block = |img: &mut ImageBuffer<Luma<f32>, Vec<f32>>, pi: usize, pj: usize| {
+            let (wx, wy) = (B.min(nx - pi), B.min(ny - pj));
+            if let Some(maps) = &maps {
+                let (u0, v0) = ((x0 as usize + pi) as f64, (y0 as usize + pj) as f64);
+                if clear_of_arm(pi, pj, B, B)
+                    && let Some(n) = frame.exact_block(maps, (u0, v0), (wx, wy), |i, j, x| {
+                        img.put_pixel((pi + i) as u32, (pj + j) as u32, Luma([x]))
+                    })
+                {
+                    return n;
                 }
-                // through a pinhole, unless the arm may cross the block: every pixel's exact
-                // coverage of the faces and their tags
-                if let Some(maps) = &maps {
-                    let (u0, v0) = ((x0 as usize + pi) as f64, (y0 as usize + pj) as f64);
-                    let lo = ((u0 - intr.cx) / intr.fx, (v0 - intr.cy) / intr.fy);
-                    let hi = (
-                        (u0 + B as f64 - intr.cx) * ifx,
-                        (v0 + B as f64 - intr.cy) * ify,
+            }
+            let mut fine = [(0u32, 0f32); (B + 1) * (B + 1)];
+            for j in (0..=B).step_by(2) {
+                for i in (0..=B).step_by(2) {
+                    fine[j * (B + 1) + i] = corner(pi + i, pj + j);
+                }
+            }
+            let first = fine[0];
+            let uniform = first.0 < LINK
+                && (0..=B).step_by(2).all(|j| {
+                    (0..=B)
+                        .step_by(2)
+                        .all(|i| class(fine[j * (B + 1) + i].0) == class(first.0))
+                });
+            if uniform {
+                fill(img, pi, pj, wx, wy, first.1);
+                return 0;
+            }
+            for j in 0..=B {
+                for i in 0..=B {
+                    if i % 2 == 1 || j % 2 == 1 {
+                        fine[j * (B + 1) + i] = corner(pi + i, pj + j);
+                    }
+                }
+            }
+            let mut edges = 0;
+            for j in 0..wy {
+                for i in 0..wx {
+                    let (u, v) = (
+                        (x0 as usize + pi + i) as f64 + 0.5,
+                        (y0 as usize + pj + j) as f64 + 0.5,
                     );
-                    if !frame.links.iter().any(|l| l.may_cross(lo, hi))
-                        && let Some(n) = frame.exact_block(maps, (u0, v0), (wx, wy), |i, j, x| {
-                            img.put_pixel((pi + i) as u32, (pj + j) as u32, Luma([x]))
-                        })
-                    {
-                        edges += n;
-                        continue;
-                    }
+                    let centre = at(u, v);
+                    // one albedo at the four corners and the centre: a flat pixel
+                    let f = |a: usize, b: usize| class(fine[(j + b) * (B + 1) + i + a].0);
+                    let same = [f(0, 0), f(1, 0), f(0, 1), f(1, 1)]
+                        .iter()
+                        .all(|id| *id == class(centre.0));
+                    let value = if same {
+                        centre.1
+                    } else {
+                        edges += 1;
+                        let sum: f32 = rooks.iter().map(|(du, dv)| at(u + du, v + dv).1).sum();
+                        sum / rooks.len() as f32
+                    };
+                    img.put_pixel((pi + i) as u32, (pj + j) as u32, Luma([value]));
                 }
-                for j in 0..=B {
-                    for i in 0..=B {
-                        fine[j * (B + 1) + i] = if i % 2 == 0 && j % 2 == 0 {
-                            c(i / 2, j / 2)
-                        } else {
-                            corner(pi + i, pj + j)
-                        };
+            }
+            edges
+        };
+        let mut edges = 0;
+        if let Some(maps) = maps.as_ref().filter(|_| self.block_cull) {
+            // coarse to fine by what a block's corners prove it shows: a block of one flat
+            // patch (or sky) is filled, any other is split in four down to 4 × 4 pixels
+            let mut stack: Vec<(usize, usize, usize)> = (0..ny.div_ceil(TOP))
+                .flat_map(|j| (0..nx.div_ceil(TOP)).map(move |i| (TOP * i, TOP * j, TOP)))
+                .collect();
+            while let Some((pi, pj, size)) = stack.pop() {
+                let (wx, wy) = (size.min(nx - pi), size.min(ny - pj));
+                let (u0, v0) = ((x0 as usize + pi) as f64, (y0 as usize + pj) as f64);
+                let view = if clear_of_arm(pi, pj, wx, wy) {
+                    frame.block_view(maps, (u0, v0), (u0 + wx as f64, v0 + wy as f64))
+                } else {
+                    BlockView::Mixed
+                };
+                match view {
+                    BlockView::Sky => {} // the image starts black
+                    BlockView::Flat(x) => fill(&mut img, pi, pj, wx, wy, x),
+                    BlockView::Mixed if size > B => {
+                        let half = size / 2;
+                        for (di, dj) in [(0, 0), (half, 0), (0, half), (half, half)] {
+                            if pi + di < nx && pj + dj < ny {
+                                stack.push((pi + di, pj + dj, half));
+                            }
+                        }
                     }
+                    BlockView::Mixed => edges += block(&mut img, pi, pj),
                 }
-                for j in 0..wy {
-                    for i in 0..wx {
-                        let (u, v) = (
-                            (x0 as usize + pi + i) as f64 + 0.5,
-                            (y0 as usize + pj + j) as f64 + 0.5,
-                        );
-                        let centre = at(u, v);
-                        // one albedo at the four corners and the centre: a flat pixel
-                        let f = |a: usize, b: usize| class(fine[(j + b) * (B + 1) + i + a].0);
-                        let same = [f(0, 0), f(1, 0), f(0, 1), f(1, 1)]
-                            .iter()
-                            .all(|id| *id == class(centre.0));
-                        let value = if same {
-                            centre.1
-                        } else {
-                            edges += 1;
-                            let sum: f32 = rooks.iter().map(|(du, dv)| at(u + du, v + dv).1).sum();
-                            sum / rooks.len() as f32
-                        };
-                        img.put_pixel((pi + i) as u32, (pj + j) as u32, Luma([value]));
-                    }
-                }
+            }
+            return (img, edges);
+        }
+        // behind a distorting lens (or with the culling off): block by block
+        for pj in (0..ny).step_by(B) {
+            for pi in (0..nx).step_by(B) {
+                edges += block(&mut img, pi, pj);
             }
         }
         (img, edges)
@@ -757,10 +847,22 @@ fn rooks(n: usize) -> Vec<(f64, f64)> {
 /// in f32; each pass a correlation padded by the edge pixels, summed in kernel order), on the
 /// raw rows: its generic per-pixel accessors cost 3 ms on a 1000 × 300 region, this 0.4 ms
 /// (test `the_blur_is_imageproc_s_bit_for_bit`).
+#[cfg(test)]
 fn gaussian_blur(
     image: &ImageBuffer<Luma<f32>, Vec<f32>>,
     sigma: f32,
 ) -> ImageBuffer<Luma<f32>, Vec<f32>> {
+    gaussian_blur_into(image, sigma, Vec::new(), Vec::new()).0
+}
+
+/// [`gaussian_blur`] in the buffers `across` and `out` (any length): the blurred image, and
+/// `across` for reuse.
+fn gaussian_blur_into(
+    image: &ImageBuffer<Luma<f32>, Vec<f32>>,
+    sigma: f32,
+    mut across: Vec<f32>,
+    mut out: Vec<f32>,
+) -> (ImageBuffer<Luma<f32>, Vec<f32>>, Vec<f32>) {
     let radius = (2.0 * sigma).ceil() as usize;
     let pdf = |x: f32| {
         (sigma * (2.0 * std::f32::consts::PI).sqrt()).recip()
@@ -777,7 +879,8 @@ fn gaussian_blur(
     let src = image.as_raw();
     // across: each row padded by its edge values, the taps added in kernel order (the
     // accumulation order of imageproc's per-pixel loop, so the same sums), vectorized along x
-    let mut across = vec![0.0f32; w * h];
+    across.clear();
+    across.resize(w * h, 0.0);
     let mut padded = vec![0.0f32; w + 2 * radius];
     for (row, dst) in src.chunks_exact(w).zip(across.chunks_exact_mut(w)) {
         for (k, p) in padded.iter_mut().enumerate() {
@@ -790,7 +893,8 @@ fn gaussian_blur(
         }
     }
     // down: the same along the columns, whole rows at a time
-    let mut out = vec![0.0f32; w * h];
+    out.clear();
+    out.resize(w * h, 0.0);
     for (y, dst) in out.chunks_exact_mut(w).enumerate() {
         for (i, k) in kernel.iter().enumerate() {
             let sy = (y + i).saturating_sub(radius).min(h - 1);
@@ -799,7 +903,10 @@ fn gaussian_blur(
             }
         }
     }
-    ImageBuffer::from_raw(w as u32, h as u32, out).expect("w × h values")
+    (
+        ImageBuffer::from_raw(w as u32, h as u32, out).expect("w × h values"),
+        across,
+    )
 }
 
 /// Smears shorter than this are not applied, px.
@@ -873,6 +980,37 @@ fn unit(k: usize) -> Vector3<f64> {
 
 /// Output DN of a dark pixel for each random byte: the quantiles of black level + read noise,
 /// rounded and clipped as a lit pixel's value is (the levels' probabilities to 1/256).
+/// A standard normal draw from 16 random bits: `Φ⁻¹((k + ½) / 2¹⁶)` for `k = 0 … 2¹⁶ − 1`
+/// (equiprobable quantiles; the tails beyond ±4.33σ, 1 draw in 65536 each side, are cut to
+/// them), four draws a 64-bit word where the ziggurat took one word and 7 ns a pixel.
+fn normal_table() -> &'static [f32] {
+    static TABLE: std::sync::OnceLock<Vec<f32>> = std::sync::OnceLock::new();
+    TABLE.get_or_init(|| {
+        let cdf = |x: f64| 0.5 * (1.0 + libm::erf(x / std::f64::consts::SQRT_2));
+        let pdf = |x: f64| (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt();
+        // the upper half by Newton's method from the previous quantile, the lower half its mirror
+        let mut upper = Vec::with_capacity(1 << 15);
+        let mut x = 0.0f64;
+        for k in 1usize << 15..1 << 16 {
+            let p = (k as f64 + 0.5) / 65536.0;
+            for _ in 0..50 {
+                let step = (cdf(x) - p) / pdf(x);
+                x -= step;
+                if step.abs() < 1e-12 {
+                    break;
+                }
+            }
+            upper.push(x as f32);
+        }
+        upper
+            .iter()
+            .rev()
+            .map(|x| -x)
+            .chain(upper.iter().copied())
+            .collect()
+    })
+}
+
 fn sky_table(img: &Images) -> [u8; 256] {
     let sigma = img.read_noise_e / img.electrons_per_dn;
     let cdf = |x: f64| {

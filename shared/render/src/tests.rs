@@ -368,9 +368,10 @@ fn the_blur_is_imageproc_s_bit_for_bit() {
 /// where the two renderings differ by more than 0.5 DN, against a dense 200 × 200 grid.
 /// Expected: exact coverage agrees with the dense grid to 0.05 DN where the rays miss it by
 /// DNs (a tag cell's corner cutting a pixel between its samples, taken as flat), and with the
-/// 1024 rays to hundredths of a DN on average and 1e-4 in total light (measured 0.015 DN,
-/// −4.5e-5: what is left are the slivers a uniform block's 3 × 3 lattice does not see, as
-/// before); the rays are off by more (0.21 DN, −9.6e-5).
+/// 1024 rays to about a hundredth of a DN on average and 1e-5 in total light (measured 0.012
+/// DN, 1.8e-6: the 1024 rays' own error; with the 3 × 3 lattice that filled the uniform-looking
+/// blocks before the blocks were proven flat from their corners, 0.015 DN and −4.5e-5: the
+/// slivers it did not see); the rays are off by more (0.21 DN, −9.6e-5).
 #[test]
 fn exact_coverage_is_what_supersampling_converges_to() {
     let renderer = |exact_coverage: bool| {
@@ -395,7 +396,7 @@ fn exact_coverage_is_what_supersampling_converges_to() {
     let intr = *r.intrinsics(0);
     let frame = r.frame(&scene);
     let roi = r.roi(&intr, &scene, &frame, 0.0).unwrap();
-    let signal = |r: &Renderer| r.trace(&intr, &r.frame(&scene), roi).0;
+    let signal = |r: &Renderer| r.trace(&intr, &r.frame(&scene), roi, Vec::new()).0;
     let (exact, rays) = (signal(&r), signal(&renderer(false)));
     // the mean of `n` × `n` samples of pixel (x, y): a rank-1 lattice, or a regular grid
     let mean = |(x, y): (u32, u32), offsets: &[(f64, f64)]| {
@@ -452,9 +453,86 @@ fn exact_coverage_is_what_supersampling_converges_to() {
         "{dense_worst:?}"
     );
     assert!(
-        mean_error[0] < 0.02 && light[0].abs() < 1e-4,
+        mean_error[0] < 0.015 && light[0].abs() < 1e-5,
         "{mean_error:?} {light:?}"
     );
     assert!(light[0].abs() < light[1].abs(), "{light:?}");
     assert!(mean_error[1] > 5.0 * mean_error[0], "{mean_error:?}");
+}
+
+/// Setup: the signal alone, through a pinhole, from a close oblique view (tags of hundreds of
+/// pixels, as the EE camera sees them late in the run), a mid-range one and a grazing one, the
+/// Sun on three faces. Expected: the trace that fills the blocks its corners prove flat equals,
+/// pixel for pixel and bit for bit, the trace that takes every 4 × 4 block's exact coverage
+/// (a block called flat that is not would differ by a cell's contrast).
+#[test]
+fn blocks_proven_flat_by_their_corners_are_their_exact_coverage() {
+    let culled = exact(scenario(), false);
+    let mut every_block = exact(scenario(), false);
+    every_block.block_cull = false;
+    let views = [
+        (Vector3::new(2.6, 1.1, 0.7), 0.2),
+        (Vector3::new(7.0, 4.0, 3.0), 0.3),
+        (Vector3::new(9.0, 0.4, 0.3), -0.1),
+    ];
+    for (eye, roll) in views {
+        let pose = look_at(&eye, &Vector3::new(0.1, -0.2, 0.1), &Vector3::z());
+        let roll = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll);
+        let camera = Isometry3::from_parts(pose.translation, pose.rotation * roll);
+        let setup = Setup::new(&culled, camera, Vector3::new(1.0, 0.5, 0.3));
+        let scene = Scene {
+            camera: &setup.camera,
+            target: &setup.target,
+            target_box: &setup.boxed,
+            sun_dir: &setup.sun,
+            in_shadow: false,
+            occluders: &[],
+        };
+        let intr = *culled.intrinsics(0);
+        let frame = culled.frame(&scene);
+        let roi = culled.roi(&intr, &scene, &frame, 0.0).unwrap();
+        let (a, a_edges) = culled.trace(&intr, &culled.frame(&scene), roi, Vec::new());
+        let (b, b_edges) = every_block.trace(&intr, &every_block.frame(&scene), roi, Vec::new());
+        let differing = a
+            .pixels()
+            .zip(b.pixels())
+            .filter(|(p, q)| p.0[0].to_bits() != q.0[0].to_bits())
+            .count();
+        let lit = a.pixels().filter(|p| p.0[0] > 0.0).count();
+        eprintln!(
+            "eye {eye:?}: ROI {}×{}, {lit} pixels on the target, {differing} differ; edge pixels {a_edges} culled, {b_edges} block by block",
+            a.width(),
+            a.height()
+        );
+        assert_eq!(differing, 0, "eye {eye:?}");
+        assert!(lit > 20_000, "eye {eye:?}: {lit}");
+        // two cells of one colour in one pixel are an edge block by block, not once culled
+        assert!(a_edges <= b_edges && a_edges > 0, "{a_edges} {b_edges}");
+    }
+}
+
+/// Setup: the renderer's table of standard normal draws from 16 random bits. Expected: every
+/// entry is the quantile of its probability (Φ within 1e-6 of (k + ½)/2¹⁶), the table is
+/// antisymmetric, its mean 0 and its variance 1 less what the cut tails beyond ±4.32σ and the
+/// quantiles' spacing take (measured 2.0e-5).
+#[test]
+fn the_normal_table_holds_the_standard_normal_s_quantiles() {
+    let t = normal_table();
+    assert_eq!(t.len(), 65536);
+    let cdf = |x: f64| 0.5 * (1.0 + libm::erf(x / std::f64::consts::SQRT_2));
+    for (k, x) in t.iter().enumerate() {
+        let p = (k as f64 + 0.5) / 65536.0;
+        assert!((cdf(*x as f64) - p).abs() < 1e-6, "{k}: {x}");
+        assert!((x + t[65535 - k]).abs() < 1e-5, "{k}");
+    }
+    let mean = t.iter().map(|x| *x as f64).sum::<f64>() / 65536.0;
+    let var = t.iter().map(|x| (*x as f64).powi(2)).sum::<f64>() / 65536.0;
+    eprintln!(
+        "mean {mean:.2e}, variance 1 − {:.2e}, extremes ±{}",
+        1.0 - var,
+        t[65535]
+    );
+    assert!(mean.abs() < 1e-6, "{mean}");
+    assert!(1.0 - var > 0.0 && 1.0 - var < 1e-4, "{var}");
+    assert!((4.3..4.4).contains(&t[65535]), "{}", t[65535]);
 }
