@@ -502,6 +502,7 @@ impl Renderer {
             }
         }
         pool.push(signal.into_raw());
+        pool.truncate(3); // the trace's, the blur's two (a motion blur's plane is a fresh one)
         Ok((header, RenderStats { roi, edge_pixels }))
     }
 

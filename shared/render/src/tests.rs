@@ -58,6 +58,27 @@ impl Setup {
         self.render_turning(r, frame, &Vector3::zeros())
     }
 
+    fn scene(&self) -> Scene<'_> {
+        Scene {
+            camera: &self.camera,
+            target: &self.target,
+            target_box: &self.boxed,
+            sun_dir: &self.sun,
+            in_shadow: self.in_shadow,
+            occluders: &self.links,
+        }
+    }
+
+    /// The signal of the target's rectangle (no PSF, no noise), and how many pixels were on
+    /// an edge.
+    fn trace(&self, r: &Renderer) -> (ImageBuffer<Luma<f32>, Vec<f32>>, u32) {
+        let scene = self.scene();
+        let intr = *r.intrinsics(0);
+        let frame = r.frame(&scene);
+        let roi = r.roi(&intr, &scene, &frame, 0.0).unwrap();
+        r.trace(&intr, &frame, roi, Vec::new())
+    }
+
     /// The frame with the camera turning at `omega` (camera axes).
     fn render_turning(
         &self,
@@ -65,14 +86,7 @@ impl Setup {
         frame: u64,
         omega: &Vector3<f64>,
     ) -> (Vec<u8>, RenderStats) {
-        let scene = Scene {
-            camera: &self.camera,
-            target: &self.target,
-            target_box: &self.boxed,
-            sun_dir: &self.sun,
-            in_shadow: self.in_shadow,
-            occluders: &self.links,
-        };
+        let scene = self.scene();
         let [w, h] = r.intrinsics(0).size_px;
         let mut out = vec![0u8; (w * h) as usize];
         let (_, stats) = r
@@ -280,14 +294,7 @@ fn the_arm_hides_what_is_behind_it() {
 fn a_buffer_of_the_wrong_size_is_refused() {
     let r = Renderer::new(&scenario());
     let s = Setup::new(&r, camera_on_x(0.0), Vector3::x());
-    let scene = Scene {
-        camera: &s.camera,
-        target: &s.target,
-        target_box: &s.boxed,
-        sun_dir: &s.sun,
-        in_shadow: false,
-        occluders: &[],
-    };
+    let scene = s.scene();
     let mut small = vec![0u8; 100];
     assert_eq!(
         r.render(0, 0, 0, &scene, &Vector3::zeros(), &mut small)
@@ -385,19 +392,11 @@ fn exact_coverage_is_what_supersampling_converges_to() {
     let camera = Isometry3::from_parts(pose.translation, pose.rotation * roll);
     let r = renderer(true);
     let setup = Setup::new(&r, camera, Vector3::new(1.0, 0.5, 0.3));
-    let scene = Scene {
-        camera: &setup.camera,
-        target: &setup.target,
-        target_box: &setup.boxed,
-        sun_dir: &setup.sun,
-        in_shadow: false,
-        occluders: &[],
-    };
+    let scene = setup.scene();
     let intr = *r.intrinsics(0);
     let frame = r.frame(&scene);
     let roi = r.roi(&intr, &scene, &frame, 0.0).unwrap();
-    let signal = |r: &Renderer| r.trace(&intr, &r.frame(&scene), roi, Vec::new()).0;
-    let (exact, rays) = (signal(&r), signal(&renderer(false)));
+    let (exact, rays) = (setup.trace(&r).0, setup.trace(&renderer(false)).0);
     // the mean of `n` × `n` samples of pixel (x, y): a rank-1 lattice, or a regular grid
     let mean = |(x, y): (u32, u32), offsets: &[(f64, f64)]| {
         let (u, v) = ((roi[0] + x) as f64 + 0.5, (roi[1] + y) as f64 + 0.5);
@@ -480,19 +479,7 @@ fn blocks_proven_flat_by_their_corners_are_their_exact_coverage() {
         let roll = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll);
         let camera = Isometry3::from_parts(pose.translation, pose.rotation * roll);
         let setup = Setup::new(&culled, camera, Vector3::new(1.0, 0.5, 0.3));
-        let scene = Scene {
-            camera: &setup.camera,
-            target: &setup.target,
-            target_box: &setup.boxed,
-            sun_dir: &setup.sun,
-            in_shadow: false,
-            occluders: &[],
-        };
-        let intr = *culled.intrinsics(0);
-        let frame = culled.frame(&scene);
-        let roi = culled.roi(&intr, &scene, &frame, 0.0).unwrap();
-        let (a, a_edges) = culled.trace(&intr, &culled.frame(&scene), roi, Vec::new());
-        let (b, b_edges) = every_block.trace(&intr, &every_block.frame(&scene), roi, Vec::new());
+        let ((a, a_edges), (b, b_edges)) = (setup.trace(&culled), setup.trace(&every_block));
         let differing = a
             .pixels()
             .zip(b.pixels())
