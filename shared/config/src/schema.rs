@@ -715,6 +715,10 @@ pub struct CalibratedProcessNoise {
     /// over the fit's window, s (0: none).
     #[serde(default)]
     pub joint_rate_per_accel_change_s: f64,
+    /// And while the joint accelerates: 1σ per rad/s² of the drives' reference acceleration at
+    /// the fit's end, per joint, s (empty: none).
+    #[serde(default)]
+    pub joint_rate_per_accel_s: Vec<f64>,
 }
 
 /// Which camera a fault acts on.

@@ -1263,22 +1263,21 @@ pub(crate) fn check_filter(c: &mut Checker, f: &Filter, n_joints: usize) {
         );
     }
     if let Some(q) = &f.calibrated_process_noise {
-        if !q.joint_rate_floor_rad_s.is_empty() && q.joint_rate_floor_rad_s.len() != n_joints {
-            c.issue(
-                "filter.calibrated_process_noise.joint_rate_floor_rad_s",
-                format!("{} values", q.joint_rate_floor_rad_s.len()),
-                format!("one per actuated joint ({n_joints}), or none"),
-            );
-        }
-        for (k, v) in q.joint_rate_floor_rad_s.iter().enumerate() {
-            c.range(
-                &format!("filter.calibrated_process_noise.joint_rate_floor_rad_s[{k}]"),
-                *v,
-                0.0,
-                1e-3,
-                true,
-                true,
-            );
+        for (field, values, max) in [
+            ("joint_rate_floor_rad_s", &q.joint_rate_floor_rad_s, 1e-3),
+            ("joint_rate_per_accel_s", &q.joint_rate_per_accel_s, 1.0),
+        ] {
+            let name = format!("filter.calibrated_process_noise.{field}");
+            if !values.is_empty() && values.len() != n_joints {
+                c.issue(
+                    &name,
+                    format!("{} values", values.len()),
+                    format!("one per actuated joint ({n_joints}), or none"),
+                );
+            }
+            for (k, v) in values.iter().enumerate() {
+                c.range(&format!("{name}[{k}]"), *v, 0.0, max, true, true);
+            }
         }
         c.range(
             "filter.calibrated_process_noise.joint_rate_per_accel_change_s",

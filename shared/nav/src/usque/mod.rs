@@ -126,6 +126,8 @@ pub struct FilterConfig {
     pub joint_rate_floor_var: Vec<f64>,
     /// And 1σ per rad/s² the reference acceleration moved over the fit's window, s.
     pub joint_rate_per_accel_change_s: f64,
+    /// And 1σ per rad/s² of the reference acceleration at the fit's end, per joint, s.
+    pub joint_rate_per_accel_s: Vec<f64>,
 }
 
 /// Calibration parameters of one camera mount: its error's rotation vector (rad), then its
@@ -181,6 +183,10 @@ impl FilterConfig {
                 .calibrated_process_noise
                 .as_ref()
                 .map_or(0.0, |c| c.joint_rate_per_accel_change_s),
+            joint_rate_per_accel_s: f
+                .calibrated_process_noise
+                .as_ref()
+                .map_or(Vec::new(), |c| c.joint_rate_per_accel_s.clone()),
             param_sigma: if f.calibration == CalibrationMode::None {
                 Vec::new()
             } else {
@@ -523,9 +529,10 @@ impl Filter {
         match inputs.joint_rates_tracking(from, t_ns, &mut j.qd) {
             Some(f) => {
                 // the readings' quantization through the fit, and what the fit misses of the
-                // links' rates: a floor, and a part that follows how far the reference's
-                // acceleration moved over the window (the drives' motion the motor-side
-                // readings do not hold; both sized on the tuning scenario)
+                // links' rates: a floor, a part that follows the reference's acceleration (the
+                // misses grow with it on the tuning scenario) and one that follows how
+                // far that acceleration moved over the window (the drives' motion the
+                // motor-side readings do not hold; all sized on the tuning scenario)
                 let c = self.cfg.joint_rate_per_accel_change_s;
                 let ends = inputs
                     .command_at(from)
@@ -534,7 +541,14 @@ impl Filter {
                 for (i, v) in var.iter().enumerate() {
                     let floor = self.cfg.joint_rate_floor_var.get(i).copied().unwrap_or(0.0);
                     let moved = ends.map_or(0.0, |(a, b)| (b.qdd_ref[i] - a.qdd_ref[i]).abs());
-                    j.qd_var[i] = v * f + floor + (c * moved).powi(2);
+                    let accel = ends.map_or(0.0, |(_, b)| b.qdd_ref[i].abs());
+                    let per_accel = self
+                        .cfg
+                        .joint_rate_per_accel_s
+                        .get(i)
+                        .copied()
+                        .unwrap_or(0.0);
+                    j.qd_var[i] = v * f + floor + (c * moved).powi(2) + (per_accel * accel).powi(2);
                 }
             }
             // a 10 ms difference of two readings
