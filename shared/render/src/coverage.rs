@@ -134,7 +134,11 @@ type Lattice = [[(f64, f64); MAX]; MAX];
 
 /// The smallest and largest of the pair's two components at a pixel's four corners.
 fn extent(c: &Lattice, i: usize, j: usize) -> ([f64; 2], [f64; 2]) {
-    let corners = [c[j][i], c[j][i + 1], c[j + 1][i], c[j + 1][i + 1]];
+    bounds(&[c[j][i], c[j][i + 1], c[j + 1][i], c[j + 1][i + 1]])
+}
+
+/// The smallest and largest of the pair's two components over four points.
+fn bounds(corners: &[(f64, f64); 4]) -> ([f64; 2], [f64; 2]) {
     corners.iter().fold(
         ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]),
         |(lo, hi), p| {
@@ -144,6 +148,12 @@ fn extent(c: &Lattice, i: usize, j: usize) -> ([f64; 2], [f64; 2]) {
             )
         },
     )
+}
+
+/// The tag cell (row or column) holding tag coordinate `x` for cells `cell` wide (a saturating
+/// cast: below 0 is cell 0, as `floor().max(0.0)` gives).
+fn cell_index(x: f64, cell: f64) -> usize {
+    ((x / cell) as usize).min(CELLS - 1)
 }
 
 /// The sides of the rectangle `[x0, x1] × [y0, y1]` that cross a pixel whose corners span
@@ -239,16 +249,11 @@ impl Frame<'_> {
                 if off_rect(&c, [0.0, s], [0.0, s]) {
                     continue;
                 }
-                let lo = c
-                    .iter()
-                    .fold([f64::INFINITY; 2], |m, p| [m[0].min(p.0), m[1].min(p.1)]);
-                let hi = c.iter().fold([f64::NEG_INFINITY; 2], |m, p| {
-                    [m[0].max(p.0), m[1].max(p.1)]
-                });
+                let (lo, hi) = bounds(&c);
                 if lo[0] < 0.0 || lo[1] < 0.0 || hi[0] >= s || hi[1] >= s {
                     return BlockView::Mixed; // across the tag's outline
                 }
-                let index = |x: f64| ((x / cell) as usize).min(CELLS - 1);
+                let index = |x: f64| cell_index(x, cell);
                 let white = &self.layout.tags[t.tag.index].white;
                 let first = white[index(lo[1])][index(lo[0])];
                 let one_colour = (index(lo[1])..=index(hi[1]))
@@ -256,11 +261,7 @@ impl Frame<'_> {
                 if !one_colour {
                     return BlockView::Mixed;
                 }
-                albedo = if first {
-                    self.img.tag_white_albedo
-                } else {
-                    self.img.tag_black_albedo
-                };
+                albedo = self.cell_albedo(first);
             }
             // as the rays and the exact coverage see a flat patch (albedo × light × Sun)
             flat = Some((albedo * map.face.light * self.img.sun_signal_dn) as f32);
@@ -378,18 +379,11 @@ impl Frame<'_> {
                         if hi[0] < 0.0 || hi[1] < 0.0 || lo[0] >= s || lo[1] >= s {
                             continue; // off this tag
                         }
-                        // (a saturating cast: below 0 is cell 0, as `floor().max(0.0)` gives)
-                        let index = |x: f64| ((x / cell) as usize).min(CELLS - 1);
+                        let index = |x: f64| cell_index(x, cell);
                         let (c0, c1) = (index(lo[0]), index(hi[0]));
                         let (r0, r1) = (index(lo[1]), index(hi[1]));
                         let white = &self.layout.tags[t.tag.index].white;
-                        let albedo = |r: usize, c: usize| {
-                            if white[r][c] {
-                                self.img.tag_white_albedo
-                            } else {
-                                self.img.tag_black_albedo
-                            }
-                        };
+                        let albedo = |r: usize, c: usize| self.cell_albedo(white[r][c]);
                         let inside = lo[0] >= 0.0 && lo[1] >= 0.0 && hi[0] < s && hi[1] < s;
                         if inside && c0 == c1 && r0 == r1 {
                             flat = Some(albedo(r0, c0) * face.light);

@@ -244,6 +244,15 @@ impl Frame<'_> {
         out
     }
 
+    /// The albedo of a tag cell.
+    fn cell_albedo(&self, white: bool) -> f64 {
+        if white {
+            self.img.tag_white_albedo
+        } else {
+            self.img.tag_black_albedo
+        }
+    }
+
     fn face_albedo(&self, f: &Face, a: f64, b: f64) -> (u32, f64) {
         let s = self.layout.tag_size_m;
         let cells_per_m = CELLS as f64 / s;
@@ -265,12 +274,7 @@ impl Frame<'_> {
                     | (i as u32) << SLOT_SHIFT
                     | ((row * CELLS + col) as u32) << CELL_SHIFT
                     | if white { 1 } else { 2 };
-                let albedo = if white {
-                    self.img.tag_white_albedo
-                } else {
-                    self.img.tag_black_albedo
-                };
-                return (id, albedo);
+                return (id, self.cell_albedo(white));
             }
         }
         (f.id, self.img.face_albedo)
@@ -349,6 +353,7 @@ impl Renderer {
         let f = &scenario.file;
         let img = f.sensors.images.clone();
         let faults = [0, 1].map(|c| camera_faults(&f.faults, c));
+        normal_table(); // built now, not in the first frame
         Renderer {
             layout: Layout::new(&f.target, &img),
             intrinsics: [&f.sensors.cameras.base, &f.sensors.cameras.ee]
@@ -361,13 +366,6 @@ impl Renderer {
             block_cull: true,
             pool: std::sync::Mutex::new(Vec::new()),
         }
-        .with_noise_table()
-    }
-
-    /// Builds the process's table of normal draws now, not in the first frame.
-    fn with_noise_table(self) -> Renderer {
-        normal_table();
-        self
     }
 
     /// The image faults of camera `c` acting at `t_ns`.
@@ -675,6 +673,8 @@ impl Renderer {
         // pixel (i, j) covers [i, i + 1) × [j, j + 1) (the feature contract's pixel coordinates:
         // 0 is the left edge of the first column); lattice point (i, j) is the corner (x0 + i, y0 + j)
         let corner = |i: usize, j: usize| at(x0 as f64 + i as f64, y0 as f64 + j as f64);
+        // the top-left pixel corner of pixel (pi, pj) of the ROI
+        let origin = |pi: usize, pj: usize| ((x0 as usize + pi) as f64, (y0 as usize + pj) as f64);
         let rooks = rooks(self.img.supersampling.max(1) as usize);
         buffer.clear();
         buffer.resize(nx * ny, 0.0);
@@ -692,7 +692,7 @@ impl Renderer {
         // the normalized image rectangle of pixels [pi, pi + w) × [pj, pj + h) of the ROI,
         // and whether the arm may cross it
         let clear_of_arm = |pi: usize, pj: usize, w: usize, h: usize| {
-            let (u0, v0) = ((x0 as usize + pi) as f64, (y0 as usize + pj) as f64);
+            let (u0, v0) = origin(pi, pj);
             let lo = ((u0 - intr.cx) / intr.fx, (v0 - intr.cy) / intr.fy);
             let hi = (
                 (u0 + w as f64 - intr.cx) * ifx,
@@ -713,15 +713,13 @@ impl Renderer {
         // pixel whose four corners and centre see one albedo takes it, the others supersampled
         let block = |img: &mut ImageBuffer<Luma<f32>, Vec<f32>>, pi: usize, pj: usize| {
             let (wx, wy) = (B.min(nx - pi), B.min(ny - pj));
-            if let Some(maps) = &maps {
-                let (u0, v0) = ((x0 as usize + pi) as f64, (y0 as usize + pj) as f64);
-                if clear_of_arm(pi, pj, B, B)
-                    && let Some(n) = frame.exact_block(maps, (u0, v0), (wx, wy), |i, j, x| {
-                        img.put_pixel((pi + i) as u32, (pj + j) as u32, Luma([x]))
-                    })
-                {
-                    return n;
-                }
+            if let Some(maps) = &maps
+                && clear_of_arm(pi, pj, B, B)
+                && let Some(n) = frame.exact_block(maps, origin(pi, pj), (wx, wy), |i, j, x| {
+                    img.put_pixel((pi + i) as u32, (pj + j) as u32, Luma([x]))
+                })
+            {
+                return n;
             }
             let mut fine = [(0u32, 0f32); (B + 1) * (B + 1)];
             for j in (0..=B).step_by(2) {
@@ -781,7 +779,7 @@ impl Renderer {
                 .collect();
             while let Some((pi, pj, size)) = stack.pop() {
                 let (wx, wy) = (size.min(nx - pi), size.min(ny - pj));
-                let (u0, v0) = ((x0 as usize + pi) as f64, (y0 as usize + pj) as f64);
+                let (u0, v0) = origin(pi, pj);
                 let view = if clear_of_arm(pi, pj, wx, wy) {
                     frame.block_view(maps, (u0, v0), (u0 + wx as f64, v0 + wy as f64))
                 } else {
