@@ -16,7 +16,9 @@ use std::path::{Path, PathBuf};
 #[derive(Subcommand)]
 pub enum CampaignCommand {
     /// Run a campaign (or one shard of it): every run with its own initial-error draw and
-    /// measurement noise (run k is a pure function of the scenario text, --seed and k), in
+    /// measurement noise (run k is a pure function of the scenario — its comments and the
+    /// filter's process-noise tables left out, so a noise-model change keeps the draws —,
+    /// --seed and k), in
     /// parallel on every core; the truth simulated once and shared unless --spin-sigma-deg-s or
     /// --disperse-calibration changes it per run. Writes into --out: part.bin (resumable: saved
     /// every --checkpoint-every runs), runs.csv (status, reason, dispersions applied and

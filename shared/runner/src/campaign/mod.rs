@@ -2,6 +2,11 @@
 //! index), the truth simulated once and shared when nothing disperses it, per-time ensemble
 //! sums that merge exactly, shards, resumption and single-run re-execution.
 //!
+//! The runs' seeds derive from the scenario without the filter's process-noise tables and
+//! without its comments and layout ([`draw_hash`]): two campaigns whose scenarios differ only
+//! there draw the same truths, noise and initial errors run for run, so that a change of the
+//! filter's noise model is judged on the same draws (common random numbers), not on new ones.
+//!
 //! Why the truth can be shared: the scenario seed's streams are separate
 //! (`config::random::Stream`): calibration errors are drawn by the plant alone, pixel noise and
 //! camera faults by the camera rig, encoder noise by the encoders, the initial error by
@@ -89,13 +94,29 @@ fn mix(mut z: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// The seed of run `index` of a campaign: a pure function of the scenario's hash, the
-/// campaign seed and the index.
+/// The seed of run `index` of a campaign: a pure function of the scenario's [`draw_hash`],
+/// the campaign seed and the index.
 pub fn run_seed(scenario_hash: u64, campaign_seed: u64, index: u64) -> u64 {
     mix(mix(mix(scenario_hash) ^ campaign_seed.wrapping_add(0x9e37_79b9_7f4a_7c15)) ^ index)
 }
 
-/// FNV-1a of `bytes` (the scenario's hash in [`run_seed`]).
+/// The hash the runs' seeds derive from ([`run_seed`]): FNV-1a of the scenario's parsed
+/// TOML, re-serialized in key order, without `[filter.process_noise]` and
+/// `[filter.calibrated_process_noise]` (the filter's noise model, which draws nothing).
+pub fn draw_hash(scenario_toml: &str) -> Result<u64, RunError> {
+    let mut table: toml::Table = scenario_toml
+        .parse()
+        .map_err(|e| RunError::Nav(format!("scenario TOML: {e}")))?;
+    if let Some(toml::Value::Table(filter)) = table.get_mut("filter") {
+        filter.remove("process_noise");
+        filter.remove("calibrated_process_noise");
+    }
+    let canonical =
+        toml::to_string(&table).map_err(|e| RunError::Nav(format!("scenario TOML: {e}")))?;
+    Ok(fnv1a(canonical.as_bytes()))
+}
+
+/// FNV-1a of `bytes` (the scenario text's integrity check, and [`draw_hash`]).
 pub fn fnv1a(bytes: &[u8]) -> u64 {
     bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, b| {
         (h ^ u64::from(*b)).wrapping_mul(0x0100_0000_01b3)
@@ -295,6 +316,8 @@ pub struct Campaign {
     scenario: Scenario,
     truth: Option<SharedTruth>,
     grp: smsnav_geometry::Grp,
+    /// [`draw_hash`] of the scenario.
+    draws: u64,
 }
 
 impl Campaign {
@@ -321,6 +344,7 @@ impl Campaign {
             None
         };
         Ok(Campaign {
+            draws: draw_hash(&spec.scenario_toml)?,
             spec,
             scenario,
             truth,
@@ -337,7 +361,7 @@ impl Campaign {
     /// draw), its spin rate and its calibration seed.
     pub fn scenario_of(&self, index: u64) -> Result<(Scenario, Applied), RunError> {
         let d = &self.spec.dispersions;
-        let seed = run_seed(self.spec.scenario_hash, self.spec.campaign_seed, index);
+        let seed = run_seed(self.draws, self.spec.campaign_seed, index);
         let mut s = self.scenario.clone();
         s.file.run.seed = seed;
         if d.spin_rate_sigma_deg_s > 0.0 {
@@ -401,7 +425,7 @@ impl Campaign {
 
     /// Executes run `index` and folds it: its record and its ensemble (empty if it failed).
     pub fn run_record(&self, index: u64) -> (RunRecord, Ensemble, Option<RunOutput>) {
-        let seed = run_seed(self.spec.scenario_hash, self.spec.campaign_seed, index);
+        let seed = run_seed(self.draws, self.spec.campaign_seed, index);
         let mut ens = Ensemble::default();
         let failed = |error: String, applied| RunRecord {
             index,
@@ -606,6 +630,40 @@ mod tests {
             calibration: CalibrationMode::None,
             dispersions,
         }
+    }
+
+    /// Setup: the default scenario's text; the same with a comment added and both process-noise
+    /// tables changed; the same with the pixel noise changed instead. Expected: the first two
+    /// draw alike (equal draw hashes: every run's seed the same), the third does not, and
+    /// neither does another campaign seed.
+    #[test]
+    fn the_filter_s_noise_model_and_comments_leave_the_draws_alone() {
+        let text = spec(12.0, 1, Dispersions::default()).scenario_toml;
+        let retuned = format!("# a note\n{text}")
+            .replacen(
+                "base_linear_accel_psd_m2_s3 = 3.0e-14",
+                "base_linear_accel_psd_m2_s3 = 6.0e-14",
+                1,
+            )
+            .replacen(
+                "base_linear_accel_psd_m2_s3 = 1.5e-17",
+                "base_linear_accel_psd_m2_s3 = 1.5e-16",
+                1,
+            );
+        let noisier = text.replacen("pixel_sigma_px = 1.0", "pixel_sigma_px = 1.5", 1);
+        for edited in [
+            "base_linear_accel_psd_m2_s3 = 3.0e-14",
+            "base_linear_accel_psd_m2_s3 = 1.5e-17",
+            "pixel_sigma_px = 1.0",
+        ] {
+            assert!(text.contains(edited), "{edited}");
+        }
+        let h = draw_hash(&text).unwrap();
+        assert_eq!(draw_hash(&retuned).unwrap(), h);
+        assert_ne!(draw_hash(&noisier).unwrap(), h);
+        assert_ne!(fnv1a(retuned.as_bytes()), fnv1a(text.as_bytes()));
+        assert_ne!(run_seed(h, 7, 3), run_seed(h, 8, 3));
+        assert_ne!(run_seed(h, 7, 3), run_seed(h, 7, 4));
     }
 
     /// A run on the shared truth is the run with its own truth, row for row (the shortcut
