@@ -217,6 +217,8 @@ pub struct NavModel {
     pub encoder_angle_var_rad2: Vec<f64>,
     /// The drives' rotors, per joint (in the base's reaction to the arm's motion).
     pub rotors: Vec<Rotor>,
+    /// The joints' nominal compliance 1/K, rad/(N·m) (the drives' datasheet stiffness).
+    pub joint_compliance_rad_per_nm: Vec<f64>,
 }
 
 impl NavModel {
@@ -286,6 +288,7 @@ impl NavModel {
                     count * count * (1.0 / 12.0 + f.sensors.encoders.noise_sigma_counts.powi(2))
                 })
                 .collect(),
+            joint_compliance_rad_per_nm: j.stiffness_nm_rad.iter().map(|k| 1.0 / k).collect(),
             rotors: robot
                 .joint_axes_in_parents()
                 .into_iter()

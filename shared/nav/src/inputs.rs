@@ -28,6 +28,9 @@ pub struct CommandSample {
     pub force_body: [f64; 3],
     /// Link-side joint torques, N·m.
     pub tau: [f64; MAX_JOINTS],
+    /// The rigid model's feed-forward link torques τ_ff, N·m: the drives pre-compensate their
+    /// deflection τ_ff/K in the motor reference.
+    pub tau_ff: [f64; MAX_JOINTS],
     /// The drives' joint reference at `t_ns`, rad (ramped with `qd_ref` until the next).
     pub q_ref: [f64; MAX_JOINTS],
     /// Its rate, rad/s.
@@ -44,6 +47,7 @@ impl CommandSample {
             torque_body: c.torque_base_body_nm,
             force_body: c.force_base_body_n,
             tau: c.tau_joint_nm,
+            tau_ff: c.tau_ff_nm,
             q_ref: c.q_ref_rad,
             qd_ref: c.qd_ref_rad_s,
             qdd_ref: c.qdd_ref_rad_s2,
@@ -59,6 +63,7 @@ impl CommandSample {
             torque_base_body_nm: self.torque_body,
             force_base_body_n: self.force_body,
             tau_joint_nm: self.tau,
+            tau_ff_nm: self.tau_ff,
             q_ref_rad: self.q_ref,
             qd_ref_rad_s: self.qd_ref,
             qdd_ref_rad_s2: self.qdd_ref,
@@ -273,7 +278,13 @@ impl Inputs {
     /// (a quadratic over 0.5 s left 3.8e-6 rad/s RMS on the EE's rate, 2.6e-6 of it without
     /// quantization). The drives hold the motors to their reference, so the residual is slow
     /// and small, and the reference is known onboard exactly (test `arm_kinematics`).
-    pub fn joint_rates_tracking(&self, from_ns: u64, t_ns: u64, qd: &mut [f64]) -> Option<f64> {
+    pub fn joint_rates_tracking(
+        &self,
+        from_ns: u64,
+        t_ns: u64,
+        compliance_rad_per_nm: &[f64],
+        qd: &mut [f64],
+    ) -> Option<f64> {
         let n = self.n_joints;
         let lo = self.joints.partition_point(|s| s.t_ns < from_ns);
         let hi = self.joints.partition_point(|s| s.t_ns <= t_ns);
@@ -290,8 +301,13 @@ impl Inputs {
         let mean_tau = readings.clone().map(tau).sum::<f64>() / (hi - lo) as f64;
         let sxx: f64 = readings.clone().map(|s| (tau(s) - mean_tau).powi(2)).sum();
         for (i, out) in qd.iter_mut().enumerate().take(n) {
+            // the motor-side reading less the deflection the drive was commanded to hold
+            // (its motor reference is N (q_ref + τ_ff/K)): the link angle the drive aims at
+            let compliance = compliance_rad_per_nm.get(i).copied().unwrap_or(0.0);
             let residual = |s: &JointSample, c: &CommandSample| {
-                s.q[i] - (c.q_ref[i] + c.qd_ref[i] * (s.t_ns - c.t_ns) as f64 * 1e-9)
+                s.q[i]
+                    - c.tau_ff[i] * compliance
+                    - (c.q_ref[i] + c.qd_ref[i] * (s.t_ns - c.t_ns) as f64 * 1e-9)
             };
             // about the first residual, for conditioning
             let r0 = residual(&self.joints[lo], refs[0]);
@@ -479,34 +495,44 @@ mod tests {
     }
 
     /// Setup: a joint whose drive follows an accelerating reference `q_ref = a t²` (the
-    /// commands carry it and its rate) with a tracking residual growing at 3e-5 rad/s, read
-    /// by an encoder of 1e-6 rad counts every 10 ms. Expected: the rate at 1 s from the
-    /// readings of the last second is the reference's rate plus the residual's, within the
+    /// commands carry it and its rate) with a tracking residual growing at 3e-5 rad/s, its
+    /// motor side ahead of the link by the deflection τ_ff/K the drive is commanded to hold
+    /// (τ_ff growing at 0.5 N·m/s, K = 1e4 N·m/rad: 5e-5 rad/s), read by an encoder of 1e-6
+    /// rad counts every 10 ms. Expected: the rate at 1 s from the readings of the last second,
+    /// with the compliance 1/K, is the reference's rate plus the residual's, within the
     /// quantization's 3σ (the returned variance factor times count²/12), and the factor is
-    /// 1/Σ(τ − τ̄)² of the readings' times; a quadratic through the angles alone would be off
+    /// 1/Σ(τ − τ̄)² of the readings' times; without it the fit takes the deflection's rate for
+    /// the link's (off by 5e-5 rad/s); a quadratic through the angles alone would be off
     /// by the reference's curvature over the window, and the 10 ms differences by up to a count
     /// per 10 ms (1e-4 rad/s). Readings without a command in force give `None`.
     #[test]
     fn joint_rates_are_the_reference_rate_plus_the_fitted_tracking_residual() {
         let (count, a, drift) = (1e-6, 0.02, 3e-5);
-        let truth = |t: f64| a * t * t + drift * t + 2e-4;
+        let (tau_rate, stiffness) = (0.5, 1e4);
+        let tau_ff = |t: f64| 2.0 + tau_rate * t;
+        let link = |t: f64| a * t * t + drift * t + 2e-4;
+        let motor_side = |t: f64| link(t) + tau_ff(t) / stiffness;
         let mut inputs = Inputs::new(1);
-        let mut prev = (truth(0.0) / count).round() as i64;
+        let mut prev = (motor_side(0.0) / count).round() as i64;
         // the first readings come before any command
         inputs.push_joints(&reading(0, prev, prev, count)).unwrap();
         let mut qd = [0.0];
         for k in 1..=100u64 {
             let t = k as f64 * 0.01;
-            inputs
-                .push_commands(&command(k, a * t * t, 2.0 * a * t))
-                .unwrap();
-            let c = (truth(t) / count).round() as i64;
+            let mut cmd = command(k, a * t * t, 2.0 * a * t);
+            cmd.tau_ff_nm[0] = tau_ff(t);
+            inputs.push_commands(&cmd).unwrap();
+            let c = (motor_side(t) / count).round() as i64;
             inputs.push_joints(&reading(k, c, prev, count)).unwrap();
             prev = c;
         }
-        assert_eq!(inputs.joint_rates_tracking(0, 1_000_000_000, &mut qd), None);
+        let compliance = [1.0 / stiffness];
+        assert_eq!(
+            inputs.joint_rates_tracking(0, 1_000_000_000, &compliance, &mut qd),
+            None
+        );
         let f = inputs
-            .joint_rates_tracking(10_000_000, 1_000_000_000, &mut qd)
+            .joint_rates_tracking(10_000_000, 1_000_000_000, &compliance, &mut qd)
             .unwrap();
         let expected = 2.0 * a * 1.0 + drift;
         let sigma = (f * count * count / 12.0).sqrt();
@@ -514,6 +540,15 @@ mod tests {
             (qd[0] - expected).abs() < 3.0 * sigma,
             "{} vs {expected} (σ {sigma:e})",
             qd[0]
+        );
+        let mut rigid = [0.0];
+        inputs.joint_rates_tracking(10_000_000, 1_000_000_000, &[], &mut rigid);
+        let deflection_rate = tau_rate / stiffness;
+        assert!(
+            (rigid[0] - expected - deflection_rate).abs() < 3.0 * sigma,
+            "{} vs {}",
+            rigid[0],
+            expected + deflection_rate
         );
         // 100 readings at 10 ms over [0.01, 1] s: Σ(τ − τ̄)² = 100 (100² − 1) / 12 × 1e-4 s²
         let sxx = 100.0 * (100.0f64.powi(2) - 1.0) / 12.0 * 1e-4;

@@ -35,6 +35,13 @@ fn every_half_second_of(
     let mut truth = TruthRun::new(&s, smsnav_plant::Options::default()).unwrap();
     let mut enc = EncoderStep::new(&s);
     let mut inputs = Inputs::new(s.n_joints);
+    let compliance: Vec<f64> = s
+        .file
+        .joints
+        .stiffness_nm_rad
+        .iter()
+        .map(|k| 1.0 / k)
+        .collect();
     while let Some(x) = truth.next_sample() {
         let (o, ts, cmd, _) = x.unwrap();
         let last = ts.header.flags & FLAG_END_OF_RUN != 0;
@@ -50,7 +57,7 @@ fn every_half_second_of(
         let (mut q, mut qd) = ([0.0; 16], [0.0; 16]);
         inputs.joints_at(t, &mut q, &mut qd).unwrap();
         let f = inputs
-            .joint_rates_tracking(t - JOINT_RATE_WINDOW_NS, t, &mut qd)
+            .joint_rates_tracking(t - JOINT_RATE_WINDOW_NS, t, &compliance, &mut qd)
             .unwrap();
         at(&o, &q, &qd, f, &inputs);
         inputs.prune_before(t.saturating_sub(JOINT_RATE_WINDOW_NS));
@@ -201,9 +208,10 @@ fn the_mount_parameters_move_the_filter_s_cameras_onto_the_truth_s() {
 }
 
 /// Setup: the default run's truth; every 0.5 s after 60 s, the link rates the calibrated filter
-/// uses (`Inputs::joint_rates_tracking` over the last 1 s) against the truth's, per joint, with
-/// the σ the filter publishes for them (the encoders' quantization through the fit). Measured:
-/// RMS 0.9–5.3e-7 rad/s (1–5.6× that σ, the wrist's joints the largest), worst 8.5e-6 rad/s at
+/// uses (`Inputs::joint_rates_tracking` over the last 1 s, the drives' commanded deflection
+/// τ_ff/K removed from the readings) against the truth's, per joint, with the σ the filter
+/// publishes for them (the encoders' quantization through the fit). Measured: RMS
+/// 0.9–5.0e-7 rad/s (1–5.3× that σ, the wrist's joints the largest), worst 8.3e-6 rad/s at
 /// 139.5–140.5 s, where the reference's accelerations swing by 2e-2 rad/s² within 2 s: a part
 /// of the links' rate the motor-side readings do not hold (no shorter or higher fit finds it)
 /// which the published covariance now carries (`the_joint_rate_noise_is_fitted_on_the_tuning_scenario`;
@@ -252,12 +260,13 @@ fn the_fitted_joint_rates_miss_the_links_where_the_reference_turns() {
 /// of the squared misses on the tuning scenario, `miss² = quantization² + floor_j² + (a_j q̈)² +
 /// (c Δq̈)²`, gives the judged scenarios' `joint_rate_floor_rad_s` (to 3e-8 rad/s),
 /// `joint_rate_per_accel_s` (to 2e-5 s) and `joint_rate_per_accel_change_s` (to 10 %); on the
-/// default run that σ makes the misses' normalized RMS 0.55–1.4 per joint (measured 0.59–1.14;
+/// default run that σ makes the misses' normalized RMS 0.55–1.4 per joint (measured 0.60–1.18;
 /// the least squares of squared misses lets their tails set the floors), where the
 /// quantization alone leaves the wrist's at 3–5 (which the test requires: the model is needed),
 /// and their mean square over 120–180 s (the reference's fast stretch) at most 1.6, where the
-/// model without the `a_j q̈` term leaves 2.4 (measured: 1.36; 0.60–0.96 elsewhere, 0.53–0.96
-/// without it).
+/// model without the `a_j q̈` term leaves 2.4 (measured: 1.41; 0.66–1.12 elsewhere, 0.53–0.96
+/// without it). With the drives' commanded deflection τ_ff/K left in the readings the fit
+/// gave the shoulder (joint 1) an acceleration term of 3.0e-4 s; without it, none.
 #[test]
 fn the_joint_rate_noise_is_fitted_on_the_tuning_scenario() {
     let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs");

@@ -623,6 +623,7 @@ fn the_measured_motion_base_dynamics_invert_the_forward_dynamics() {
         torque_body: [0.1, -0.2, 0.05],
         force_body: [1.0, 0.5, -0.3],
         tau: [0.0; 8],
+        tau_ff: [0.0; 8],
         q_ref: [0.0; 8],
         qd_ref: [0.0; 8],
         qdd_ref: [0.0; 8],

@@ -526,7 +526,12 @@ impl Filter {
         // reference and the tracking residual fitted over the readings
         let var = &self.model.encoder_angle_var_rad2;
         let from = from_ns.max(t_ns.saturating_sub(JOINT_RATE_WINDOW_NS));
-        match inputs.joint_rates_tracking(from, t_ns, &mut j.qd) {
+        match inputs.joint_rates_tracking(
+            from,
+            t_ns,
+            &self.model.joint_compliance_rad_per_nm,
+            &mut j.qd,
+        ) {
             Some(f) => {
                 // the readings' quantization through the fit, and what the fit misses of the
                 // links' rates: a floor, a part that follows the reference's acceleration (the
