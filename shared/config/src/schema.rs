@@ -564,6 +564,10 @@ pub struct Images {
     /// Motion blur: each image integrates the scene over the exposure while the camera turns
     /// at its body's angular rate (a linear smear along the image motion at the target).
     pub motion_blur: bool,
+    /// The extractor's second pass: the target's pose fitted to the decoded tags, and the tags
+    /// too small to decode measured where it puts them (identified by the target's geometry;
+    /// pinhole cameras only).
+    pub identify_by_pose: bool,
 }
 
 impl Default for Images {
@@ -583,6 +587,7 @@ impl Default for Images {
             psf_sigma_px: 0.7,
             supersampling: 4,
             motion_blur: false,
+            identify_by_pose: false,
         }
     }
 }

@@ -71,8 +71,23 @@ impl FeatureStep {
         let layout =
             smsnav_vision::Layout::new(&scenario.file.target, &scenario.file.sensors.images);
         let make = |c: usize| {
-            let [w, h] = rig.intrinsics(c).0.size_px;
-            Extractor::new(layout.clone(), w, h).map_err(|e| e.to_string())
+            let k = rig.intrinsics(c).0;
+            let [w, h] = k.size_px;
+            let ex = Extractor::new(layout.clone(), w, h).map_err(|e| e.to_string())?;
+            // the pose pass predicts through a pinhole: not behind a distorting lens
+            let pinhole = k.distortion.iter().all(|d| *d == 0.0);
+            Ok::<_, String>(
+                if scenario.file.sensors.images.identify_by_pose && pinhole {
+                    ex.with_pinhole(smsnav_vision::Pinhole {
+                        fx: k.fx,
+                        fy: k.fy,
+                        cx: k.cx,
+                        cy: k.cy,
+                    })
+                } else {
+                    ex
+                },
+            )
         };
         let extractors = [make(0)?, make(1)?];
         Ok(FeatureStep {

@@ -5,7 +5,7 @@
 use nalgebra::{Isometry3, UnitQuaternion, Vector2, Vector3};
 use smsnav_render::{Renderer, look_at};
 use smsnav_sensors::{Scene, TargetBox, observe};
-use smsnav_vision::Extractor;
+use smsnav_vision::{Extractor, Pinhole};
 
 fn scenario() -> smsnav_config::Scenario {
     smsnav_config::Scenario::load(
@@ -43,6 +43,8 @@ struct Tally {
     unknown: u32,
     err: Vec<Vector2<f64>>,
     nees: Vec<f64>,
+    /// Errors of the features with a tag identified by the target's geometry.
+    by_pose: Vec<Vector2<f64>>,
 }
 
 impl Tally {
@@ -59,10 +61,18 @@ impl Tally {
     }
 }
 
-fn run(r: &Renderer, cam: usize, views: &[View], frames: u64, t: &mut Tally) {
+fn run(r: &Renderer, cam: usize, views: &[View], frames: u64, t: &mut Tally, pose: bool) {
     let intr = *r.intrinsics(cam);
     let [w, h] = intr.size_px;
     let mut ex = Extractor::new(r.layout().clone(), w, h).unwrap();
+    if pose {
+        ex = ex.with_pinhole(Pinhole {
+            fx: intr.fx,
+            fy: intr.fy,
+            cx: intr.cx,
+            cy: intr.cy,
+        });
+    }
     let boxed = TargetBox {
         half_size_m: r.layout().half_size_m,
     };
@@ -104,6 +114,9 @@ fn run(r: &Renderer, cam: usize, views: &[View], frames: u64, t: &mut Tally) {
                 if e.norm() > 1.0 {
                     t.wrong += 1;
                 } else if *seen {
+                    if feat.by_pose > 0 {
+                        t.by_pose.push(e);
+                    }
                     t.err.push(e);
                     t.nees
                         .push(e.dot(&(feat.cov_px2.try_inverse().unwrap() * e)));
@@ -119,7 +132,7 @@ fn extracted_vertices_are_unbiased_to_hundredths_of_a_pixel_with_a_consistent_co
     for cam in [0, 1] {
         let mut t = Tally::default();
         for range in [8.0, 12.0, 16.0, 20.0] {
-            run(&r, cam, &views(range), 3, &mut t);
+            run(&r, cam, &views(range), 3, &mut t, false);
         }
         let (bias, sigma) = t.bias_and_sigma();
         let nees = t.nees.iter().sum::<f64>() / t.nees.len() as f64;
@@ -144,4 +157,38 @@ fn extracted_vertices_are_unbiased_to_hundredths_of_a_pixel_with_a_consistent_co
         // ≥ 64° or lit at grazing Sun (a planar tag's limit); the default run measures the rate
         assert!(found > 0.65, "found {found}");
     }
+}
+
+/// Setup: the same views, the extractor given the camera's pinhole (its second pass: the
+/// target's pose from the decoded tags, the undecoded tags measured where it puts them).
+/// Expected: no wrong identity and no misplaced vertex, per camera at least as many markers
+/// found as by their codes alone and more over both (measured: 40 → 45 and 49 → 49 of 57; a
+/// tag found by geometry may join a marker another tag's code found), tags found by the
+/// target's geometry in each camera, those features within 0.5 px of their exact image
+/// (measured: worst 0.11 px).
+#[test]
+fn tags_too_small_to_decode_are_found_where_the_decoded_tags_pose_puts_them() {
+    let r = Renderer::new(&scenario());
+    let (mut before, mut after) = (0, 0);
+    for cam in [0, 1] {
+        let (mut codes, mut both) = (Tally::default(), Tally::default());
+        for range in [12.0, 16.0, 20.0] {
+            run(&r, cam, &views(range), 1, &mut codes, false);
+            run(&r, cam, &views(range), 1, &mut both, true);
+        }
+        let worst = both.by_pose.iter().map(|e| e.norm()).fold(0.0, f64::max);
+        eprintln!(
+            "camera {cam}: {} of {} found by their codes, {} with the pose pass ({} by geometry, worst {worst:.3} px)",
+            codes.err.len(),
+            codes.visible,
+            both.err.len(),
+            both.by_pose.len()
+        );
+        assert_eq!(both.wrong, 0, "a wrong identity or a misplaced vertex");
+        assert!(both.err.len() >= codes.err.len());
+        assert!(!both.by_pose.is_empty());
+        assert!(worst < 0.5, "{worst}");
+        (before, after) = (before + codes.err.len(), after + both.err.len());
+    }
+    assert!(after > before, "{after} vs {before}");
 }

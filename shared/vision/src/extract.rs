@@ -1,6 +1,7 @@
 //! The extractor: detection, refinement, fusion.
 
-use crate::fiducials::{Layout, VERTEX_TAG_XY};
+use crate::fiducials::{Layout, Tag, VERTEX_TAG_XY};
+use crate::pose::{self, Pinhole};
 use kornia_apriltag::family::TagFamilyKind;
 use kornia_apriltag::{AprilTagDecoder, DecodeTagsConfig};
 use kornia_image::{Image, ImageSize};
@@ -18,6 +19,9 @@ pub struct Feature {
     pub cov_px2: Matrix2<f64>,
     /// Tags fused into it (1–3).
     pub tags: u8,
+    /// Of those, tags identified by the target's geometry (measured where the pose of the
+    /// decoded tags puts them), not by their code.
+    pub by_pose: u8,
 }
 
 /// One tag's own estimate of its vertex.
@@ -54,6 +58,9 @@ pub struct Extraction {
     pub blurred_tags: u32,
     /// Markers whose tags disagreed beyond the gate, rejected whole.
     pub inconsistent_markers: u32,
+    /// Tags not decoded but measured where the decoded tags' pose puts them (identified by the
+    /// target's geometry; 0 without a pinhole or a pose).
+    pub tags_by_pose: u32,
 }
 
 /// Why a frame cannot be read.
@@ -109,7 +116,11 @@ pub struct Extractor {
     layout: Layout,
     decoder: AprilTagDecoder,
     size: [u32; 2],
+    pinhole: Option<Pinhole>,
 }
+
+/// How far inside the image a tag predicted by the pose must lie to be measured, px.
+const PREDICTED_MARGIN_PX: f64 = 3.0;
 
 impl Extractor {
     /// An extractor for `width × height` images of the fiducials of `layout`.
@@ -129,7 +140,15 @@ impl Extractor {
             layout,
             decoder,
             size: [width, height],
+            pinhole: None,
         })
+    }
+
+    /// This extractor with the camera's pinhole: it then also measures the tags it could not
+    /// decode where the pose of the decoded ones puts them.
+    pub fn with_pinhole(mut self, pinhole: Pinhole) -> Extractor {
+        self.pinhole = Some(pinhole);
+        self
     }
 
     /// The markers in `image` (row-major 8-bit, the camera's size).
@@ -208,17 +227,32 @@ impl Extractor {
                 cov_px2: cov,
                 corners,
             });
-            match per_marker.iter_mut().find(|(m, _)| *m == tag.marker_id) {
-                Some((_, v)) => v.push((uv, cov)),
-                None => per_marker.push((tag.marker_id, vec![(uv, cov)])),
+            add(&mut per_marker, tag.marker_id, (uv, cov, false));
+        }
+        let decoded: Vec<u16> = detections.iter().map(|d| d.id).collect();
+        if let Some(cam) = self.pinhole {
+            for (tag, uv, cov, corners) in self.by_pose(&img, &cam, &out.tags, &decoded) {
+                out.tags_by_pose += 1;
+                out.tags.push(TagVertex {
+                    tag_id: tag.tag_id,
+                    marker_id: tag.marker_id,
+                    uv,
+                    cov_px2: cov,
+                    corners,
+                });
+                add(&mut per_marker, tag.marker_id, (uv, cov, true));
             }
         }
         per_marker.sort_by_key(|(m, _)| *m);
         for (marker_id, obs) in per_marker {
-            let info: Matrix2<f64> = obs.iter().map(|(_, c)| inv2(c)).sum();
+            let info: Matrix2<f64> = obs.iter().map(|(_, c, _)| inv2(c)).sum();
             let cov = inv2(&info);
-            let uv = cov * obs.iter().map(|(z, c)| inv2(c) * z).sum::<Vector2<f64>>();
-            let consistent = obs.iter().all(|(z, c)| {
+            let uv = cov
+                * obs
+                    .iter()
+                    .map(|(z, c, _)| inv2(c) * z)
+                    .sum::<Vector2<f64>>();
+            let consistent = obs.iter().all(|(z, c, _)| {
                 let e = z - uv;
                 // the residual's covariance: own minus the fused one
                 let s = c - cov;
@@ -234,14 +268,96 @@ impl Extractor {
                 uv,
                 cov_px2: cov,
                 tags: obs.len() as u8,
+                by_pose: obs.iter().filter(|o| o.2).count() as u8,
             });
         }
         Ok(out)
     }
 }
 
-/// A vertex and its covariance, px and px².
-type Estimate = (Vector2<f64>, Matrix2<f64>);
+impl Extractor {
+    /// The tags not `decoded` this frame, measured where the pose fitted to the refined tags
+    /// `found` puts them: each facing the camera, inside the image, and re-measured within
+    /// [`CORNER_SHIFT_PX`] of its predicted border (`refine_vertex`: what keeps a wrong pose,
+    /// such as the other tilt one plane admits, from naming a tag). None unless the pose fits
+    /// `found` to [`pose::MAX_POSE_RMS_PX`].
+    #[allow(clippy::type_complexity)]
+    fn by_pose(
+        &self,
+        img: &Gray,
+        cam: &Pinhole,
+        found: &[TagVertex],
+        decoded: &[u16],
+    ) -> Vec<(&Tag, Vector2<f64>, Matrix2<f64>, [Vector2<f64>; 4])> {
+        let layout = &self.layout;
+        let tags: Vec<(&Tag, &TagVertex)> = found
+            .iter()
+            .filter_map(|v| layout.tag(v.tag_id).map(|t| (t, v)))
+            .collect();
+        if tags.is_empty() {
+            return Vec::new();
+        }
+        let points: Vec<(Vector3<f64>, Vector2<f64>)> = tags
+            .iter()
+            .flat_map(|(t, v)| {
+                TAG_CORNERS
+                    .iter()
+                    .zip(v.corners)
+                    .map(|([x, y], uv)| (t.body_point(layout.tag_size_m, *x, *y), uv))
+            })
+            .collect();
+        // start from the largest tag in the image
+        let span = |v: &TagVertex| (v.corners[2] - v.corners[0]).norm();
+        let Some((tag0, v0)) = tags.iter().max_by(|a, b| span(a.1).total_cmp(&span(b.1))) else {
+            return Vec::new();
+        };
+        let Some(h0) = homography(&v0.corners) else {
+            return Vec::new();
+        };
+        let Some((camera_from_body, rms)) = pose::fit_pose(cam, layout, tag0, &h0, &points) else {
+            return Vec::new();
+        };
+        if rms > pose::MAX_POSE_RMS_PX {
+            return Vec::new();
+        }
+        let [w, h] = self.size.map(f64::from);
+        let inside = |p: Vector2<f64>| {
+            p.x >= PREDICTED_MARGIN_PX
+                && p.y >= PREDICTED_MARGIN_PX
+                && p.x <= w - PREDICTED_MARGIN_PX
+                && p.y <= h - PREDICTED_MARGIN_PX
+        };
+        let mut out = Vec::new();
+        for tag in &layout.tags {
+            if decoded.contains(&tag.tag_id) || !pose::faces_camera(tag, &camera_from_body) {
+                continue;
+            }
+            let Some(hp) = pose::tag_homography(cam, layout, tag, &camera_from_body) else {
+                continue;
+            };
+            let outline = [[-1.25, -1.25], [1.25, -1.25], [1.25, 1.25], [-1.25, 1.25]];
+            if !outline.iter().all(|[x, y]| inside(apply(&hp, *x, *y))) {
+                continue;
+            }
+            if let Ok((uv, cov, corners)) = refine_vertex(img, &hp) {
+                out.push((tag, uv, cov, corners));
+            }
+        }
+        out
+    }
+}
+
+/// A tag's vertex and its covariance, px and px², and whether the tag was identified by the
+/// target's geometry (the pose pass) rather than by its code.
+type Estimate = (Vector2<f64>, Matrix2<f64>, bool);
+
+/// Adds `e` to marker `marker`'s estimates.
+fn add(per_marker: &mut Vec<(u32, Vec<Estimate>)>, marker: u32, e: Estimate) {
+    match per_marker.iter_mut().find(|(m, _)| *m == marker) {
+        Some((_, v)) => v.push(e),
+        None => per_marker.push((marker, vec![e])),
+    }
+}
 
 fn inv2(m: &Matrix2<f64>) -> Matrix2<f64> {
     m.try_inverse()
