@@ -75,9 +75,8 @@ impl FeatureStep {
             let [w, h] = k.size_px;
             let ex = Extractor::new(layout.clone(), w, h).map_err(|e| e.to_string())?;
             // the pose pass predicts through a pinhole: not behind a distorting lens
-            let pinhole = k.distortion.iter().all(|d| *d == 0.0);
             Ok::<_, String>(
-                if scenario.file.sensors.images.identify_by_pose && pinhole {
+                if scenario.file.sensors.images.identify_by_pose && k.is_pinhole() {
                     ex.with_pinhole(smsnav_vision::Pinhole {
                         fx: k.fx,
                         fy: k.fy,

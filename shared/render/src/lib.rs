@@ -660,7 +660,7 @@ impl Renderer {
         const TOP: usize = 8 * B;
         let [x0, y0, x1, y1] = roi;
         let (nx, ny) = ((x1 - x0) as usize, (y1 - y0) as usize);
-        let pinhole = intr.distortion == [0.0; 5];
+        let pinhole = intr.is_pinhole();
         let (ifx, ify) = (1.0 / intr.fx, 1.0 / intr.fy);
         let at = |u: f64, v: f64| {
             if pinhole {

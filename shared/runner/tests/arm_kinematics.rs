@@ -35,13 +35,9 @@ fn every_half_second_of(
     let mut truth = TruthRun::new(&s, smsnav_plant::Options::default()).unwrap();
     let mut enc = EncoderStep::new(&s);
     let mut inputs = Inputs::new(s.n_joints);
-    let compliance: Vec<f64> = s
-        .file
-        .joints
-        .stiffness_nm_rad
-        .iter()
-        .map(|k| 1.0 / k)
-        .collect();
+    let compliance = NavModel::new(&s, 500_000_000)
+        .unwrap()
+        .joint_compliance_rad_per_nm;
     while let Some(x) = truth.next_sample() {
         let (o, ts, cmd, _) = x.unwrap();
         let last = ts.header.flags & FLAG_END_OF_RUN != 0;

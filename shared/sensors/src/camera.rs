@@ -76,13 +76,18 @@ impl Intrinsics {
         nalgebra::Matrix2::new(self.fx, 0.0, 0.0, self.fy) * dd * dn
     }
 
+    /// Whether the lens has no distortion (a pinhole: straight lines image straight).
+    pub fn is_pinhole(&self) -> bool {
+        self.distortion == [0.0; 5]
+    }
+
     /// The normalized image coordinates `(x/z, y/z)` of the ray through pixel `uv`: the inverse
     /// of [`Intrinsics::project`] (distortion inverted by fixed-point iteration, exact to
     /// ≈ 1e-12 for the distortions a camera calibration gives).
     pub fn unproject(&self, uv: &Vector2<f64>) -> Vector2<f64> {
         let xd = (uv.x - self.cx) / self.fx;
         let yd = (uv.y - self.cy) / self.fy;
-        if self.distortion == [0.0; 5] {
+        if self.is_pinhole() {
             return Vector2::new(xd, yd);
         }
         let (mut x, mut y) = (xd, yd);

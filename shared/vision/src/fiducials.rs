@@ -123,6 +123,11 @@ impl Layout {
         }
     }
 
+    /// One unit of tag coordinates (half the black border's edge), m.
+    pub fn tag_unit_m(&self) -> f64 {
+        self.tag_size_m / 2.5
+    }
+
     /// The tag with code `tag_id`, if the target carries it.
     pub fn tag(&self, tag_id: u16) -> Option<&Tag> {
         self.tags.get(tag_id as usize)

@@ -50,7 +50,7 @@ pub fn tag_homography(
     tag: &Tag,
     camera_from_body: &Isometry3<f64>,
 ) -> Option<Matrix3<f64>> {
-    let s = layout.tag_size_m / 2.5;
+    let s = layout.tag_unit_m();
     let r = camera_from_body.rotation;
     let origin = tag.body_point(layout.tag_size_m, 0.0, 0.0);
     let m = cam.k()
@@ -132,7 +132,7 @@ fn initial_pose(
     tag: &Tag,
     h: &Matrix3<f64>,
 ) -> Option<Isometry3<f64>> {
-    let s = layout.tag_size_m / 2.5;
+    let s = layout.tag_unit_m();
     let m = cam.k().try_inverse()? * h;
     let (m1, m2, m3) = (m.column(0), m.column(1), m.column(2));
     let mut k = 2.0 * s / (m1.norm() + m2.norm());
